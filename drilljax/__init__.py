@@ -1,0 +1,67 @@
+"""drilljax: a differentiable JAX simulator of rotary drilling with a PDC bit.
+
+Importing drilljax enables float64 in JAX (``jax_enable_x64``): the simulator
+accumulates the bit angle and position without bound, and the tests are float64.
+"""
+
+import os
+
+# XLA:CPU runs each fusion of a while-loop body as a separate thunk (~30 ns
+# apiece) unless the loop is "small"; the default 1 KiB threshold excludes a
+# history of 1024 cells, and the step then costs ~1 us instead of ~40 ns.
+# XLA parses its flags lazily, so this holds if set before the first compile.
+_SMALL_LOOP_FLAG = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1000000000"
+if "xla_cpu_small_while_loop_byte_threshold" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _SMALL_LOOP_FLAG).strip()
+
+import jax  # noqa: E402
+
+jax.config.update("jax_enable_x64", True)
+
+from drilljax.bit_rock import (  # noqa: E402
+    bit_rock_forces,
+    contact_sigmoid,
+    backward_rotation_factor,
+    friction_line,
+    parameters_from_lines,
+    specific_energy,
+    static_lines,
+    steady_depth_of_cut,
+)
+from drilljax.parameters import FieldStringParams, LabRigParams, Settings  # noqa: E402
+from drilljax.presets import (  # noqa: E402
+    PRESETS,
+    applied_weight_from_plates,
+    hydraulic_force_n,
+    plates_weight_n,
+)
+from drilljax.simulation import (  # noqa: E402
+    REGIMES,
+    SimulationError,
+    Trajectory,
+    simulate,
+    summary_dict,
+)
+
+__all__ = [
+    "FieldStringParams",
+    "LabRigParams",
+    "PRESETS",
+    "REGIMES",
+    "Settings",
+    "SimulationError",
+    "Trajectory",
+    "applied_weight_from_plates",
+    "backward_rotation_factor",
+    "bit_rock_forces",
+    "contact_sigmoid",
+    "friction_line",
+    "hydraulic_force_n",
+    "parameters_from_lines",
+    "plates_weight_n",
+    "simulate",
+    "specific_energy",
+    "static_lines",
+    "steady_depth_of_cut",
+    "summary_dict",
+]

@@ -1,0 +1,465 @@
+"""The one public simulation entry, ``simulate(params, settings)``.
+
+A run is explicit Euler (thesis Chapter 4, dt = 1e-5 s by default) of a variant's
+equations coupled through the bit-rock law, as a jit-compiled ``lax.scan`` whose
+carry holds the mechanical state, the angular history (``drilljax.history``) and
+running monitors. The monitors give the SPEC §6 summary at full time resolution
+(not from the decimated samples) and record the first fault: a non-finite state,
+or a step that crossed more than one history cell.
+
+``simulate`` is written for one parameter set; batch it with ``jax.vmap`` and
+differentiate it with ``jax.jacfwd``/``jax.jvp`` (forward mode keeps memory
+independent of the number of steps). Called eagerly it also checks the monitors
+and raises ``SimulationError`` with the time and the state of the first fault.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import NamedTuple, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from drilljax import field_string, lab_rig
+from drilljax.bit_rock import bit_rock_forces
+from drilljax.history import History, advance, previous_position, resting_history, steady_history
+from drilljax.parameters import Settings
+
+STICK_THRESHOLD = 0.05  # stuck when Omega <= 0.05 Omega_o (SPEC §6)
+SEVERITY_THRESHOLD = 0.05  # torsional oscillation when severity >= 0.05
+REGIMES = ("steady", "torsional-oscillation", "stick-slip", "bit-bounce", "stick-slip+bit-bounce")
+FAULTS = {0: None, 1: "non-finite state", 2: "step crossed more than one history cell"}
+
+# Loop iterations fused per compiled loop trip: amortises the while-loop
+# overhead of XLA:CPU (measured in experiments/bench_simulate.py).
+_UNROLL = 1
+
+
+class SimulationError(RuntimeError):
+    """A run went non-finite or outran its history; the message says when and in which state."""
+
+
+class State(NamedTuple):
+    """Scan carry of the physics: mechanical state and angular history."""
+
+    mech: NamedTuple
+    history: History
+
+
+class StepOutput(NamedTuple):
+    """Per-step outputs: depth of cut d [m], WOB [N], TOB [N m], signed cells crossed."""
+
+    depth_of_cut: jax.Array
+    wob: jax.Array
+    tob: jax.Array
+    crossings: jax.Array
+
+
+class Monitor(NamedTuple):
+    """Running sums over the analysis window and the first fault (all evolving arrays)."""
+
+    step: jax.Array
+    count: jax.Array
+    sum_t: jax.Array
+    sum_u: jax.Array
+    sum_tt: jax.Array
+    sum_tu: jax.Array
+    sum_wob: jax.Array
+    sum_tob: jax.Array
+    omega_min: jax.Array
+    omega_max: jax.Array
+    n_stick: jax.Array
+    n_bounce: jax.Array
+    n_backward: jax.Array
+    u_ref: jax.Array
+    first_stick_step: jax.Array
+    fault_step: jax.Array
+    fault_code: jax.Array
+    fault_state: NamedTuple
+
+
+class Summary(NamedTuple):
+    """SPEC §6 summary over the analysis window (full resolution).
+
+    rop_m_s: least-squares slope of U; depth_of_cut_m: 2 pi ROP/Omega_o; wob_n,
+    tob_nm: means; omega_min_rad_s, omega_max_rad_s; stick_slip_severity:
+    (max - min)/(2 Omega_o); stick_fraction: Omega <= 0.05 Omega_o;
+    bit_bounce_fraction: d <= 0; backward_rotation_fraction: Omega < 0;
+    first_stick_time_s: first time (whole run) with Omega <= 0.05 Omega_o, NaN if
+    none; regime_code: index into ``REGIMES``.
+    """
+
+    rop_m_s: jax.Array
+    depth_of_cut_m: jax.Array
+    wob_n: jax.Array
+    tob_nm: jax.Array
+    omega_min_rad_s: jax.Array
+    omega_max_rad_s: jax.Array
+    stick_slip_severity: jax.Array
+    stick_fraction: jax.Array
+    bit_bounce_fraction: jax.Array
+    backward_rotation_fraction: jax.Array
+    first_stick_time_s: jax.Array
+    regime_code: jax.Array
+
+
+class Fault(NamedTuple):
+    """First fault: step (-1 if none), code (see ``FAULTS``) and the state the step left."""
+
+    step: jax.Array
+    code: jax.Array
+    state: NamedTuple
+
+
+class Trajectory(NamedTuple):
+    """Decimated time series (every ``save_every`` steps, from t = 0), summary and fault.
+
+    All series have shape (n_samples,): t [s], theta [rad], omega [rad/s],
+    u [m] and v [m/s] of the bit (down positive), depth_of_cut d [m], wob [N],
+    tob [N m]. Variant 2 adds v_top [m/s], tool_compression x [m] and
+    head_position [m] (U + x: the head's position up to a constant); they are
+    None in variant 1.
+    """
+
+    t: jax.Array
+    theta: jax.Array
+    omega: jax.Array
+    u: jax.Array
+    v: jax.Array
+    depth_of_cut: jax.Array
+    wob: jax.Array
+    tob: jax.Array
+    v_top: Optional[jax.Array]
+    tool_compression: Optional[jax.Array]
+    head_position: Optional[jax.Array]
+    summary: Summary
+    fault: Fault
+
+
+def _variant(settings: Settings):
+    if settings.variant == 1:
+        return field_string, {}
+    return lab_rig, {"rigid_coupling": settings.rigid_coupling}
+
+
+def initial_state(params, settings: Settings):
+    """(State, d0, V0) at t = 0 for the configured start (SPEC §3)."""
+    module, kwargs = _variant(settings)
+    mech, d0, v0 = module.initial_state(params, settings.start, **kwargs)
+    if settings.start == "rest":
+        history = resting_history(settings.history_cells)
+    else:
+        history = steady_history(v0, params.omega_rad_s, settings.history_cells, settings.cell_width_rad)
+    return State(mech, history), d0, v0
+
+
+def step(params, state: State, *, settings: Settings, hold_depth_of_cut):
+    """One explicit Euler step, (params, state) -> (state, output).
+
+    d = n (U - U_prev) with U_prev from the angular history (eq. 3.5-3.7); a rest
+    start holds d = d0 while theta < 2 pi/n (Appendix A). Forces from eq. 3.3-3.11,
+    rates from the variant, then every state advances from the old one.
+    """
+    module, kwargs = _variant(settings)
+    mech, history = state
+    u_prev = previous_position(history, mech.theta, settings.cell_width_rad)
+    depth = settings.blades * (mech.u - u_prev)
+    if settings.start == "rest":
+        depth = jnp.where(mech.theta < settings.sector_rad, hold_depth_of_cut, depth)
+    wob, tob = bit_rock_forces(params, depth, mech.omega, mech.v)
+    rates = module.derivatives(params, mech, wob, tob, **kwargs)
+    new_mech = jax.tree_util.tree_map(lambda x, r: x + settings.dt_s * r, mech, rates)
+    history, crossings = advance(
+        history,
+        mech.theta,
+        new_mech.theta,
+        mech.u,
+        new_mech.u,
+        settings.cell_width_rad,
+        surface=settings.depth_of_cut == "surface",
+    )
+    return State(new_mech, history), StepOutput(depth, wob, tob, crossings)
+
+
+def _initial_monitor(mech) -> Monitor:
+    zero = jnp.zeros_like(mech.u)
+    minus_one = jnp.full((), -1, jnp.int32)
+    return Monitor(
+        step=jnp.zeros((), jnp.int32),
+        count=zero,
+        sum_t=zero,
+        sum_u=zero,
+        sum_tt=zero,
+        sum_tu=zero,
+        sum_wob=zero,
+        sum_tob=zero,
+        omega_min=zero + jnp.inf,
+        omega_max=zero - jnp.inf,
+        n_stick=zero,
+        n_bounce=zero,
+        n_backward=zero,
+        u_ref=zero,
+        first_stick_step=minus_one,
+        fault_step=minus_one,
+        fault_code=jnp.zeros((), jnp.int32),
+        fault_state=mech,
+    )
+
+
+def _update_monitor(mon: Monitor, params, mech, new_mech, out: StepOutput, settings: Settings) -> Monitor:
+    """Fold the step that left ``mech`` into the monitors (window sums, stick, faults)."""
+    i = mon.step
+    window_start = settings.window_start_step
+    in_window = i >= window_start
+    w = in_window.astype(mech.u.dtype)
+    # Time and position relative to the window start keep the least-squares sums
+    # well conditioned however long the run.
+    t_rel = (i - window_start).astype(mech.u.dtype) * settings.dt_s
+    u_ref = jnp.where(i == window_start, mech.u, mon.u_ref)
+    u_rel = mech.u - u_ref
+    stuck = mech.omega <= STICK_THRESHOLD * params.omega_rad_s
+
+    # NaN and inf propagate through a sum: one test per step instead of one per state.
+    finite = jnp.isfinite(sum(jax.tree_util.tree_leaves(new_mech)))
+    code = jnp.where(~finite, 1, jnp.where(jnp.abs(out.crossings) > 1, 2, 0)).astype(jnp.int32)
+    new_fault = (mon.fault_step < 0) & (code > 0)
+    select = lambda c, a, b: jax.tree_util.tree_map(lambda x, y: jnp.where(c, x, y), a, b)  # noqa: E731
+
+    return Monitor(
+        step=i + 1,
+        count=mon.count + w,
+        sum_t=mon.sum_t + w * t_rel,
+        sum_u=mon.sum_u + w * u_rel,
+        sum_tt=mon.sum_tt + w * t_rel * t_rel,
+        sum_tu=mon.sum_tu + w * t_rel * u_rel,
+        sum_wob=mon.sum_wob + w * out.wob,
+        sum_tob=mon.sum_tob + w * out.tob,
+        omega_min=jnp.where(in_window, jnp.minimum(mon.omega_min, mech.omega), mon.omega_min),
+        omega_max=jnp.where(in_window, jnp.maximum(mon.omega_max, mech.omega), mon.omega_max),
+        n_stick=mon.n_stick + w * stuck,
+        n_bounce=mon.n_bounce + w * (out.depth_of_cut <= 0),
+        n_backward=mon.n_backward + w * (mech.omega < 0),
+        u_ref=u_ref,
+        first_stick_step=jnp.where((mon.first_stick_step < 0) & stuck, i, mon.first_stick_step),
+        fault_step=jnp.where(new_fault, i, mon.fault_step),
+        fault_code=jnp.where(new_fault, code, mon.fault_code),
+        fault_state=select(new_fault, new_mech, mon.fault_state),
+    )
+
+
+def regime_code(stick_fraction, bit_bounce_fraction, severity):
+    """SPEC §6 regime rule as an index into ``REGIMES`` (works under jit/vmap)."""
+    stick = stick_fraction > 0
+    bounce = bit_bounce_fraction > 0
+    return jnp.where(
+        stick & bounce,
+        4,
+        jnp.where(stick, 2, jnp.where(bounce, 3, jnp.where(severity >= SEVERITY_THRESHOLD, 1, 0))),
+    ).astype(jnp.int32)
+
+
+def _summary(mon: Monitor, params, settings: Settings) -> Summary:
+    n = mon.count
+    slope = (n * mon.sum_tu - mon.sum_t * mon.sum_u) / (n * mon.sum_tt - mon.sum_t**2)
+    omega0 = params.omega_rad_s
+    severity = (mon.omega_max - mon.omega_min) / (2 * omega0)
+    stick = mon.n_stick / n
+    bounce = mon.n_bounce / n
+    first_stick = jnp.where(
+        mon.first_stick_step >= 0, mon.first_stick_step.astype(n.dtype) * settings.dt_s, jnp.nan
+    )
+    return Summary(
+        rop_m_s=slope,
+        depth_of_cut_m=2 * jnp.pi * slope / omega0,
+        wob_n=mon.sum_wob / n,
+        tob_nm=mon.sum_tob / n,
+        omega_min_rad_s=mon.omega_min,
+        omega_max_rad_s=mon.omega_max,
+        stick_slip_severity=severity,
+        stick_fraction=stick,
+        bit_bounce_fraction=bounce,
+        backward_rotation_fraction=mon.n_backward / n,
+        first_stick_time_s=first_stick,
+        regime_code=regime_code(stick, bounce, severity),
+    )
+
+
+def _as_arrays(params):
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float64), params)
+
+
+def _init(params, settings: Settings):
+    state, d0, _ = initial_state(params, settings)
+    return (state, _initial_monitor(state.mech)), d0
+
+
+def _run_blocks(params, carry, d0, settings: Settings, n_blocks: int):
+    """Run ``n_blocks`` samples of ``save_every`` steps; return (carry, samples)."""
+    one_step = functools.partial(step, settings=settings, hold_depth_of_cut=d0)
+    module, _ = _variant(settings)
+
+    def advance_one(carry):
+        state, mon = carry
+        new_state, out = one_step(params, state)
+        mon = _update_monitor(mon, params, state.mech, new_state.mech, out, settings)
+        return (new_state, mon), out
+
+    def block(carry, _):
+        state = carry[0]
+        carry, out = advance_one(carry)
+        carry = lax.fori_loop(
+            1, settings.save_every, lambda _, c: advance_one(c)[0], carry, unroll=min(_UNROLL, settings.save_every)
+        )
+        mech = state.mech
+        sample = {
+            "theta": mech.theta,
+            "omega": mech.omega,
+            "u": mech.u,
+            "v": mech.v,
+            "depth_of_cut": out.depth_of_cut,
+            "wob": out.wob,
+            "tob": out.tob,
+            **module.extra_outputs(params, mech),
+        }
+        return carry, sample
+
+    return lax.scan(block, carry, None, length=n_blocks)
+
+
+def _assemble(params, mon, samples, first_sample: int, settings: Settings) -> Trajectory:
+    n = next(iter(samples.values())).shape[-1]
+    t = (first_sample + jnp.arange(n)) * (settings.save_every * settings.dt_s)
+    return Trajectory(
+        t=t,
+        theta=samples["theta"],
+        omega=samples["omega"],
+        u=samples["u"],
+        v=samples["v"],
+        depth_of_cut=samples["depth_of_cut"],
+        wob=samples["wob"],
+        tob=samples["tob"],
+        v_top=samples.get("v_top"),
+        tool_compression=samples.get("tool_compression"),
+        head_position=samples.get("head_position"),
+        summary=_summary(mon, params, settings),
+        fault=Fault(mon.fault_step, mon.fault_code, mon.fault_state),
+    )
+
+
+def _simulate_pure(params, settings: Settings) -> Trajectory:
+    params = _as_arrays(params)
+    carry, d0 = _init(params, settings)
+    (_, mon), samples = _run_blocks(params, carry, d0, settings, settings.n_samples)
+    return _assemble(params, mon, samples, 0, settings)
+
+
+_simulate_jit = jax.jit(_simulate_pure, static_argnums=1)
+_init_jit = jax.jit(_init, static_argnums=1)
+_blocks_jit = jax.jit(_run_blocks, static_argnums=(3, 4))
+_assemble_jit = jax.jit(_assemble, static_argnums=(3, 4))
+
+
+def _is_traced(tree) -> bool:
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
+
+
+def simulate(params, settings: Settings, *, progress: bool = False, check: bool = True,
+             chunk_samples: int = 0) -> Trajectory:
+    """Simulate one parameter set; the single public entry (cf. diffrax's ``diffeqsolve``).
+
+    Args:
+      params: ``FieldStringParams`` (variant 1) or ``LabRigParams`` (variant 2),
+        floats or scalar arrays, SI units. Every field is differentiable.
+      settings: static ``Settings`` (sizes, steps, flags). Changing them
+        recompiles; changing parameter values does not.
+      progress: show a tqdm bar counting simulated seconds (eager calls only);
+        the run is then split into chunks, with the same result.
+      check: on an eager call, raise ``SimulationError`` at the first fault
+        (non-finite state, or more than one history cell crossed in a step),
+        naming its time and state. Under ``jit``/``vmap``/``jacfwd`` the caller
+        reads ``trajectory.fault`` instead.
+      chunk_samples: samples per chunk when ``progress`` (0: about 1 % of the run).
+
+    Returns:
+      ``Trajectory`` with samples every ``settings.save_every`` steps.
+    """
+    if type(params).__name__ not in ("FieldStringParams", "LabRigParams"):
+        raise TypeError(f"params must be FieldStringParams or LabRigParams, got {type(params).__name__}")
+    expected = "FieldStringParams" if settings.variant == 1 else "LabRigParams"
+    if type(params).__name__ != expected:
+        raise TypeError(f"variant {settings.variant} needs {expected}, got {type(params).__name__}")
+    if _is_traced(params):
+        return _simulate_pure(params, settings)
+    params = _as_arrays(params)
+    if not progress:
+        trajectory = _simulate_jit(params, settings)
+    else:
+        trajectory = _simulate_chunked(params, settings, chunk_samples)
+    if check:
+        raise_on_fault(trajectory, settings)
+    return trajectory
+
+
+def _simulate_chunked(params, settings: Settings, chunk_samples: int) -> Trajectory:
+    from tqdm.auto import tqdm
+
+    total = settings.n_samples
+    chunk = chunk_samples or max(1, math.ceil(total / 100))
+    carry, d0 = _init_jit(params, settings)
+    pieces = []
+    done = 0
+    seconds_per_sample = settings.save_every * settings.dt_s
+    with tqdm(total=round(total * seconds_per_sample, 6), unit="s sim", desc="simulate",
+              bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}<{remaining}]") as bar:
+        while done < total:
+            n = min(chunk, total - done)
+            carry, samples = _blocks_jit(params, carry, d0, settings, n)
+            pieces.append(samples)
+            done += n
+            bar.update(n * seconds_per_sample)
+            if int(carry[1].fault_step) >= 0:
+                break  # stop at the chunk that faulted; raise_on_fault reports it
+    samples = {k: jnp.concatenate([p[k] for p in pieces]) for k in pieces[0]}
+    return _assemble_jit(params, carry[1], samples, 0, settings)
+
+
+def raise_on_fault(trajectory: Trajectory, settings: Settings) -> None:
+    """Raise ``SimulationError`` naming the time and state of the first fault, if any."""
+    fault = trajectory.fault
+    step_index = int(fault.step)
+    if step_index < 0:
+        return
+    time_s = step_index * settings.dt_s
+    state = {k: float(v) for k, v in fault.state._asdict().items()}
+    # The last sample before the fault is finite: sample k holds step k * save_every.
+    k = min(step_index // settings.save_every, trajectory.t.shape[0] - 1)
+    good = {name: float(getattr(trajectory, name)[k]) for name in
+            ("t", "theta", "omega", "u", "v", "depth_of_cut", "wob", "tob")}
+    bad = [k for k, v in state.items() if not np.isfinite(v)]
+    what = FAULTS[int(fault.code)]
+    fmt = lambda d: ", ".join(f"{k}={v:.6g}" for k, v in d.items())  # noqa: E731
+    detail = f" (non-finite: {', '.join(bad)})" if bad else ""
+    hint = (
+        " Reduce numerics.dt_s or numerics.history_cells." if int(fault.code) == 2
+        else " The Euler step is probably unstable here: reduce numerics.dt_s."
+    )
+    raise SimulationError(
+        f"simulation faulted at t = {time_s:.6g} s (step {step_index}): {what}{detail}. "
+        f"State after the step: {fmt(state)}. Last finite sample: {fmt(good)}.{hint}"
+    )
+
+
+def summary_dict(summary: Summary) -> dict:
+    """The SPEC §6 ``summary.json`` mapping (Python floats; None for no stick)."""
+    out = {}
+    for key, value in summary._asdict().items():
+        if key == "regime_code":
+            continue
+        v = float(value)
+        out[key] = None if (key == "first_stick_time_s" and not np.isfinite(v)) else v
+    out["regime"] = REGIMES[int(summary.regime_code)]
+    return out
