@@ -34,7 +34,7 @@ import tempfile
 import tomllib
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any, Optional, Union
+from typing import Any, Optional
 
 from drilljax import presets as _presets
 from drilljax.parameters import FieldStringParams, LabRigParams, Params, Settings, params_class
@@ -759,7 +759,7 @@ def _resolve_tool(values, origins, explicit, preset_name, ctx):
     tool = values["rig.tool"]
     tool_at = origins["rig.tool"].suffix()
     if tool in _presets.TOOL_CONSTANTS:
-        table = dict(zip(_TOOL_KEYS, _presets.TOOL_CONSTANTS[tool]))
+        table = dict(zip(_TOOL_KEYS, _presets.TOOL_CONSTANTS[tool], strict=True))
         for full in _TOOL_KEYS:
             if full in explicit and not math.isclose(values[full], table[full], rel_tol=1e-9):
                 unit = _BY_FULL[full].unit
@@ -957,7 +957,7 @@ class Config:
             if type(params) is not expected:
                 raise TypeError(f"with_params on a variant-{self.variant} config needs "
                                 f"{expected.__name__}, got {type(params).__name__}")
-            items = dict(zip(params._fields, params))
+            items = dict(zip(params._fields, params, strict=True))
         elif isinstance(params, Mapping):
             items = dict(params)
         else:
@@ -968,9 +968,9 @@ class Config:
             if tool in _presets.TOOL_CONSTANTS:
                 table = _presets.TOOL_CONSTANTS[tool]
                 given = [overrides.get(k, self.get(k)) for k in _TOOL_KEYS]
-                if not all(math.isclose(g, t, rel_tol=1e-9) for g, t in zip(given, table)):
+                if not all(math.isclose(g, t, rel_tol=1e-9) for g, t in zip(given, table, strict=True)):
                     overrides["rig.tool"] = "custom"
-                    for k, g in zip(_TOOL_KEYS, given):
+                    for k, g in zip(_TOOL_KEYS, given, strict=True):
                         overrides[k] = g
         return self.replace(overrides)
 
@@ -1038,6 +1038,26 @@ def config_reference_markdown() -> str:
         "A configuration is a TOML file (SPEC §4). SI units everywhere, except the field units "
         "named in a key's suffix (`bhp_psi`, `flow_gpm`). Every command takes one; "
         "`--set section.key=value` overrides a key on the command line.",
+        "",
+        "## Example",
+        "",
+        "```toml",
+        "variant = 2",
+        'preset = "lab-double-strong"   # optional; every key below overrides it',
+        "",
+        "[operation]",
+        "applied_weight_n = 2200.0",
+        "",
+        "[rig]",
+        'tool = "custom"                # own constants; rigid/single-strong/double-strong use Table 5.2',
+        "tool_stiffness_n_m = 4.0e5",
+        "tool_damping_ns_m = 2500.0",
+        "",
+        "[numerics]",
+        "duration_s = 2.0",
+        "```",
+        "",
+        "`drilljax simulate run.toml --set numerics.start=rest --set operation.omega_rad_s=20`",
         "",
         "## Resolution order",
         "",

@@ -413,14 +413,15 @@ def _simulate_chunked(params, settings: Settings, chunk_samples: int) -> Traject
     pieces = []
     done = 0
     seconds_per_sample = settings.save_every * settings.dt_s
-    with tqdm(total=round(total * seconds_per_sample, 6), unit="s sim", desc="simulate",
+    # unit_scale turns the sample count into simulated seconds on the bar.
+    with tqdm(total=total, unit="s", unit_scale=seconds_per_sample, desc="simulate",
               bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}<{remaining}]") as bar:
         while done < total:
             n = min(chunk, total - done)
             carry, samples = _blocks_jit(params, carry, d0, settings, n)
             pieces.append(samples)
             done += n
-            bar.update(n * seconds_per_sample)
+            bar.update(n)
             if int(carry[1].fault_step) >= 0:
                 break  # stop at the chunk that faulted; raise_on_fault reports it
     samples = {k: jnp.concatenate([p[k] for p in pieces]) for k in pieces[0]}

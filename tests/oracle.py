@@ -57,6 +57,8 @@ Start ``"steady"``: the history is prefilled with the exact steady motion theta 
 for t = -N dt ... -dt (N dt W_o >= 2pi/n + 2 dt W_o); a delayed angle older than the prefill uses
 the analytic steady past U = V0/W_o * beta.  Start ``"rest"``: the history starts at t = 0 and
 d = d0 while theta < 2pi/n (Appendix A: ``if phi<(2*pi/n) d=dno``), the surface left there is U.
+The test is made on the current angle at every step, as in Appendix A, so it also applies again if
+the bit turns back below 2pi/n; d0 is the static steady depth of cut of the configuration.
 """
 
 from __future__ import annotations
@@ -217,7 +219,7 @@ def _last_index(view, bsum, nfull_blocks, beta, hi, le):
         nzb = np.flatnonzero(bs <= beta) if le else np.flatnonzero(bs > beta)
         if nzb.size:
             bb = int(nzb[-1])
-            seg = view[bb * _BLOCK:(bb + 1) * _BLOCK]
+            seg = view[bb * _BLOCK : (bb + 1) * _BLOCK]
             nz = np.flatnonzero(seg <= beta) if le else np.flatnonzero(seg > beta)
             return bb * _BLOCK + int(nz[-1])
     return -1
@@ -363,7 +365,7 @@ def oracle_simulate(
         bmax = np.empty(nblk)
         nfull = 0
         while (nfull + 1) * _BLOCK <= h:
-            seg = view[nfull * _BLOCK:(nfull + 1) * _BLOCK]
+            seg = view[nfull * _BLOCK : (nfull + 1) * _BLOCK]
             bmin[nfull] = seg.min()
             bmax[nfull] = seg.max()
             nfull += 1
@@ -439,7 +441,7 @@ def oracle_simulate(
             if th > hmax:
                 hmax = th
             if (h + 1) % _BLOCK == 0:
-                seg = view[h + 1 - _BLOCK:h + 1]
+                seg = view[h + 1 - _BLOCK : h + 1]
                 bmin[nfull] = seg.min()
                 bmax[nfull] = seg.max()
                 nfull += 1

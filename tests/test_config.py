@@ -7,7 +7,9 @@ import tomllib
 
 import numpy as np
 import pytest
-from hypothesis import given, settings as hyp_settings, strategies as st
+from hypothesis import given
+from hypothesis import settings as hyp_settings
+from hypothesis import strategies as st
 
 from drilljax import presets
 from drilljax.config import (
@@ -190,7 +192,8 @@ def test_override_parsing():
     assert parsed[3][0] == "bit.blades"
     # A newline cannot smuggle a second key in; it stays one (bad) string.
     assert parse_overrides(["numerics.start=rest\nx = 1"])[0][1] == "rest\nx = 1"
-    assert parse_overrides({"numerics.start": "rest"}) == [("numerics.start", "rest", "override numerics.start")]
+    assert parse_overrides({"numerics.start": "rest"}) == [
+        ("numerics.start", "rest", "override numerics.start")]
     assert parse_overrides(None) == []
     assert parse_overrides("bit.blades=3")[0][1] == 3
     refused({"variant": 1}, ["numerics.dt_s"], "KEY=VALUE", "numerics.dt_s")
@@ -603,3 +606,10 @@ def test_reference_markdown_lists_every_key():
     for fragment in ("custom", "rigid_coupling", "float32", "1277", "duration_s / 2", "277984.99",
                      "[numerics]", "1.5 * operation.omega_rad_s"):
         assert fragment in md
+
+
+def test_reference_example_loads():
+    md = config_reference_markdown()
+    example = md.split("```toml\n", 1)[1].split("```", 1)[0]
+    cfg = load_config(tomllib.loads(example))
+    assert cfg.tool == "custom" and cfg.params.tool_stiffness_n_m == 4.0e5

@@ -1,0 +1,129 @@
+"""Command line: ``drilljax simulate | demo`` (SPEC §6).
+
+Every argument and config is checked before any compute; errors name the key,
+file or argument and exit with status 2. A run that faults exits with status 1
+and writes nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+EXIT_USAGE = 2
+EXIT_FAILED = 1
+
+
+def _print_summary(summary: dict, stream=sys.stdout, indent: str = "  ") -> None:
+    width = max(len(k) for k in summary)
+    for key, value in summary.items():
+        shown = f"{value:.6g}" if isinstance(value, float) else str(value)
+        print(f"{indent}{key:<{width}}  {shown}", file=stream)
+
+
+def run_simulation(config, out_dir: Path, *, quiet: bool = False, title: str | None = None) -> dict:
+    """Simulate a validated Config and write timeseries.csv, summary.json and plot.png.
+
+    The simulation runs before anything is written, and each file is written
+    atomically, so a fault leaves ``out_dir`` as it was.
+    """
+    from drilljax import io, plotting
+    from drilljax.analysis import trajectory_frame
+    from drilljax.simulation import simulate, summary_dict
+
+    trajectory = simulate(config.params, config.settings, progress=not quiet)
+    summary = summary_dict(trajectory.summary)
+    out_dir = Path(out_dir)
+    io.write_csv(out_dir / "timeseries.csv", trajectory_frame(trajectory))
+    io.write_json(
+        out_dir / "summary.json",
+        {**summary, "variant": config.variant, "duration_s": config.duration_s,
+         "window_start_s": config.window_start_s},
+    )
+    fig = plotting.plot_trajectory(
+        trajectory,
+        omega0_rad_s=float(config.params.omega_rad_s),
+        window_start_s=config.window_start_s,
+        title=title or (str(config.source) if config.source else f"variant {config.variant}"),
+    )
+    io.save_figure(out_dir / "plot.png", fig)
+    plotting.close(fig)
+    return summary
+
+
+def _cmd_simulate(args) -> int:
+    from drilljax.config import ConfigError, load_config
+    from drilljax.simulation import SimulationError
+
+    try:
+        config = load_config(args.config, overrides=args.set)
+    except ConfigError as err:
+        print(f"drilljax simulate: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    out_dir = Path(args.out)
+    try:
+        summary = run_simulation(config, out_dir, quiet=args.quiet)
+    except SimulationError as err:
+        print(f"drilljax simulate: {err}\nNothing was written.", file=sys.stderr)
+        return EXIT_FAILED
+    if not args.quiet:
+        print(f"wrote {out_dir}/timeseries.csv, summary.json, plot.png")
+    _print_summary(summary)
+    return 0
+
+
+DEMO_CASES = (
+    ("field", "table4.1-sim3", "Table 4.1 sim 3 (Ω_o = 19.15 rad/s): growing torsional oscillation"),
+    ("field-stick-slip", "table4.1-sim2", "Table 4.1 base at Ω_o = 10 rad/s: stick-slip"),
+    ("lab", "lab-single-strong", "Lab rig, single-strong tool, 1894 N, 120 psi"),
+)
+
+
+def _cmd_demo(args) -> int:
+    from drilljax.config import load_config
+
+    out = Path(args.out)
+    started = time.perf_counter()
+    for name, preset_name, title in DEMO_CASES:
+        overrides = {"numerics.duration_s": 30.0} if name.startswith("field") else {}
+        if name == "field-stick-slip":
+            overrides["operation.omega_rad_s"] = 10.0
+        config = load_config({"preset": preset_name}, overrides=overrides)
+        print(f"\n== {title}  ->  {out / name}")
+        summary = run_simulation(config, out / name, quiet=args.quiet, title=title)
+        _print_summary(summary)
+    print(f"\ndemo finished in {time.perf_counter() - started:.1f} s; outputs under {out}/")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="drilljax",
+        description="Differentiable simulation of rotary drilling with a PDC bit (bit-rock interaction).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("simulate", help="simulate one configuration")
+    p.add_argument("config", help="TOML configuration (SPEC §4)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a config key (repeatable), e.g. --set numerics.duration_s=5")
+    p.add_argument("--out", default="out", help="output directory (default: out)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("demo", help="the pipeline on presets and shipped data")
+    p.add_argument("--out", default="demo_out", help="output directory (default: demo_out)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
