@@ -14,6 +14,14 @@ _SMALL_LOOP_FLAG = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_th
 if "xla_cpu_small_while_loop_byte_threshold" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _SMALL_LOOP_FLAG).strip()
 
+# One XLA CPU device per core, so batches and maps run trajectories in parallel
+# (drilljax.batch). Set XLA_FLAGS yourself before importing drilljax to choose
+# another count; DRILLJAX_CPU_DEVICES=1 keeps JAX's default single CPU device.
+if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+    _n = int(os.environ.get("DRILLJAX_CPU_DEVICES", os.cpu_count() or 1))
+    if _n > 1:
+        os.environ["XLA_FLAGS"] += f" --xla_force_host_platform_device_count={_n}"
+
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
@@ -35,6 +43,8 @@ from drilljax.presets import (  # noqa: E402
     hydraulic_force_n,
     plates_weight_n,
 )
+from drilljax.batch import simulate_batch  # noqa: E402
+from drilljax.config import Config, ConfigError, load_config  # noqa: E402
 from drilljax.simulation import (  # noqa: E402
     REGIMES,
     SimulationError,
@@ -44,6 +54,10 @@ from drilljax.simulation import (  # noqa: E402
 )
 
 __all__ = [
+    "Config",
+    "ConfigError",
+    "load_config",
+    "simulate_batch",
     "FieldStringParams",
     "LabRigParams",
     "PRESETS",

@@ -1,0 +1,206 @@
+"""simulate(): steady states, identities, gradients, batching, compilation, faults."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import drilljax.simulation as simulation
+from conftest import preset_config
+from drilljax import SimulationError, simulate, simulate_batch
+from drilljax.bit_rock import steady_depth_of_cut
+from drilljax.parameters import Settings
+from drilljax.presets import hydraulic_force_n
+
+
+@pytest.mark.parametrize("preset", ["table4.1-sim2", "lab-single-strong", "lab-rigid", "lab-none"])
+@pytest.mark.parametrize("semantics", ["surface", "delay"])
+def test_steady_state_is_exact_for_1e5_steps(preset, semantics):
+    cfg = preset_config(preset, numerics__perturbation=0.0, numerics__duration_s=1.0,
+                        contact__depth_of_cut=semantics, numerics__save_every=100)
+    assert cfg.settings.n_steps == 100_000
+    tr = simulate(cfg.params, cfg.settings)
+    p = cfg.params
+    load = p.wob_n if cfg.variant == 1 else p.applied_weight_n - hydraulic_force_n(p.bhp_psi, p.flow_gpm)
+    resistance = 0.0 if cfg.variant == 1 else p.rack_pinion_ns_m + p.seal_ns_m
+    d0, v0 = (float(x) for x in steady_depth_of_cut(p, load, resistance))
+    rel = {
+        "d": np.abs(np.asarray(tr.depth_of_cut) / d0 - 1),
+        "v": np.abs(np.asarray(tr.v) / v0 - 1),
+        "omega": np.abs(np.asarray(tr.omega) / p.omega_rad_s - 1),
+    }
+    for name, err in rel.items():
+        # The first 1e3 steps: round-off itself (theta and U grow by equal increments, d is
+        # a 1e-3-sized difference of them). Over 1e5 steps: the lab equilibria are linearly
+        # unstable axially (a 1 % kick grows), so round-off grows too; still < 1e-8.
+        assert err[:10].max() < 1e-12, name
+        assert err.max() < 1e-8, name
+    assert float(tr.summary.stick_slip_severity) < 1e-10
+    assert tr.summary.regime_code == 0
+
+
+def test_rop_equals_d_omega_over_2pi_in_steady_drilling(sim2):
+    # Independent quantities: ROP is the slope of U; d comes from the history lookup. They
+    # agree in steady drilling; around it the finite-window estimates differ in proportion
+    # to the oscillation amplitude (measured: 2.2e-3 at a 1 % kick, 2.2e-4 at 0.1 %).
+    gaps = []
+    for kick in (1e-2, 1e-3):
+        cfg = sim2.replace({"numerics.duration_s": 4.0, "numerics.perturbation": kick})
+        tr = simulate(cfg.params, cfg.settings)
+        late = np.asarray(tr.t) >= cfg.window_start_s
+        d_omega = np.mean(np.asarray(tr.depth_of_cut)[late] * np.asarray(tr.omega)[late]) / (2 * np.pi)
+        gaps.append(abs(float(tr.summary.rop_m_s) / d_omega - 1))
+    assert gaps[0] < 5e-3 and gaps[1] < gaps[0] / 5
+    steady = simulate(sim2.params._replace(perturbation=0.0), sim2.settings)
+    d0 = float(steady.depth_of_cut[-1])
+    assert np.isclose(float(steady.summary.rop_m_s), d0 * sim2.params.omega_rad_s / (2 * np.pi), rtol=1e-9)
+
+
+def _energy_terms(cfg, dt):
+    cfg = cfg.replace({"numerics.dt_s": dt, "numerics.save_every": 1, "numerics.duration_s": 0.5})
+    tr = simulate(cfg.params, cfg.settings)
+    p = cfg.params
+    omega, v, u = (np.asarray(x) for x in (tr.omega, tr.v, tr.u))
+    wob, tob = np.asarray(tr.wob), np.asarray(tr.tob)
+    # The twist is not sampled; integrate phi' = Omega_o - Omega the same way the simulator does.
+    _, tob0 = simulation.bit_rock_forces(p, float(tr.depth_of_cut[0]), p.omega_rad_s, float(v[0]))
+    phi = float(tob0) / p.torsional_stiffness_nm_rad + np.concatenate([[0.0], np.cumsum(dt * (p.omega_rad_s - omega[:-1]))])
+    energy = 0.5 * p.inertia_kgm2 * omega**2 + 0.5 * p.mass_kg * v**2 + 0.5 * p.torsional_stiffness_nm_rad * phi**2
+    power_in = p.torsional_stiffness_nm_rad * phi * p.omega_rad_s + p.wob_n * v  # top drive + weight
+    dissipated = wob * v + tob * omega  # bit-rock
+    balance = energy[-1] - energy[0] - dt * np.sum((power_in - dissipated)[:-1])
+    return balance, dt * np.sum(dissipated[:-1]), (p, omega, v, phi, wob, tob, energy)
+
+
+def test_energy_balance_variant1():
+    """Top-drive and weight work = bit dissipation + change in kinetic and spring energy, O(dt)."""
+    cfg = preset_config("table4.1-sim3")
+    b1, dissipated, (p, omega, v, phi, wob, tob, energy) = _energy_terms(cfg, 1e-5)
+    b2, _, _ = _energy_terms(cfg, 5e-6)
+    assert abs(b1) < 1e-6 * dissipated  # the budget closes to 1 ppm of the dissipated energy
+    assert 1.6 < b1 / b2 < 2.4  # and the residual is Euler's first-order error: it halves with dt
+    # Exactly, explicit Euler adds 1/2 dt^2 (J W'^2 + M V'^2 + k phi'^2) per step; check to round-off.
+    dt = 1e-5
+    w_rate = (p.torsional_stiffness_nm_rad * phi - tob) / p.inertia_kgm2
+    v_rate = (p.wob_n - wob) / p.mass_kg
+    phi_rate = p.omega_rad_s - omega
+    euler = 0.5 * dt**2 * (p.inertia_kgm2 * w_rate**2 + p.mass_kg * v_rate**2
+                           + p.torsional_stiffness_nm_rad * phi_rate**2)
+    assert np.isclose(b1, np.sum(euler[:-1]), rtol=1e-4)
+
+
+def _rop_tob(cfg):
+    def f(x):
+        p = cfg.params._replace(epsilon_pa=x[0], zeta=x[1], sigma_pa=x[2], gamma_mu=x[3])
+        s = simulate(p, cfg.settings).summary
+        return jnp.stack([s.rop_m_s, s.tob_nm])
+    x0 = jnp.array([cfg.params.epsilon_pa, cfg.params.zeta, cfg.params.sigma_pa, cfg.params.gamma_mu])
+    return f, x0
+
+
+@pytest.mark.parametrize("preset", ["table4.1-sim3", "lab-double-strong"])
+def test_gradients_match_central_finite_differences(preset):
+    cfg = preset_config(preset, numerics__duration_s=0.6)
+    f, x0 = _rop_tob(cfg)
+    jac = np.asarray(jax.jit(jax.jacfwd(f))(x0))
+    fj = jax.jit(f)
+    for i in range(4):
+        h = 1e-6 * float(x0[i])
+        e = jnp.zeros(4).at[i].set(h)
+        fd = (np.asarray(fj(x0 + e)) - np.asarray(fj(x0 - e))) / (2 * h)
+        np.testing.assert_allclose(jac[:, i], fd, rtol=1e-5, atol=1e-12 * np.abs(fd).max())
+        assert abs(jac[1, i]) > 0
+    # gamma_mu enters only the torque; with the rig torsionally rigid and the contact kept,
+    # it cannot reach the axial motion, so d ROP/d gamma_mu is exactly 0 there.
+    assert np.all(np.abs(jac[0, :3]) > 0)
+
+
+def test_every_physical_parameter_is_differentiable(lab):
+    cfg = lab.replace({"numerics.duration_s": 0.2})
+    grads = jax.jit(jax.jacfwd(lambda p: simulate(p, cfg.settings).summary.rop_m_s))(
+        jax.tree_util.tree_map(jnp.asarray, cfg.params))
+    for name, g in grads._asdict().items():
+        assert np.isfinite(float(g)), name
+    for name in ("epsilon_pa", "zeta", "sigma_pa", "applied_weight_n", "tool_stiffness_n_m", "seal_ns_m"):
+        assert float(getattr(grads, name)) != 0.0, name
+
+
+def test_forward_mode_memory_does_not_grow_with_steps(sim2):
+    def temp_bytes(seconds):
+        cfg = sim2.replace({"numerics.duration_s": seconds, "numerics.save_every": int(seconds / 1e-5 / 100)})
+        f, x0 = _rop_tob(cfg)
+        mem = jax.jit(jax.jacfwd(f)).lower(x0).compile().memory_analysis()
+        return mem.temp_size_in_bytes
+    short, long = temp_bytes(0.5), temp_bytes(2.0)  # 5e4 and 2e5 steps, both 100 samples
+    assert long == short
+
+
+def test_vmap_over_8_parameter_sets_equals_a_python_loop(sim2):
+    cfg = sim2.replace({"numerics.duration_s": 0.5})
+    wobs = np.linspace(50e3, 90e3, 8)
+    omegas = np.linspace(15.0, 25.0, 8)
+    batch = jax.tree_util.tree_map(lambda x: jnp.full(8, x), cfg.params)._replace(
+        wob_n=jnp.asarray(wobs), omega_rad_s=jnp.asarray(omegas))
+    vmapped = jax.jit(jax.vmap(lambda p: simulate(p, cfg.settings)))(batch)
+    batched = simulate_batch(batch, cfg.settings)
+    for i in range(8):
+        one = simulate(cfg.params._replace(wob_n=wobs[i], omega_rad_s=omegas[i]), cfg.settings)
+        for name in ("omega", "v", "u", "depth_of_cut"):
+            np.testing.assert_allclose(np.asarray(getattr(vmapped, name))[i], np.asarray(getattr(one, name)),
+                                       rtol=1e-12, atol=1e-15)
+            np.testing.assert_allclose(np.asarray(getattr(batched, name))[i], np.asarray(getattr(one, name)),
+                                       rtol=1e-12, atol=1e-15)
+        assert float(batched.summary.rop_m_s[i]) == pytest.approx(float(one.summary.rop_m_s), rel=1e-12)
+
+
+def test_second_call_with_new_values_does_not_recompile(sim2):
+    cfg = sim2.replace({"numerics.duration_s": 0.37})  # a shape no other test compiles
+    simulate(cfg.params, cfg.settings)
+    before = simulation._simulate_jit._cache_size()
+    traces = []
+    with jax.log_compiles(True):
+        jax.monitoring.register_event_listener(lambda name, **kw: traces.append(name))
+        simulate(cfg.params._replace(wob_n=60_000.0, epsilon_pa=55e6), cfg.settings)
+    assert simulation._simulate_jit._cache_size() == before
+
+
+def test_progress_chunks_give_the_same_result(lab):
+    cfg = lab.replace({"numerics.duration_s": 0.3})
+    whole = simulate(cfg.params, cfg.settings)
+    chunked = simulate(cfg.params, cfg.settings, progress=True, chunk_samples=7)
+    for name in ("omega", "v", "u", "v_top", "tool_compression"):
+        np.testing.assert_allclose(np.asarray(getattr(chunked, name)), np.asarray(getattr(whole, name)),
+                                   rtol=1e-13, atol=1e-18)
+    assert float(chunked.summary.rop_m_s) == pytest.approx(float(whole.summary.rop_m_s), rel=1e-12)
+
+
+def test_nonfinite_state_stops_with_time_and_state(sim2):
+    # A NaN slipped past the config (params built by hand) poisons the first step.
+    p = sim2.params._replace(sigma_pa=float("nan"))
+    with pytest.raises(SimulationError) as err:
+        simulate(p, sim2.replace({"numerics.duration_s": 0.1}).settings)
+    msg = str(err.value)
+    assert msg.startswith("simulation faulted at t = 0 s (step 0): non-finite state")
+    # theta and U still advance with the finite Omega(0), V(0); the rates are what went NaN.
+    assert "(non-finite: omega, twist, v)" in msg
+    assert "Last finite sample: t=0" in msg and "reduce numerics.dt_s" in msg
+
+
+def test_runaway_stops_a_progress_run_at_its_first_chunk(sim2):
+    # An absurd weight (1e306 N on a 1.2 kg string) runs away within the first step.
+    p = sim2.params._replace(mass_kg=1.2, wob_n=1e306)
+    settings = sim2.replace({"numerics.duration_s": 5.0}).settings
+    with pytest.raises(SimulationError, match=r"faulted at t = 1e-05 s \(step 1\)"):
+        simulate(p, settings, progress=True, chunk_samples=10)
+
+
+def test_multi_cell_crossing_is_refused_at_run_time(sim2):
+    # Bypass the config check: cells far narrower than one step's rotation.
+    settings = Settings(variant=1, blades=6, history_cells=1 << 16, n_steps=2000, window_start_step=1000)
+    with pytest.raises(SimulationError, match="crossed more than one history cell"):
+        simulate(sim2.params, settings)
+
+
+def test_params_type_is_checked(sim2, lab):
+    with pytest.raises(TypeError, match="variant 1 needs FieldStringParams"):
+        simulate(lab.params, sim2.settings)
