@@ -16,7 +16,8 @@ EXIT_USAGE = 2
 EXIT_FAILED = 1
 
 
-def _print_summary(summary: dict, stream=sys.stdout, indent: str = "  ") -> None:
+def _print_summary(summary: dict, stream=None, indent: str = "  ") -> None:
+    stream = stream or sys.stdout
     width = max(len(k) for k in summary)
     for key, value in summary.items():
         shown = f"{value:.6g}" if isinstance(value, float) else str(value)

@@ -157,10 +157,7 @@ def test_second_call_with_new_values_does_not_recompile(sim2):
     cfg = sim2.replace({"numerics.duration_s": 0.37})  # a shape no other test compiles
     simulate(cfg.params, cfg.settings)
     before = simulation._simulate_jit._cache_size()
-    traces = []
-    with jax.log_compiles(True):
-        jax.monitoring.register_event_listener(lambda name, **kw: traces.append(name))
-        simulate(cfg.params._replace(wob_n=60_000.0, epsilon_pa=55e6), cfg.settings)
+    simulate(cfg.params._replace(wob_n=60_000.0, epsilon_pa=55e6), cfg.settings)
     assert simulation._simulate_jit._cache_size() == before
 
 

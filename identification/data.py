@@ -1,0 +1,1002 @@
+"""Loaders for the lab data formats of SPEC §5, with complete validation.
+
+Three formats (SI units inside, field units only where a column suffix names them):
+
+* drill-off summary CSV, one row per test -> :func:`load_drilloff_summary`
+  (a ``pandas.DataFrame``, the input of :func:`identification.regression.regress`);
+* drill-off time series: a manifest CSV naming one file per test ->
+  :func:`load_drilloff_series` (a :class:`DrilloffDataset`: the raw series for the
+  simulator-based fit, and each test reduced to its steady-state averages);
+* drop tests: a manifest CSV naming one file per drop -> :func:`load_drop_tests`.
+
+Every file is read and checked completely before anything is returned. A refusal
+is a :class:`DataError` (a ``ValueError``) whose message starts with
+``FILE, line N, column 'NAME':`` -- N counted as a text editor shows it (the header
+is line 1, the first data row line 2; blank lines count). The checks, and the
+thresholds behind the "evidently wrong unit" ones (module constants, SI):
+
+* header: no empty, duplicate, unknown or missing column (unknown ones are refused
+  so that a misspelt optional column, ``tool_deflection_mm``, is not silently
+  ignored); at least one data row (:data:`MIN_SAMPLES` rows in a time series);
+  every row with as many fields as the header;
+* cells: numeric where a number is expected, and finite (no NaN/inf);
+  ``test_id`` non-empty and unique; ``tool`` one of :data:`drilljax.presets.TOOLS`;
+  drop ``kind`` one of ``head``, ``string``; referenced files exist;
+* time: strictly increasing and uniform: every step within
+  :data:`TIME_STEP_REL_TOL` (1 %) of the median step;
+* signs: weights, speeds, ROP, depth of cut, pressure and flow are >= 0 (imposed
+  and mean speeds > 0); in a time series a sample may dip below zero by sensor
+  noise, up to :data:`NEGATIVE_NOISE_FRACTION` (5 %) of the column's largest value;
+* units: Ω above :data:`OMEGA_MAX_RAD_S` (100 rad/s, 955 rpm: above any PDC
+  drilling speed, lab rig 25-31 rad/s) is taken for rpm; a position column spanning
+  more than :data:`POSITION_SPAN_MAX_M` (1 m; the lab holes are 40 mm deep) or a
+  tool deflection spanning more than :data:`DEFLECTION_SPAN_MAX_M` (0.1 m) for mm;
+  a depth of cut above :data:`DEPTH_OF_CUT_MAX_M` (50 mm per revolution) for a
+  wrong unit (µm, or positions in mm); a ``depth_of_cut_mm`` (or the d that
+  ``rop_mm_s`` and ``omega_rad_s`` give) below :data:`DEPTH_OF_CUT_MIN_MM`
+  (0.01 mm) in every row while the WOB reaches :data:`WOB_CONTACT_N` (100 N) for
+  metres (m/s); a motor current with median magnitude above
+  :data:`CURRENT_MAX_A` (100 A; the calibration spans 1-2 A) for mA. When a
+  summary gives both ``depth_of_cut_mm`` and ``rop_mm_s, omega_rad_s`` they must
+  agree within :data:`DEPTH_CONSISTENCY_REL_TOL` (5 %).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import difflib
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Optional, Union
+
+import numpy as np
+import pandas as pd
+
+from drilljax.io import write_csv
+from drilljax.presets import TOOLS
+
+__all__ = [
+    "DataError",
+    "TorqueCalibration",
+    "SteadyDetection",
+    "SteadyWindow",
+    "SteadyAverages",
+    "DrilloffTest",
+    "DrilloffDataset",
+    "DropTest",
+    "load_drilloff_summary",
+    "load_drilloff_series",
+    "load_drop_tests",
+    "detect_steady_start",
+    "read_header",
+    "is_series_manifest",
+    "SUMMARY_COLUMNS",
+    "MANIFEST_COLUMNS",
+    "SERIES_COLUMNS",
+    "DROP_KINDS",
+]
+
+# ---------------------------------------------------------------- thresholds (SI)
+TIME_STEP_REL_TOL = 0.01
+NEGATIVE_NOISE_FRACTION = 0.05
+OMEGA_MAX_RAD_S = 100.0
+POSITION_SPAN_MAX_M = 1.0
+DEFLECTION_SPAN_MAX_M = 0.1
+DEPTH_OF_CUT_MAX_M = 0.05
+DEPTH_OF_CUT_MIN_MM = 0.01
+WOB_CONTACT_N = 100.0
+CURRENT_MAX_A = 100.0
+DEPTH_CONSISTENCY_REL_TOL = 0.05
+DROP_RELEASE_POSITION_TOL_M = 1e-3
+MIN_SAMPLES = 10
+
+DROP_KINDS = ("head", "string")
+
+# Column sets: (required, optional).
+SUMMARY_COLUMNS = (
+    ("test_id", "wob_n", "tob_nm"),
+    ("depth_of_cut_mm", "rop_mm_s", "omega_rad_s", "applied_weight_n", "bhp_psi", "flow_gpm", "tool"),
+)
+MANIFEST_COLUMNS = (
+    ("test_id", "file", "applied_weight_n", "omega_rad_s", "bhp_psi", "flow_gpm", "tool"),
+    ("steady_start_s",),
+)
+SERIES_COLUMNS = (
+    ("time_s", "wob_n", "omega_rad_s", "bit_position_m"),
+    ("tob_nm", "motor_current_a", "head_position_m", "tool_deflection_m"),
+)
+DROP_MANIFEST_COLUMNS = (("test_id", "file", "kind"), ())
+DROP_SERIES_COLUMNS = (("time_s", "position_m"), ())
+
+TWO_PI = 2.0 * math.pi
+
+
+class DataError(ValueError):
+    """A data file was refused. ``file``, ``line`` (1-based, header = 1) and ``column`` locate it."""
+
+    def __init__(self, message: str, *, file=None, line: Optional[int] = None, column: Optional[str] = None):
+        self.file = None if file is None else Path(file)
+        self.line = line
+        self.column = column
+        self.reason = message
+        where = [str(self.file) if self.file is not None else "<data>"]
+        if line is not None:
+            where.append(f"line {line}")
+        if column is not None:
+            where.append(f"column {column!r}")
+        super().__init__(f"{', '.join(where)}: {message}")
+
+
+# ---------------------------------------------------------------- CSV reading
+
+
+@dataclasses.dataclass(frozen=True)
+class _Table:
+    """A CSV read as strings, with the editor line number of every data row."""
+
+    path: Path
+    header: tuple
+    header_line: int
+    cells: dict  # column -> list[str] (stripped)
+    lines: np.ndarray  # int, one per data row
+
+    @property
+    def n_rows(self) -> int:
+        return len(self.lines)
+
+    def error(self, message, row: Optional[int] = None, column: Optional[str] = None) -> DataError:
+        line = self.header_line if row is None else int(self.lines[row])
+        return DataError(message, file=self.path, line=line, column=column)
+
+    def has(self, column: str) -> bool:
+        return column in self.cells
+
+    def strings(self, column: str) -> list:
+        return self.cells[column]
+
+    def numbers(self, column: str) -> np.ndarray:
+        """The column as float64; non-numeric, empty, NaN and inf cells are refused."""
+        raw = self.cells[column]
+        try:
+            values = np.array(raw, dtype=np.float64)
+        except ValueError:
+            # Only on failure do we pay for the per-cell loop that finds the culprit.
+            for i, text in enumerate(raw):
+                try:
+                    float(text)
+                except ValueError:
+                    shown = "an empty cell" if text == "" else f"non-numeric value {text!r}"
+                    raise self.error(f"{shown}; a number is expected", i, column) from None
+            raise  # pragma: no cover
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            i = int(bad[0])
+            raise self.error(f"{raw[i]!r} is not a finite number (NaN/inf are refused)", i, column)
+        return values
+
+
+def read_header(path) -> tuple:
+    """The stripped column names of a CSV file's first non-blank line (DataError if none)."""
+    path = Path(path)
+    _check_file(path, None)
+    with path.open(newline="", encoding="utf-8-sig") as handle:
+        for row in csv.reader(handle):
+            if row:
+                return tuple(c.strip() for c in row)
+    raise DataError("empty file: no header line", file=path, line=1)
+
+
+def is_series_manifest(path) -> bool:
+    """True if ``path`` is a drill-off time-series manifest (it has a ``file`` column), not a summary."""
+    return "file" in read_header(path)
+
+
+def _check_file(path: Path, referenced_from) -> None:
+    if path.is_file():
+        return
+    what = "no such file" if not path.exists() else "not a regular file"
+    if referenced_from is None:
+        raise DataError(what, file=path)
+    table, row, column = referenced_from
+    raise table.error(f"{what}: {path}", row, column)
+
+
+def _read_table(path: Path, columns, *, what: str, referenced_from=None) -> _Table:
+    """Read a CSV whose header must hold all ``columns[0]`` and only ``columns[0] + columns[1]``."""
+    required, optional = columns
+    _check_file(path, referenced_from)
+    header = None
+    header_line = 1
+    rows, lines = [], []
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as handle:
+            reader = csv.reader(handle)
+            for row in reader:
+                if not row:
+                    continue  # a blank line; reader.line_num keeps counting it
+                if header is None:
+                    header, header_line = [c.strip() for c in row], reader.line_num
+                    continue
+                rows.append(row)
+                lines.append(reader.line_num)
+    except UnicodeDecodeError as err:
+        raise DataError(f"not a UTF-8 text file ({err.reason})", file=path) from None
+    except csv.Error as err:
+        raise DataError(f"malformed CSV: {err}", file=path) from None
+    if header is None:
+        raise DataError(f"empty file: no header line; a {what} needs the columns {', '.join(required)}",
+                        file=path, line=1)
+    allowed = tuple(required) + tuple(optional)
+    seen = {}
+    for name in header:
+        if name == "":
+            raise DataError("empty column name in the header", file=path, line=header_line, column="")
+        if name in seen:
+            raise DataError("duplicate column", file=path, line=header_line, column=name)
+        seen[name] = True
+        if name not in allowed:
+            hit = difflib.get_close_matches(name, allowed, n=1)
+            hint = f"; did you mean {hit[0]!r}?" if hit else ""
+            raise DataError(f"unknown column for a {what}{hint} (allowed: {', '.join(allowed)})",
+                            file=path, line=header_line, column=name)
+    for name in required:
+        if name not in seen:
+            raise DataError(f"missing column (a {what} needs {', '.join(required)})",
+                            file=path, line=header_line, column=name)
+    if not rows:
+        raise DataError("empty file: a header but no data rows", file=path, line=header_line)
+    width = len(header)
+    for row, line in zip(rows, lines, strict=True):
+        if len(row) != width:
+            if len(row) < width:
+                raise DataError(f"{len(row)} fields where the header has {width}: missing value",
+                                file=path, line=line, column=header[len(row)])
+            raise DataError(f"{len(row)} fields where the header has {width}: extra value after the "
+                            "last column", file=path, line=line, column=header[-1])
+    cells = {name: [row[j].strip() for row in rows] for j, name in enumerate(header)}
+    return _Table(path, tuple(header), header_line, cells, np.asarray(lines, dtype=np.int64))
+
+
+# ---------------------------------------------------------------- cell checks
+
+
+def _ids(table: _Table, column: str = "test_id") -> list:
+    ids = table.strings(column)
+    first = {}
+    for i, value in enumerate(ids):
+        if value == "":
+            raise table.error("an empty test id", i, column)
+        if value in first:
+            raise table.error(f"duplicate test id {value!r} (first on line {table.lines[first[value]]})",
+                              i, column)
+        first[value] = i
+    return ids
+
+
+def _choices(table: _Table, column: str, allowed) -> list:
+    values = table.strings(column)
+    for i, value in enumerate(values):
+        if value not in allowed:
+            hit = difflib.get_close_matches(value, allowed, n=1)
+            hint = f"; did you mean {hit[0]!r}?" if hit else ""
+            raise table.error(f"unknown value {value!r}{hint} (allowed: {', '.join(allowed)})", i, column)
+    return values
+
+
+def _nonnegative(table: _Table, column: str, values: np.ndarray, *, strict: bool = False,
+                 noise: float = 0.0) -> None:
+    """Refuse values < -noise (or <= 0 when strict), naming the first offending row."""
+    bad = values <= 0 if strict else values < -noise
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        if strict:
+            message = f"value {values[i]:.6g} must be > 0"
+        elif noise > 0:
+            message = f"value {values[i]:.6g} is negative beyond sensor noise (-{noise:.3g}); must be >= 0"
+        else:
+            message = f"value {values[i]:.6g} is negative; must be >= 0"
+        raise table.error(message, i, column)
+
+
+def _omega_not_rpm(table: _Table, column: str, values: np.ndarray, *, per_sample: bool = False) -> None:
+    suspicious = np.median(values) > OMEGA_MAX_RAD_S if per_sample else values.max() > OMEGA_MAX_RAD_S
+    if suspicious:
+        i = int(np.flatnonzero(values > OMEGA_MAX_RAD_S)[0])
+        raise table.error(
+            f"{values[i]:.6g} rad/s exceeds {OMEGA_MAX_RAD_S:g} rad/s "
+            f"({OMEGA_MAX_RAD_S * 60 / TWO_PI:.0f} rpm): this looks like rpm; convert with "
+            f"rad/s = rpm * 2*pi/60", i, column)
+
+
+def _span_check(table: _Table, column: str, values: np.ndarray, limit: float) -> None:
+    excursion = np.abs(values - values[0])
+    if excursion.max() > limit:
+        i = int(np.flatnonzero(excursion > limit)[0])
+        raise table.error(
+            f"moves {excursion[i]:.6g} from its first value, more than {limit:g} m in one test: "
+            f"this looks like mm; positions are in m", i, column)
+
+
+def _time_axis(table: _Table) -> tuple:
+    """Check time_s strictly increasing and uniform; return (t, dt)."""
+    t = table.numbers("time_s")
+    if len(t) < MIN_SAMPLES:
+        raise table.error(f"only {len(t)} samples; a time series needs at least {MIN_SAMPLES}",
+                          len(t) - 1, "time_s")
+    steps = np.diff(t)
+    back = np.flatnonzero(steps <= 0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise table.error(f"time {t[i]:.10g} s is not after the previous sample's {t[i - 1]:.10g} s "
+                          f"(time must be strictly increasing)", i, "time_s")
+    dt = float(np.median(steps))
+    off = np.flatnonzero(np.abs(steps - dt) > TIME_STEP_REL_TOL * dt)
+    if off.size:
+        i = int(off[0]) + 1
+        raise table.error(f"non-uniform sampling: step {steps[i - 1]:.6g} s differs from the median step "
+                          f"{dt:.6g} s by more than {TIME_STEP_REL_TOL:.0%}", i, "time_s")
+    return t, dt
+
+
+# ---------------------------------------------------------------- summary
+
+
+def load_drilloff_summary(path) -> pd.DataFrame:
+    """Load a drill-off summary CSV (SPEC §5), one row per test.
+
+    File columns: ``test_id, wob_n, tob_nm`` and either ``depth_of_cut_mm`` or both
+    ``rop_mm_s, omega_rad_s`` (d = 2π·ROP/Ω, as the thesis derives d from ROP);
+    optional ``applied_weight_n, bhp_psi, flow_gpm, tool``.
+
+    Returns:
+      DataFrame with one row per test, in file order: ``test_id`` (str), ``wob_n``
+      [N], ``tob_nm`` [N m], ``depth_of_cut_m`` [m per revolution]; ``rop_m_s``
+      [m/s] and ``omega_rad_s`` [rad/s] when the file has them; the optional columns
+      passed through. ``frame.attrs["source"]`` is the path.
+
+    Raises:
+      DataError: see the module docstring for every check.
+    """
+    path = Path(path)
+    table = _read_table(path, SUMMARY_COLUMNS, what="drill-off summary")
+    has_depth = table.has("depth_of_cut_mm")
+    has_rop = table.has("rop_mm_s") or table.has("omega_rad_s")
+    if not has_depth and not has_rop:
+        raise table.error("missing column: give depth_of_cut_mm, or both rop_mm_s and omega_rad_s",
+                          column="depth_of_cut_mm")
+    if has_rop:
+        for name in ("rop_mm_s", "omega_rad_s"):
+            if not table.has(name):
+                other = "omega_rad_s" if name == "omega_rad_s" else "rop_mm_s"
+                raise table.error(f"missing column ({other} needs it to give d = 2*pi*ROP/omega)",
+                                  column=name)
+
+    ids = _ids(table)
+    data = {"test_id": ids}
+    wob = table.numbers("wob_n")
+    _nonnegative(table, "wob_n", wob)
+    tob = table.numbers("tob_nm")
+    _nonnegative(table, "tob_nm", tob)
+    data["wob_n"], data["tob_nm"] = wob, tob
+
+    depth_from_rop = None
+    if has_rop:
+        rop_mm = table.numbers("rop_mm_s")
+        _nonnegative(table, "rop_mm_s", rop_mm)
+        omega = table.numbers("omega_rad_s")
+        _nonnegative(table, "omega_rad_s", omega, strict=True)
+        _omega_not_rpm(table, "omega_rad_s", omega)
+        depth_from_rop = TWO_PI * rop_mm * 1e-3 / omega
+    if has_depth:
+        depth_mm = table.numbers("depth_of_cut_mm")
+        _nonnegative(table, "depth_of_cut_mm", depth_mm)
+        _depth_units(table, "depth_of_cut_mm", depth_mm * 1e-3, wob, "metres under a _mm column")
+        depth = depth_mm * 1e-3
+        if depth_from_rop is not None:
+            scale = np.maximum(np.abs(depth), np.abs(depth_from_rop))
+            off = np.abs(depth - depth_from_rop) > DEPTH_CONSISTENCY_REL_TOL * scale
+            if off.any():
+                i = int(np.flatnonzero(off)[0])
+                raise table.error(
+                    f"{depth_mm[i]:.6g} mm disagrees with 2*pi*rop_mm_s/omega_rad_s = "
+                    f"{depth_from_rop[i] * 1e3:.6g} mm by more than {DEPTH_CONSISTENCY_REL_TOL:.0%}",
+                    i, "depth_of_cut_mm")
+    else:
+        _depth_units(table, "rop_mm_s", depth_from_rop, wob, "m/s under a _mm_s column")
+        depth = depth_from_rop
+    data["depth_of_cut_m"] = depth
+    if has_rop:
+        data["rop_m_s"] = rop_mm * 1e-3
+        data["omega_rad_s"] = omega
+    for name in ("applied_weight_n", "bhp_psi", "flow_gpm"):
+        if table.has(name):
+            values = table.numbers(name)
+            _nonnegative(table, name, values)
+            data[name] = values
+    if table.has("tool"):
+        data["tool"] = _choices(table, "tool", TOOLS)
+    frame = pd.DataFrame(data)
+    frame.attrs["source"] = str(path)
+    return frame
+
+
+def _depth_units(table: _Table, column: str, depth_m: np.ndarray, wob: np.ndarray, looks_like: str) -> None:
+    big = depth_m > DEPTH_OF_CUT_MAX_M
+    if big.any():
+        i = int(np.flatnonzero(big)[0])
+        raise table.error(f"depth of cut {depth_m[i] * 1e3:.6g} mm per revolution exceeds "
+                          f"{DEPTH_OF_CUT_MAX_M * 1e3:g} mm: wrong unit?", i, column)
+    if depth_m.max() < DEPTH_OF_CUT_MIN_MM * 1e-3 and wob.max() >= WOB_CONTACT_N:
+        i = int(np.argmax(depth_m))
+        raise table.error(
+            f"every depth of cut is below {DEPTH_OF_CUT_MIN_MM:g} mm (largest {depth_m[i] * 1e3:.3g} mm) "
+            f"while WOB reaches {wob.max():.6g} N: this looks like {looks_like}", i, column)
+
+
+# ---------------------------------------------------------------- torque and steady state
+
+
+@dataclasses.dataclass(frozen=True)
+class TorqueCalibration:
+    """Motor torque from speed and current, thesis Appendix B eq. B.4.
+
+        T [N m] = intercept_nm + per_rpm_nm * rpm + per_amp_nm * i_rms
+
+    with rpm the mean rotary speed [rev/min] and i_rms the RMS motor current [A]
+    over the same window (eq. B.1). The calibration regressed *averages* over a
+    window of constant torque against the window's RMS current (Appendix B.4), so
+    the steady TOB uses the RMS over the steady part, not a per-sample torque;
+    :meth:`torque_series` is a per-sample approximation for fits that need a series.
+    """
+
+    intercept_nm: float = 59.985
+    per_rpm_nm: float = -0.295
+    per_amp_nm: float = 26.48
+
+    def torque(self, omega_rad_s, current_rms_a):
+        """Eq. B.4 with rpm = Ω·60/(2π) [N m]."""
+        rpm = np.asarray(omega_rad_s) * 60.0 / TWO_PI
+        return self.intercept_nm + self.per_rpm_nm * rpm + self.per_amp_nm * np.asarray(current_rms_a)
+
+    def torque_series(self, omega_rad_s, current_a):
+        """Per-sample eq. B.4 with |i| in place of i_rms (an approximation) [N m], shape of the inputs."""
+        return self.torque(omega_rad_s, np.abs(np.asarray(current_a)))
+
+
+@dataclasses.dataclass(frozen=True)
+class SteadyDetection:
+    """Settings of :func:`detect_steady_start` (defaults suit the 1 kHz lab records).
+
+    Attributes:
+      rel_tol: a block is steady if its ROP, mean WOB and mean Ω are within this
+        fraction of the final-window values (or within the noise band, if wider).
+      noise_factor: width of the noise band in standard errors / robust spreads.
+      final_fraction: the last part of the record taken as the steady reference.
+      target_blocks: about how many blocks the record is cut into.
+      harmonics: orders of the rotation angle fitted out of every block (1x, 2x, 3x
+        rotor unbalance); 0 disables.
+      outlier_fraction: after the start, this fraction of blocks may fail (spikes).
+      confirm_blocks: the start block and the next ``confirm_blocks - 1`` must pass.
+    """
+
+    rel_tol: float = 0.03
+    noise_factor: float = 4.0
+    final_fraction: float = 0.25
+    target_blocks: int = 32
+    harmonics: int = 3
+    outlier_fraction: float = 0.1
+    confirm_blocks: int = 3
+
+
+def _block_fit(t, theta, y_list, harmonics):
+    """Least squares y = c0 + c1 (t - t_mean) + Σ_h (a_h cos hθ + b_h sin hθ).
+
+    Returns for every y: (level c0, its stderr, slope c1, its stderr).
+    """
+    tc = t - t.mean()
+    cols = [np.ones_like(t), tc]
+    for h in range(1, harmonics + 1):
+        cols += [np.cos(h * theta), np.sin(h * theta)]
+    x = np.stack(cols, axis=1)
+    y = np.stack(y_list, axis=1)
+    coef, _, rank, _ = np.linalg.lstsq(x, y, rcond=None)
+    dof = max(len(t) - x.shape[1], 1)
+    resid = y - x @ coef
+    s2 = (resid**2).sum(axis=0) / dof
+    try:
+        xtx_inv = np.linalg.inv(x.T @ x)
+    except np.linalg.LinAlgError:
+        xtx_inv = np.linalg.pinv(x.T @ x)
+    se0, se1 = np.sqrt(s2 * xtx_inv[0, 0]), np.sqrt(s2 * xtx_inv[1, 1])
+    return [(coef[0, k], se0[k], coef[1, k], se1[k]) for k in range(y.shape[1])]
+
+
+def detect_steady_start(time_s, bit_position_m, wob_n, omega_rad_s,
+                        detection: Optional[SteadyDetection] = None) -> float:
+    """Start of the steady part of a drill-off record [s] (end of the transient).
+
+    Method (block-wise comparison with the end of the record, which is assumed steady):
+
+    1. The record is cut into about ``target_blocks`` consecutive blocks, each an
+       integer number of revolutions of the rotation angle θ = ∫Ω dt (time blocks
+       if the bit turns too little or too slowly).
+    2. In every block, and once over the final window (last ``final_fraction`` of
+       the record), a least-squares fit ``y = c0 + c1 (t - t̄) + Σ_{h≤3} (a_h cos hθ +
+       b_h sin hθ)`` gives the ROP (c1 for the bit position) and the mean levels of
+       WOB and Ω (c0). The angle harmonics take out the 1x/2x/3x rotor-unbalance
+       vibration, which is locked to the rotation, so it biases neither the block
+       ROP nor the block means; white sensor noise only widens their standard errors.
+    3. A block is steady when each of ROP, WOB and Ω lies within
+       ``max(rel_tol·|ref|, noise_factor·√(se_block² + se_ref²), noise_factor·MAD-σ of the
+       final-window blocks)`` of the final-window value.
+    4. The start is the first sample of the earliest block that passes together with
+       the next ``confirm_blocks - 1``, after which at most ``outlier_fraction`` of the
+       blocks fail (isolated spikes do not push the start to the end). It is never
+       later than the start of the final window.
+
+    Args:
+      time_s, bit_position_m, wob_n, omega_rad_s: uniformly sampled series, shape (N,).
+      detection: settings (:class:`SteadyDetection`).
+
+    Returns:
+      The start time [s], one of ``time_s``.
+    """
+    det = detection or SteadyDetection()
+    t = np.asarray(time_s, dtype=np.float64)
+    u = np.asarray(bit_position_m, dtype=np.float64)
+    w = np.asarray(wob_n, dtype=np.float64)
+    om = np.asarray(omega_rad_s, dtype=np.float64)
+    n = len(t)
+    theta = np.concatenate([[0.0], np.cumsum(0.5 * (om[1:] + om[:-1]) * np.diff(t))])
+    revolutions = (theta[-1] - theta[0]) / TWO_PI
+    samples_per_rev = n / revolutions if revolutions > 0 else 0.0
+    # Angle blocks need enough turns for a block-by-block comparison, a forward-only
+    # angle, and the highest harmonic resolved (>= 4 samples per period).
+    use_angle = (revolutions >= 8 and samples_per_rev >= 4 * max(det.harmonics, 1)
+                 and bool(np.all(np.diff(theta) >= 0)))
+    harmonics = det.harmonics if use_angle else 0
+    min_block = max(3 * (2 + 2 * harmonics), MIN_SAMPLES)
+    if use_angle:
+        revs_per_block = max(1, int(revolutions // det.target_blocks))
+        edges_theta = np.arange(0.0, theta[-1] + 1e-12, revs_per_block * TWO_PI)
+        edges = np.searchsorted(theta, edges_theta, side="left")
+    else:
+        edges = np.linspace(0, n, det.target_blocks + 1).round().astype(int)
+    edges = np.unique(np.concatenate([edges, [n]]))
+    # Merge a short tail into the last full block.
+    blocks = [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+    merged = []
+    for a, b in blocks:
+        if merged and (b - a < min_block):
+            merged[-1] = (merged[-1][0], b)
+        else:
+            merged.append((a, b))
+    if len(merged) > 1 and merged[0][1] - merged[0][0] < min_block:
+        merged[1] = (merged[0][0], merged[1][1])
+        merged.pop(0)
+    blocks = merged
+    if len(blocks) < 2:
+        return float(t[0])
+
+    def fit(a, b):
+        (_, _, rop, se_rop), (wob, se_wob, _, _), (omg, se_omg, _, _) = _block_fit(
+            t[a:b], theta[a:b], [u[a:b], w[a:b], om[a:b]], harmonics)
+        return np.array([rop, wob, omg]), np.array([se_rop, se_wob, se_omg])
+
+    values, errors = zip(*(fit(a, b) for a, b in blocks), strict=True)
+    values, errors = np.array(values), np.array(errors)
+    t_final = t[0] + (1.0 - det.final_fraction) * (t[-1] - t[0])
+    starts = np.array([t[a] for a, _ in blocks])
+    final_first = int(np.searchsorted(starts, t_final, side="left"))
+    final_first = min(final_first, len(blocks) - 2)  # at least two blocks in the reference
+    ref, se_ref = fit(blocks[final_first][0], n)
+    final_vals = values[final_first:]
+    if len(final_vals) >= 4:
+        spread = 1.4826 * np.median(np.abs(final_vals - np.median(final_vals, axis=0)), axis=0)
+    else:
+        spread = np.zeros(3)
+    tol = np.maximum.reduce([
+        np.broadcast_to(det.rel_tol * np.abs(ref), values.shape),
+        det.noise_factor * np.sqrt(errors**2 + se_ref**2),
+        np.broadcast_to(det.noise_factor * spread, values.shape),
+    ])
+    ok = np.all(np.abs(values - ref) <= tol, axis=1)
+    n_blocks = len(blocks)
+    # fail_after[k]: failing blocks among k..end.
+    fail_after = np.cumsum((~ok)[::-1])[::-1]
+    for k in range(final_first + 1):
+        confirm = ok[k:min(k + det.confirm_blocks, n_blocks)]
+        if confirm.all() and fail_after[k] <= det.outlier_fraction * (n_blocks - k):
+            return float(t[blocks[k][0]])
+    return float(t[blocks[final_first][0]])
+
+
+@dataclasses.dataclass(frozen=True)
+class SteadyWindow:
+    """The steady part of a test: samples ``start_index`` to the end.
+
+    ``source``: "auto" (:func:`detect_steady_start`), "manifest" (its ``steady_start_s``
+    column) or "argument" (the ``steady_start_s`` argument of :func:`load_drilloff_series`).
+    """
+
+    start_s: float
+    end_s: float
+    start_index: int
+    source: str
+
+
+@dataclasses.dataclass(frozen=True)
+class SteadyAverages:
+    """Averages of one test over its steady window (SPEC §6 summary definitions).
+
+    Attributes:
+      rop_m_s: least-squares slope of the bit position [m/s].
+      omega_rad_s: mean measured Ω [rad/s].
+      depth_of_cut_m: d = 2π·ROP/Ω [m per revolution].
+      wob_n: mean WOB [N].
+      tob_nm: mean TOB [N m]: mean of ``tob_nm`` or eq. B.4 of the mean speed and the RMS current.
+      current_rms_a: RMS motor current [A] (eq. B.1), None if the file has no current.
+      torque_source: "tob_nm" or "motor_current_a".
+    """
+
+    rop_m_s: float
+    omega_rad_s: float
+    depth_of_cut_m: float
+    wob_n: float
+    tob_nm: float
+    current_rms_a: Optional[float]
+    torque_source: str
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class DrilloffTest:
+    """One drill-off test: its manifest metadata, raw series (SI, shape (N,)), steady window and averages.
+
+    The metadata are the operating inputs of the simulator (SPEC §4 ``operation``
+    and ``rig.tool``): ``imposed_omega_rad_s`` is the manifest's Ω_o, the measured
+    speed is the ``omega_rad_s`` series. Optional series are None when absent.
+    """
+
+    test_id: str
+    file: Path
+    manifest_line: int
+    applied_weight_n: float
+    imposed_omega_rad_s: float
+    bhp_psi: float
+    flow_gpm: float
+    tool: str
+    time_s: np.ndarray
+    wob_n: np.ndarray
+    omega_rad_s: np.ndarray
+    bit_position_m: np.ndarray
+    tob_nm: Optional[np.ndarray]
+    motor_current_a: Optional[np.ndarray]
+    head_position_m: Optional[np.ndarray]
+    tool_deflection_m: Optional[np.ndarray]
+    steady: SteadyWindow
+    averages: SteadyAverages
+    calibration: TorqueCalibration = TorqueCalibration()
+
+    @property
+    def dt_s(self) -> float:
+        """Sampling step [s] (the median step; uniform to 1 %)."""
+        return float(np.median(np.diff(self.time_s)))
+
+    @property
+    def steady_slice(self) -> slice:
+        return slice(self.steady.start_index, len(self.time_s))
+
+    @property
+    def torque_nm(self) -> np.ndarray:
+        """TOB per sample [N m]: measured, or eq. B.4 per sample (:meth:`TorqueCalibration.torque_series`)."""
+        if self.tob_nm is not None:
+            return self.tob_nm
+        return self.calibration.torque_series(self.omega_rad_s, self.motor_current_a)
+
+    def operation(self) -> dict:
+        """Config overrides of this test's operating point (``load_config(..., overrides=...)``)."""
+        return {
+            "operation.applied_weight_n": self.applied_weight_n,
+            "operation.omega_rad_s": self.imposed_omega_rad_s,
+            "operation.bhp_psi": self.bhp_psi,
+            "operation.flow_gpm": self.flow_gpm,
+            "rig.tool": self.tool,
+        }
+
+    def arrays(self) -> dict:
+        """The series present, by column name (``tob_nm`` is :attr:`torque_nm` when derived)."""
+        out = {"time_s": self.time_s, "wob_n": self.wob_n, "omega_rad_s": self.omega_rad_s,
+               "bit_position_m": self.bit_position_m, "tob_nm": self.torque_nm}
+        for name in ("motor_current_a", "head_position_m", "tool_deflection_m"):
+            value = getattr(self, name)
+            if value is not None:
+                out[name] = value
+        return out
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class DrilloffDataset:
+    """The tests of a time-series manifest, in manifest order."""
+
+    manifest: Path
+    tests: tuple
+    calibration: TorqueCalibration = TorqueCalibration()
+
+    def __len__(self) -> int:
+        return len(self.tests)
+
+    def __iter__(self):
+        return iter(self.tests)
+
+    def __getitem__(self, key) -> DrilloffTest:
+        if isinstance(key, str):
+            for test in self.tests:
+                if test.test_id == key:
+                    return test
+            raise KeyError(key)
+        return self.tests[key]
+
+    def summary_frame(self) -> pd.DataFrame:
+        """The tests reduced to their steady averages, in the layout :func:`load_drilloff_summary` returns.
+
+        Columns: test_id, wob_n, tob_nm, depth_of_cut_m, rop_m_s, omega_rad_s (mean
+        measured), applied_weight_n, bhp_psi, flow_gpm, tool, steady_start_s, steady_end_s.
+        """
+        rows = []
+        for test in self.tests:
+            avg = test.averages
+            rows.append({
+                "test_id": test.test_id, "wob_n": avg.wob_n, "tob_nm": avg.tob_nm,
+                "depth_of_cut_m": avg.depth_of_cut_m, "rop_m_s": avg.rop_m_s, "omega_rad_s": avg.omega_rad_s,
+                "applied_weight_n": test.applied_weight_n, "bhp_psi": test.bhp_psi, "flow_gpm": test.flow_gpm,
+                "tool": test.tool, "steady_start_s": test.steady.start_s, "steady_end_s": test.steady.end_s,
+            })
+        frame = pd.DataFrame(rows)
+        frame.attrs["source"] = str(self.manifest)
+        return frame
+
+    def write_summary_csv(self, path) -> Path:
+        """Write the summary as a drill-off summary CSV (SPEC §5 file layout, mm units), atomically."""
+        frame = self.summary_frame()
+        out = pd.DataFrame({
+            "test_id": frame["test_id"], "wob_n": frame["wob_n"], "tob_nm": frame["tob_nm"],
+            "depth_of_cut_mm": frame["depth_of_cut_m"] * 1e3, "rop_mm_s": frame["rop_m_s"] * 1e3,
+            "omega_rad_s": frame["omega_rad_s"], "applied_weight_n": frame["applied_weight_n"],
+            "bhp_psi": frame["bhp_psi"], "flow_gpm": frame["flow_gpm"], "tool": frame["tool"],
+        })
+        return write_csv(path, out)
+
+
+# ---------------------------------------------------------------- time series
+
+
+def _steady_overrides(table: _Table, ids: list, steady_start_s) -> list:
+    """Per test: (start or None, source, column label) from the argument and the manifest column."""
+    out = [(None, "auto", None)] * len(ids)
+    if table.has("steady_start_s"):
+        raw = table.strings("steady_start_s")
+        for i, text in enumerate(raw):
+            if text == "":
+                continue  # empty: detect automatically
+            try:
+                value = float(text)
+            except ValueError:
+                raise table.error(f"non-numeric value {text!r}; a time in s or an empty cell is expected",
+                                  i, "steady_start_s") from None
+            if not math.isfinite(value):
+                raise table.error(f"{text!r} is not a finite number", i, "steady_start_s")
+            out[i] = (value, "manifest", "steady_start_s")
+    if steady_start_s is None:
+        return out
+    if isinstance(steady_start_s, Mapping):
+        unknown = sorted(set(steady_start_s) - set(ids))
+        if unknown:
+            raise table.error(f"steady_start_s argument names unknown test ids {unknown}", column="test_id")
+        for i, test_id in enumerate(ids):
+            if test_id in steady_start_s:
+                out[i] = (float(steady_start_s[test_id]), "argument", "steady_start_s (argument)")
+        return out
+    value = float(steady_start_s)
+    return [(value, "argument", "steady_start_s (argument)")] * len(ids)
+
+
+def _load_series(manifest: _Table, row: int, path: Path) -> dict:
+    table = _read_table(path, SERIES_COLUMNS, what="drill-off time series",
+                        referenced_from=(manifest, row, "file"))
+    if not (table.has("tob_nm") or table.has("motor_current_a")):
+        raise table.error("missing column: a time series needs tob_nm or motor_current_a", column="tob_nm")
+    t, _ = _time_axis(table)
+    series = {"time_s": t}
+    wob = table.numbers("wob_n")
+    _nonnegative(table, "wob_n", wob, noise=NEGATIVE_NOISE_FRACTION * max(np.abs(wob).max(), 1.0))
+    omega = table.numbers("omega_rad_s")
+    _nonnegative(table, "omega_rad_s", omega, noise=NEGATIVE_NOISE_FRACTION * max(np.abs(omega).max(), 1e-3))
+    _omega_not_rpm(table, "omega_rad_s", omega, per_sample=True)
+    series["wob_n"], series["omega_rad_s"] = wob, omega
+    for name in ("bit_position_m", "head_position_m"):
+        if table.has(name):
+            values = table.numbers(name)
+            _span_check(table, name, values, POSITION_SPAN_MAX_M)
+            series[name] = values
+    if table.has("tool_deflection_m"):
+        values = table.numbers("tool_deflection_m")
+        _span_check(table, "tool_deflection_m", values, DEFLECTION_SPAN_MAX_M)
+        series["tool_deflection_m"] = values
+    if table.has("tob_nm"):
+        series["tob_nm"] = table.numbers("tob_nm")
+    if table.has("motor_current_a"):
+        current = table.numbers("motor_current_a")
+        if np.median(np.abs(current)) > CURRENT_MAX_A:
+            i = int(np.flatnonzero(np.abs(current) > CURRENT_MAX_A)[0])
+            raise table.error(f"median |current| {np.median(np.abs(current)):.6g} A exceeds "
+                              f"{CURRENT_MAX_A:g} A: this looks like mA", i, "motor_current_a")
+        series["motor_current_a"] = current
+    series["_table"] = table
+    return series
+
+
+def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Mapping] = None,
+                         calibration: TorqueCalibration = TorqueCalibration(),
+                         detection: SteadyDetection = SteadyDetection()) -> DrilloffDataset:
+    """Load a drill-off time-series manifest and reduce each test to its steady averages.
+
+    Manifest columns: ``test_id, file, applied_weight_n, omega_rad_s, bhp_psi,
+    flow_gpm, tool`` (``file`` relative to the manifest's folder), optional
+    ``steady_start_s`` (empty cell: detect). Each file: uniformly sampled ``time_s,
+    wob_n, omega_rad_s, bit_position_m`` (down positive, any constant offset) and
+    ``tob_nm`` or ``motor_current_a`` (tob_nm wins if both); optional
+    ``head_position_m``, ``tool_deflection_m``.
+
+    Steady part: from ``steady_start_s`` to the end of the record. Its start is,
+    in order of precedence, the argument (a float for every test, or a mapping
+    test_id -> s for some), the manifest column, or :func:`detect_steady_start`.
+    It must leave at least :data:`MIN_SAMPLES` samples.
+
+    Averages over it (:class:`SteadyAverages`): ROP = least-squares slope of the bit
+    position; Ω = mean measured speed; d = 2π·ROP/Ω; WOB = mean; TOB = mean of
+    ``tob_nm``, or eq. B.4 (``calibration``) of the mean speed in rpm and the RMS
+    current over the steady part (eq. B.1), as the calibration itself was made.
+
+    Returns:
+      :class:`DrilloffDataset`; ``.summary_frame()`` feeds ``regress``.
+
+    Raises:
+      DataError: in the manifest or any series file, before anything is returned.
+    """
+    manifest_path = Path(manifest_path)
+    table = _read_table(manifest_path, MANIFEST_COLUMNS, what="drill-off time-series manifest")
+    ids = _ids(table)
+    weights = table.numbers("applied_weight_n")
+    _nonnegative(table, "applied_weight_n", weights)
+    omegas = table.numbers("omega_rad_s")
+    _nonnegative(table, "omega_rad_s", omegas, strict=True)
+    _omega_not_rpm(table, "omega_rad_s", omegas)
+    bhp = table.numbers("bhp_psi")
+    _nonnegative(table, "bhp_psi", bhp)
+    flow = table.numbers("flow_gpm")
+    _nonnegative(table, "flow_gpm", flow)
+    tools = _choices(table, "tool", TOOLS)
+    files = table.strings("file")
+    for i, name in enumerate(files):
+        if name == "":
+            raise table.error("an empty file name", i, "file")
+    starts = _steady_overrides(table, ids, steady_start_s)
+
+    tests = []
+    for i, test_id in enumerate(ids):
+        path = manifest_path.parent / files[i]
+        series = _load_series(table, i, path)
+        series_table = series.pop("_table")
+        t = series["time_s"]
+        start, source, label = starts[i]
+        if start is None:
+            start = detect_steady_start(t, series["bit_position_m"], series["wob_n"], series["omega_rad_s"],
+                                        detection)
+        index = int(np.searchsorted(t, start - 1e-9 * max(abs(start), 1.0), side="left"))
+        if index > len(t) - MIN_SAMPLES or start < t[0] - 1e-9 * max(abs(t[0]), 1.0):
+            raise table.error(
+                f"steady start {start:.6g} s leaves {max(len(t) - index, 0)} samples of "
+                f"{series_table.path.name} "
+                f"(record {t[0]:.6g}..{t[-1]:.6g} s); the steady part needs at least {MIN_SAMPLES} and must "
+                f"lie inside the record", i, label)
+        averages = _averages(series, index, calibration)
+        if averages.depth_of_cut_m > DEPTH_OF_CUT_MAX_M:
+            raise series_table.error(
+                f"the steady ROP {averages.rop_m_s:.6g} m/s gives a depth of cut of "
+                f"{averages.depth_of_cut_m * 1e3:.6g} mm per revolution (> {DEPTH_OF_CUT_MAX_M * 1e3:g} mm): "
+                f"positions in mm?", index, "bit_position_m")
+        if averages.omega_rad_s <= 0:
+            raise series_table.error("the mean speed over the steady part is not positive",
+                                     index, "omega_rad_s")
+        tests.append(DrilloffTest(
+            test_id=test_id, file=path, manifest_line=int(table.lines[i]),
+            applied_weight_n=float(weights[i]), imposed_omega_rad_s=float(omegas[i]), bhp_psi=float(bhp[i]),
+            flow_gpm=float(flow[i]), tool=tools[i],
+            time_s=t, wob_n=series["wob_n"], omega_rad_s=series["omega_rad_s"],
+            bit_position_m=series["bit_position_m"], tob_nm=series.get("tob_nm"),
+            motor_current_a=series.get("motor_current_a"), head_position_m=series.get("head_position_m"),
+            tool_deflection_m=series.get("tool_deflection_m"),
+            steady=SteadyWindow(float(t[index]), float(t[-1]), index, source),
+            averages=averages, calibration=calibration,
+        ))
+    return DrilloffDataset(manifest_path, tuple(tests), calibration)
+
+
+def _averages(series: dict, index: int, calibration: TorqueCalibration) -> SteadyAverages:
+    t = series["time_s"][index:]
+    u = series["bit_position_m"][index:]
+    tc = t - t.mean()
+    rop = float(np.dot(tc, u - u.mean()) / np.dot(tc, tc))
+    omega = float(series["omega_rad_s"][index:].mean())
+    depth = TWO_PI * rop / omega if omega > 0 else math.inf
+    wob = float(series["wob_n"][index:].mean())
+    current_rms = None
+    if "tob_nm" in series:
+        tob, source = float(series["tob_nm"][index:].mean()), "tob_nm"
+    else:
+        source = "motor_current_a"
+    if "motor_current_a" in series:
+        current_rms = float(np.sqrt(np.mean(series["motor_current_a"][index:] ** 2)))
+        if source == "motor_current_a":
+            tob = float(calibration.torque(omega, current_rms))
+    return SteadyAverages(rop, omega, depth, wob, tob, current_rms, source)
+
+
+# ---------------------------------------------------------------- drop tests
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class DropTest:
+    """One drop test (SPEC §5): ``kind`` "head" (fits R_rp) or "string" (fits R_seal).
+
+    ``time_s`` and ``position_m`` (down positive, 0 at release t = 0) have shape (N,).
+    """
+
+    test_id: str
+    kind: str
+    file: Path
+    manifest_line: int
+    time_s: np.ndarray
+    position_m: np.ndarray
+
+    @property
+    def dt_s(self) -> float:
+        return float(np.median(np.diff(self.time_s)))
+
+
+def load_drop_tests(manifest_path) -> list:
+    """Load a drop-test manifest ``test_id, file, kind`` and its files ``time_s, position_m``.
+
+    Besides the common checks, the record must start at the release: its first
+    sample no later than 1.5 steps after t = 0, and the position of the sample
+    nearest t = 0 within :data:`DROP_RELEASE_POSITION_TOL_M` (1 mm) of zero.
+
+    Returns:
+      list of :class:`DropTest`, in manifest order.
+    """
+    manifest_path = Path(manifest_path)
+    table = _read_table(manifest_path, DROP_MANIFEST_COLUMNS, what="drop-test manifest")
+    ids = _ids(table)
+    kinds = _choices(table, "kind", DROP_KINDS)
+    files = table.strings("file")
+    drops = []
+    for i, test_id in enumerate(ids):
+        if files[i] == "":
+            raise table.error("an empty file name", i, "file")
+        path = manifest_path.parent / files[i]
+        series = _read_table(path, DROP_SERIES_COLUMNS, what="drop-test series",
+                             referenced_from=(table, i, "file"))
+        t, dt = _time_axis(series)
+        position = series.numbers("position_m")
+        _span_check(series, "position_m", position, POSITION_SPAN_MAX_M)
+        if t[0] > 1.5 * dt:
+            raise series.error(f"the record starts at {t[0]:.6g} s; a drop record starts at the release, "
+                               "t = 0", 0, "time_s")
+        k = int(np.argmin(np.abs(t)))
+        if abs(position[k]) > DROP_RELEASE_POSITION_TOL_M:
+            raise series.error(f"position {position[k]:.6g} m at t = {t[k]:.6g} s: the position must be 0 at "
+                               f"release (subtract the release position)", k, "position_m")
+        drops.append(DropTest(test_id, kinds[i], path, int(table.lines[i]), t, position))
+    return drops

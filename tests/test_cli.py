@@ -1,0 +1,83 @@
+"""The command line: outputs, overrides, refusals, and nothing written on failure."""
+
+import json
+
+import pandas as pd
+
+from drilljax.cli import main
+
+SUMMARY_KEYS = {
+    "rop_m_s", "depth_of_cut_m", "wob_n", "tob_nm", "omega_min_rad_s", "omega_max_rad_s",
+    "stick_slip_severity", "stick_fraction", "bit_bounce_fraction", "backward_rotation_fraction",
+    "first_stick_time_s", "regime",
+}
+
+
+def _write(tmp_path, text, name="run.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_simulate_writes_timeseries_summary_and_plot(tmp_path, capsys):
+    cfg = _write(tmp_path, 'variant = 2\npreset = "lab-double-strong"\n[numerics]\nduration_s = 0.2\n')
+    out = tmp_path / "out"
+    assert main(["simulate", str(cfg), "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(summary)
+    assert summary["regime"] == "steady" and summary["first_stick_time_s"] is None
+    frame = pd.read_csv(out / "timeseries.csv")
+    assert list(frame.columns) == ["time_s", "theta_rad", "omega_rad_s", "u_m", "v_m_s", "depth_of_cut_m", "wob_n",
+                                   "tob_nm", "v_top_m_s", "tool_compression_m", "head_position_m"]
+    assert len(frame) == 200 and frame["time_s"].iloc[1] == 1e-3
+    assert (out / "plot.png").stat().st_size > 10_000
+    assert "rop_m_s" in capsys.readouterr().out
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary files left
+
+
+def test_set_overrides_the_file(tmp_path):
+    cfg = _write(tmp_path, 'preset = "table4.1-sim2"\n[numerics]\nduration_s = 0.2\n')
+    out = tmp_path / "o"
+    assert main(["simulate", str(cfg), "--out", str(out), "--quiet", "--set", "operation.wob_n=50000",
+                 "--set", "numerics.duration_s=0.3"]) == 0
+    frame = pd.read_csv(out / "timeseries.csv")
+    assert len(frame) == 300
+    assert abs(frame["wob_n"].iloc[0] - 50_000) < 1e-6
+
+
+def test_config_error_names_the_key_and_writes_nothing(tmp_path, capsys):
+    cfg = _write(tmp_path, 'preset = "table4.1-sim2"\n[numerics]\ndt = 1e-5\n')
+    out = tmp_path / "never"
+    assert main(["simulate", str(cfg), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "numerics.dt" in err and "numerics.dt_s" in err and "run.toml" in err
+    assert not out.exists()
+
+
+def test_bad_override_is_refused(tmp_path, capsys):
+    cfg = _write(tmp_path, 'preset = "table4.1-sim2"\n')
+    assert main(["simulate", str(cfg), "--out", str(tmp_path / "x"), "--set", "numerics.dtype=float32"]) == 2
+    assert "float32" in capsys.readouterr().err
+
+
+def test_fault_at_run_time_writes_nothing(tmp_path, capsys):
+    # Cells as narrow as the config allows at Omega_o = 10 rad/s; stick-slip then swings
+    # Omega to ~29 rad/s and a step crosses two cells: the run stops, nothing is written.
+    cfg = _write(tmp_path, 'preset = "table4.1-sim2"\n[operation]\nomega_rad_s = 10.0\n'
+                           '[numerics]\nduration_s = 10.0\nhistory_cells = 6900\n')
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text("old")
+    assert main(["simulate", str(cfg), "--out", str(out), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "crossed more than one history cell" in err and "Nothing was written" in err
+    assert (out / "summary.json").read_text() == "old"
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json"]
+
+
+def test_demo_runs_and_prints_summaries(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "demo"), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "stick-slip" in out and "regime" in out
+    for case in ("field", "field-stick-slip", "lab"):
+        assert (tmp_path / "demo" / case / "plot.png").exists()
