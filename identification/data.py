@@ -990,10 +990,10 @@ def load_drop_tests(manifest_path) -> list:
                              referenced_from=(table, i, "file"))
         t, dt = _time_axis(series)
         position = series.numbers("position_m")
-        _span_check(series, "position_m", position, POSITION_SPAN_MAX_M)
         if t[0] > 1.5 * dt:
             raise series.error(f"the record starts at {t[0]:.6g} s; a drop record starts at the release, "
                                "t = 0", 0, "time_s")
+        _span_check(series, "position_m", position, POSITION_SPAN_MAX_M)
         k = int(np.argmin(np.abs(t)))
         if abs(position[k]) > DROP_RELEASE_POSITION_TOL_M:
             raise series.error(f"position {position[k]:.6g} m at t = {t[k]:.6g} s: the position must be 0 at "
