@@ -78,10 +78,14 @@ def initial_state(params, start: str, rigid_coupling: bool = False):
     return state._replace(v=v, v_top=v if rigid_coupling else state.v_top), d0, v0
 
 
-def derivatives(params, state: LabRigState, wob, tob, rigid_coupling: bool = False) -> LabRigState:
-    """Right-hand side of the variant-2 equations (SPEC §3), same pytree as the state."""
+def derivatives(params, state: LabRigState, wob, tob, rigid_coupling: bool = False,
+                hydraulic_force=None) -> LabRigState:
+    """Right-hand side of the variant-2 equations (SPEC §3), same pytree as the state.
+
+    ``hydraulic_force`` [N] overrides F_hyd(P, Q); drop tests run with the pump off (0).
+    """
     p = params
-    f_hyd = hydraulic_force_n(p.bhp_psi, p.flow_gpm)
+    f_hyd = hydraulic_force_n(p.bhp_psi, p.flow_gpm) if hydraulic_force is None else hydraulic_force
     w_top = top_weight_n(p)
     omega_rate = (
         p.parasitic_stiffness_nm_rad * state.twist

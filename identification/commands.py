@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 EXIT_USAGE = 2
@@ -101,14 +102,18 @@ def format_table(result) -> str:
 
 def _cmd_regress(args) -> int:
     from drilljax.config import ConfigError
-    from identification.data import DataError
+    from identification.data import DataError, SteadyStateWarning
     from identification.regression import RegressionError
 
     try:
-        result = run_regression(args.summary, args.config, args.out, steady_start_s=args.steady_start_s)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", SteadyStateWarning)
+            result = run_regression(args.summary, args.config, args.out, steady_start_s=args.steady_start_s)
     except (DataError, ConfigError, RegressionError) as err:
         print(f"drilljax regress: {err}\nNothing was written.", file=sys.stderr)
         return EXIT_USAGE
+    for note in caught:
+        print(f"drilljax regress: warning: {note.message}", file=sys.stderr)
     print(f"wrote {Path(args.out) / 'regression.json'}, regression.png")
     print(format_table(result))
     return 0

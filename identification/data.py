@@ -47,6 +47,7 @@ import csv
 import dataclasses
 import difflib
 import math
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Optional, Union
@@ -70,6 +71,8 @@ __all__ = [
     "load_drilloff_series",
     "load_drop_tests",
     "detect_steady_start",
+    "steady_state_check",
+    "SteadyStateWarning",
     "read_header",
     "is_series_manifest",
     "SUMMARY_COLUMNS",
@@ -91,6 +94,7 @@ CURRENT_MAX_A = 100.0
 DEPTH_CONSISTENCY_REL_TOL = 0.05
 DROP_RELEASE_POSITION_TOL_M = 1e-3
 MIN_SAMPLES = 10
+UNSTEADY_SPREAD = 0.10
 
 DROP_KINDS = ("head", "string")
 
@@ -111,6 +115,10 @@ DROP_MANIFEST_COLUMNS = (("test_id", "file", "kind"), ())
 DROP_SERIES_COLUMNS = (("time_s", "position_m"), ())
 
 TWO_PI = 2.0 * math.pi
+
+
+class SteadyStateWarning(UserWarning):
+    """A drill-off record does not end in steady drilling (its averages are suspect)."""
 
 
 class DataError(ValueError):
@@ -501,20 +509,29 @@ def _block_fit(t, theta, y_list, harmonics):
         cols += [np.cos(h * theta), np.sin(h * theta)]
     x = np.stack(cols, axis=1)
     y = np.stack(y_list, axis=1)
-    coef, _, rank, _ = np.linalg.lstsq(x, y, rcond=None)
+    # Normal equations: the columns are near-orthogonal over whole revolutions, and an
+    # SVD least squares per block was 50x slower on 1 kHz records.
+    xtx = x.T @ x
+    try:
+        xtx_inv = np.linalg.inv(xtx)
+    except np.linalg.LinAlgError:
+        xtx_inv = np.linalg.pinv(xtx)
+    coef = xtx_inv @ (x.T @ y)
     dof = max(len(t) - x.shape[1], 1)
     resid = y - x @ coef
     s2 = (resid**2).sum(axis=0) / dof
-    try:
-        xtx_inv = np.linalg.inv(x.T @ x)
-    except np.linalg.LinAlgError:
-        xtx_inv = np.linalg.pinv(x.T @ x)
     se0, se1 = np.sqrt(s2 * xtx_inv[0, 0]), np.sqrt(s2 * xtx_inv[1, 1])
     return [(coef[0, k], se0[k], coef[1, k], se1[k]) for k in range(y.shape[1])]
 
 
 def detect_steady_start(time_s, bit_position_m, wob_n, omega_rad_s,
                         detection: Optional[SteadyDetection] = None) -> float:
+    """Start of the steady part of a drill-off record [s]; see :func:`steady_state_check` for the method."""
+    return steady_state_check(time_s, bit_position_m, wob_n, omega_rad_s, detection)[0]
+
+
+def steady_state_check(time_s, bit_position_m, wob_n, omega_rad_s,
+                       detection: Optional[SteadyDetection] = None) -> tuple:
     """Start of the steady part of a drill-off record [s] (end of the transient).
 
     Method (block-wise comparison with the end of the record, which is assumed steady):
@@ -536,12 +553,19 @@ def detect_steady_start(time_s, bit_position_m, wob_n, omega_rad_s,
        blocks fail (isolated spikes do not push the start to the end). It is never
        later than the start of the final window.
 
+    The method assumes the record ends in steady drilling. As a check of that
+    assumption it also returns the robust spread (1.4826·MAD) of the block ROPs in
+    the final window beyond their white-noise standard errors, relative to the
+    final-window ROP: near 0 for a steady end; growing vibration, bit bounce or a
+    drift make it large.
+
     Args:
       time_s, bit_position_m, wob_n, omega_rad_s: uniformly sampled series, shape (N,).
       detection: settings (:class:`SteadyDetection`).
 
     Returns:
-      The start time [s], one of ``time_s``.
+      (start time [s], one of ``time_s``; relative ROP spread of the final window
+      [-], NaN if it has fewer than 4 blocks, inf if its ROP is not positive).
     """
     det = detection or SteadyDetection()
     t = np.asarray(time_s, dtype=np.float64)
@@ -578,7 +602,7 @@ def detect_steady_start(time_s, bit_position_m, wob_n, omega_rad_s,
         merged.pop(0)
     blocks = merged
     if len(blocks) < 2:
-        return float(t[0])
+        return float(t[0]), math.nan
 
     def fit(a, b):
         (_, _, rop, se_rop), (wob, se_wob, _, _), (omg, se_omg, _, _) = _block_fit(
@@ -595,8 +619,12 @@ def detect_steady_start(time_s, bit_position_m, wob_n, omega_rad_s,
     final_vals = values[final_first:]
     if len(final_vals) >= 4:
         spread = 1.4826 * np.median(np.abs(final_vals - np.median(final_vals, axis=0)), axis=0)
+        # Only the spread beyond what the blocks' own white-noise errors explain.
+        excess = math.sqrt(max(spread[0] ** 2 - np.median(errors[final_first:, 0]) ** 2, 0.0))
+        rop_spread = float(excess / ref[0]) if ref[0] > 0 else math.inf
     else:
         spread = np.zeros(3)
+        rop_spread = math.nan
     tol = np.maximum.reduce([
         np.broadcast_to(det.rel_tol * np.abs(ref), values.shape),
         det.noise_factor * np.sqrt(errors**2 + se_ref**2),
@@ -609,8 +637,8 @@ def detect_steady_start(time_s, bit_position_m, wob_n, omega_rad_s,
     for k in range(final_first + 1):
         confirm = ok[k:min(k + det.confirm_blocks, n_blocks)]
         if confirm.all() and fail_after[k] <= det.outlier_fraction * (n_blocks - k):
-            return float(t[blocks[k][0]])
-    return float(t[blocks[final_first][0]])
+            return float(t[blocks[k][0]]), rop_spread
+    return float(t[blocks[final_first][0]]), rop_spread
 
 
 @dataclasses.dataclass(frozen=True)
@@ -619,12 +647,15 @@ class SteadyWindow:
 
     ``source``: "auto" (:func:`detect_steady_start`), "manifest" (its ``steady_start_s``
     column) or "argument" (the ``steady_start_s`` argument of :func:`load_drilloff_series`).
+    ``final_rop_spread``: relative spread of the block ROPs at the end of the record
+    (:func:`steady_state_check`); above :data:`UNSTEADY_SPREAD` the loader warns.
     """
 
     start_s: float
     end_s: float
     start_index: int
     source: str
+    final_rop_spread: float = math.nan
 
 
 @dataclasses.dataclass(frozen=True)
@@ -742,7 +773,8 @@ class DrilloffDataset:
         """The tests reduced to their steady averages, in the layout :func:`load_drilloff_summary` returns.
 
         Columns: test_id, wob_n, tob_nm, depth_of_cut_m, rop_m_s, omega_rad_s (mean
-        measured), applied_weight_n, bhp_psi, flow_gpm, tool, steady_start_s, steady_end_s.
+        measured), applied_weight_n, bhp_psi, flow_gpm, tool, steady_start_s, steady_end_s,
+        steady_rop_spread (:attr:`SteadyWindow.final_rop_spread`).
         """
         rows = []
         for test in self.tests:
@@ -752,6 +784,7 @@ class DrilloffDataset:
                 "depth_of_cut_m": avg.depth_of_cut_m, "rop_m_s": avg.rop_m_s, "omega_rad_s": avg.omega_rad_s,
                 "applied_weight_n": test.applied_weight_n, "bhp_psi": test.bhp_psi, "flow_gpm": test.flow_gpm,
                 "tool": test.tool, "steady_start_s": test.steady.start_s, "steady_end_s": test.steady.end_s,
+                "steady_rop_spread": test.steady.final_rop_spread,
             })
         frame = pd.DataFrame(rows)
         frame.attrs["source"] = str(self.manifest)
@@ -884,16 +917,25 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
             raise table.error("an empty file name", i, "file")
     starts = _steady_overrides(table, ids, steady_start_s)
 
-    tests = []
+    tests, notes = [], []
     for i, test_id in enumerate(ids):
         path = manifest_path.parent / files[i]
         series = _load_series(table, i, path)
         series_table = series.pop("_table")
         t = series["time_s"]
         start, source, label = starts[i]
+        detected, spread = steady_state_check(t, series["bit_position_m"], series["wob_n"],
+                                              series["omega_rad_s"], detection)
         if start is None:
-            start = detect_steady_start(t, series["bit_position_m"], series["wob_n"], series["omega_rad_s"],
-                                        detection)
+            start = detected
+        if not spread <= UNSTEADY_SPREAD:  # NaN (too few blocks to tell) passes silently
+            if math.isfinite(spread):
+                shown = f"spread by {spread:.0%} (1.4826 MAD)"
+            else:
+                shown = "do not advance the bit"
+            notes.append(f"{path}: test {test_id!r}: the end of the record does not look steady: the block "
+                         f"ROPs over its last {detection.final_fraction:.0%} {shown}; its averages may "
+                         f"not be steady-state values")
         index = int(np.searchsorted(t, start - 1e-9 * max(abs(start), 1.0), side="left"))
         if index > len(t) - MIN_SAMPLES or start < t[0] - 1e-9 * max(abs(t[0]), 1.0):
             raise table.error(
@@ -902,14 +944,14 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
                 f"(record {t[0]:.6g}..{t[-1]:.6g} s); the steady part needs at least {MIN_SAMPLES} and must "
                 f"lie inside the record", i, label)
         averages = _averages(series, index, calibration)
+        if averages.omega_rad_s <= 0:
+            raise series_table.error("the mean speed over the steady part is not positive",
+                                     index, "omega_rad_s")
         if averages.depth_of_cut_m > DEPTH_OF_CUT_MAX_M:
             raise series_table.error(
                 f"the steady ROP {averages.rop_m_s:.6g} m/s gives a depth of cut of "
                 f"{averages.depth_of_cut_m * 1e3:.6g} mm per revolution (> {DEPTH_OF_CUT_MAX_M * 1e3:g} mm): "
                 f"positions in mm?", index, "bit_position_m")
-        if averages.omega_rad_s <= 0:
-            raise series_table.error("the mean speed over the steady part is not positive",
-                                     index, "omega_rad_s")
         tests.append(DrilloffTest(
             test_id=test_id, file=path, manifest_line=int(table.lines[i]),
             applied_weight_n=float(weights[i]), imposed_omega_rad_s=float(omegas[i]), bhp_psi=float(bhp[i]),
@@ -918,9 +960,12 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
             bit_position_m=series["bit_position_m"], tob_nm=series.get("tob_nm"),
             motor_current_a=series.get("motor_current_a"), head_position_m=series.get("head_position_m"),
             tool_deflection_m=series.get("tool_deflection_m"),
-            steady=SteadyWindow(float(t[index]), float(t[-1]), index, source),
+            steady=SteadyWindow(float(t[index]), float(t[-1]), index, source, spread),
             averages=averages, calibration=calibration,
         ))
+    # Warn only once everything has been validated.
+    for note in notes:
+        warnings.warn(note, SteadyStateWarning, stacklevel=2)
     return DrilloffDataset(manifest_path, tuple(tests), calibration)
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ from drilljax.presets import TOOLS
 from identification.data import (
     DataError,
     SteadyDetection,
+    SteadyStateWarning,
     TorqueCalibration,
     detect_steady_start,
     is_series_manifest,
@@ -25,7 +27,7 @@ from identification.data import (
 )
 
 TWO_PI = 2 * math.pi
-FAST = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FAST = settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 # --------------------------------------------------------------------------- helpers
@@ -392,6 +394,7 @@ def series_sets(draw):
     return tests
 
 
+@pytest.mark.filterwarnings("ignore::identification.data.SteadyStateWarning")  # random records, not drilling
 @FAST
 @given(series_sets())
 def test_series_round_trip_and_averages(tests):
@@ -764,7 +767,7 @@ def test_angle_harmonics_make_detection_robust_to_unbalance():
     assert max(starts[0]) > max(starts[3])
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=40, deadline=None)
 @given(
     st.integers(0, 2**31),
     st.floats(0.2, 1.5),
@@ -790,3 +793,26 @@ def test_detection_through_the_loader(tmp_path):
     assert test.steady.source == "auto" and 2.0 <= test.steady.start_s <= 3.5
     assert abs(test.averages.depth_of_cut_m / (TWO_PI * 2.4e-3 / 25.0) - 1) < 3e-3
     assert abs(test.averages.wob_n / 1800.0 - 1) < 5e-3
+
+
+def test_unsteady_end_of_record_warns(tmp_path):
+    """Growing oscillation of the bit (bit bounce setting in): the averages are flagged, not silently used."""
+    t, u, w, om = transient_record(5)
+    growth = np.where(t > 6.0, (t - 6.0) ** 2, 0.0)
+    u = u + 2e-3 * growth * np.sin(TWO_PI * 1.3 * t)  # not locked to the rotation
+    cols = {"time_s": t, "wob_n": w, "omega_rad_s": om, "bit_position_m": u, "tob_nm": np.full(t.size, 20.0)}
+    with pytest.warns(SteadyStateWarning, match="does not look steady"):
+        data = load_drilloff_series(write_manifest(tmp_path, n_tests=1, series=[cols]))
+    assert data[0].steady.final_rop_spread > 0.1
+    t, u, w, om = transient_record(5)
+    steady = {
+        "time_s": t,
+        "wob_n": w,
+        "omega_rad_s": om,
+        "bit_position_m": u,
+        "tob_nm": np.full(t.size, 20.0),
+    }
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SteadyStateWarning)
+        data = load_drilloff_series(write_manifest(tmp_path, n_tests=1, series=[steady], name="steady.csv"))
+    assert data[0].steady.final_rop_spread < 0.05
