@@ -26,16 +26,18 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
+from drilljax.batch import simulate_batch  # noqa: E402
 from drilljax.bit_rock import (  # noqa: E402
+    backward_rotation_factor,
     bit_rock_forces,
     contact_sigmoid,
-    backward_rotation_factor,
     friction_line,
     parameters_from_lines,
     specific_energy,
     static_lines,
     steady_depth_of_cut,
 )
+from drilljax.config import Config, ConfigError, load_config  # noqa: E402
 from drilljax.parameters import FieldStringParams, LabRigParams, Settings  # noqa: E402
 from drilljax.presets import (  # noqa: E402
     PRESETS,
@@ -43,8 +45,6 @@ from drilljax.presets import (  # noqa: E402
     hydraulic_force_n,
     plates_weight_n,
 )
-from drilljax.batch import simulate_batch  # noqa: E402
-from drilljax.config import Config, ConfigError, load_config  # noqa: E402
 from drilljax.simulation import (  # noqa: E402
     REGIMES,
     SimulationError,

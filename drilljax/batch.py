@@ -39,17 +39,45 @@ def default_strategy(devices=None) -> str:
 
 
 @functools.lru_cache(maxsize=64)
-def _compiled(settings: Settings, summary_only: bool, strategy: str, n_devices: int):
-    def one(params):
-        trajectory = _simulate_pure(params, settings)
-        return (trajectory.summary, trajectory.fault) if summary_only else trajectory
-
-    per_device = (lambda b: jax.lax.map(one, b)) if strategy == "map" else jax.vmap(one)
+def _sharded(fn, strategy: str, n_devices: int):
+    """jit(shard_map(per-device map or vmap of ``fn``)) over the first ``n_devices`` devices."""
+    per_device = (lambda b, shared: jax.lax.map(lambda x: fn(x, shared), b)) if strategy == "map" \
+        else jax.vmap(fn, in_axes=(0, None))
     mesh = Mesh(np.array(jax.devices()[:n_devices]), ("batch",))
     # check_vma=False: the per-trajectory integer counters start as constants.
-    sharded = jax.shard_map(per_device, mesh=mesh, in_specs=P("batch"), out_specs=P("batch"),
+    sharded = jax.shard_map(per_device, mesh=mesh, in_specs=(P("batch"), P()), out_specs=P("batch"),
                             check_vma=False)
     return jax.jit(sharded), mesh
+
+
+def map_over_devices(fn, batched, shared=None, *, strategy: str | None = None, devices: int | None = None):
+    """``fn(member, shared)`` for every member of ``batched`` (leading axis), sharded over devices.
+
+    The building block of ``simulate_batch`` and of fitting: on CPU each device
+    maps over its share sequentially, elsewhere it vmaps. ``fn`` must be hashable
+    and stable (a module-level function or a cached partial): it keys the
+    compilation cache, so one function compiles once per shape.
+    """
+    strategy = strategy or default_strategy()
+    if strategy not in STRATEGIES:
+        raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
+    n = batch_size(batched)
+    n_devices = min(devices or len(jax.devices()), len(jax.devices()), n)
+    compiled, mesh = _sharded(fn, strategy, n_devices)
+    padded = -(-n // n_devices) * n_devices
+    # Pad with copies of the last member so each device gets an equal share.
+    arrays = jax.tree_util.tree_map(
+        lambda x: jnp.concatenate([jnp.asarray(x), jnp.repeat(jnp.asarray(x)[-1:], padded - n, axis=0)]), batched)
+    arrays = jax.device_put(arrays, NamedSharding(mesh, P("batch")))
+    return jax.tree_util.tree_map(lambda x: x[:n], compiled(arrays, shared))
+
+
+@functools.lru_cache(maxsize=64)
+def _one_simulation(settings: Settings, summary_only: bool):
+    def one(params, _):
+        trajectory = _simulate_pure(params, settings)
+        return (trajectory.summary, trajectory.fault) if summary_only else trajectory
+    return one
 
 
 def batch_size(params) -> int:
@@ -75,19 +103,10 @@ def simulate_batch(params, settings: Settings, *, summary_only: bool = False, st
     Returns:
       A batched ``Trajectory`` (or ``(Summary, Fault)``), leading axis B.
     """
-    strategy = strategy or default_strategy()
-    if strategy not in STRATEGIES:
-        raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
+    params = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float64), params)
+    out = map_over_devices(_one_simulation(settings, summary_only), params, None,
+                           strategy=strategy, devices=devices)
     n = batch_size(params)
-    n_devices = min(devices or len(jax.devices()), len(jax.devices()), n)
-    fn, mesh = _compiled(settings, summary_only, strategy, n_devices)
-    padded = -(-n // n_devices) * n_devices
-    # Pad with copies of the last member so each device gets an equal share.
-    arrays = jax.tree_util.tree_map(
-        lambda x: jnp.concatenate([jnp.asarray(x, jnp.float64),
-                                   jnp.repeat(jnp.asarray(x, jnp.float64)[-1:], padded - n)]), params)
-    arrays = jax.device_put(arrays, NamedSharding(mesh, P("batch")))
-    out = jax.tree_util.tree_map(lambda x: x[:n], fn(arrays))
     if check:
         fault = out[1] if summary_only else out.fault
         steps = np.asarray(fault.step)

@@ -1,4 +1,4 @@
-"""Command line: ``drilljax simulate | demo`` (SPEC §6).
+"""Command line: ``drilljax simulate | regress | fit | map | synth | demo`` (SPEC §6).
 
 Every argument and config is checked before any compute; errors name the key,
 file or argument and exit with status 2. A run that faults exits with status 1
@@ -113,6 +113,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out", help="output directory (default: out)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_simulate)
+
+    from identification.commands import add_fit_command, add_regress_command, add_synth_command
+
+    add_regress_command(sub)
+    add_fit_command(sub)
+    add_synth_command(sub)
+    try:
+        from drilljax.cli_map import add_map_command
+    except ImportError:  # pragma: no cover - the maps module is optional while it is built
+        add_map_command = None
+    if add_map_command is not None:
+        add_map_command(sub)
 
     p = sub.add_parser("demo", help="the pipeline on presets and shipped data")
     p.add_argument("--out", default="demo_out", help="output directory (default: demo_out)")

@@ -79,23 +79,61 @@ def make_config(cells: int, dt: float, n_steps: int):
     return cfg
 
 
+_CPU_RATIOS: list = []  # process CPU time / wall time of the timed calls of the last time_calls
+
+
 def time_calls(fn, repeats: int):
-    """(seconds of the first call, which compiles; list of seconds of the next ``repeats`` calls)."""
+    """(seconds of the first call, which compiles; list of seconds of the next ``repeats`` calls).
+
+    Also records, per timed call, this process's CPU time over the wall time: ~1 for
+    one trajectory (~n_devices for a batch) when no other process takes the cores.
+    """
     t0 = time.perf_counter()
     fn()
     first = time.perf_counter() - t0
     times = []
+    _CPU_RATIOS.clear()
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         fn()
-        times.append(time.perf_counter() - t0)
+        wall = time.perf_counter() - t0
+        times.append(wall)
+        _CPU_RATIOS.append((time.process_time() - c0) / wall)
     return first, times
 
 
 def stats_ns(times, steps: int) -> dict:
     ns = np.asarray(times) / steps * 1e9
     return {"ns_median": float(np.median(ns)), "ns_min": float(ns.min()), "ns_max": float(ns.max()),
-            "ns_all": [float(x) for x in ns]}
+            "ns_all": [float(x) for x in ns], "cpu_over_wall": [round(float(x), 3) for x in _CPU_RATIOS],
+            "load_avg_1min": os.getloadavg()[0]}
+
+
+def cpu_busy_fraction(interval_s: float = 2.0) -> float | None:
+    """System-wide busy fraction of all CPUs over ``interval_s`` (from /proc/stat; None elsewhere)."""
+    def sample():
+        fields = [float(x) for x in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
+        idle = fields[3] + (fields[4] if len(fields) > 4 else 0.0)
+        return sum(fields), idle
+
+    try:
+        total0, idle0 = sample()
+        time.sleep(interval_s)
+        total1, idle1 = sample()
+    except (OSError, ValueError, IndexError):
+        return None
+    return 1.0 - (idle1 - idle0) / max(total1 - total0, 1e-9)
+
+
+def wait_until_idle(max_wait_s: float, threshold: float = 0.15) -> dict:
+    """Wait (at most ``max_wait_s``) until other processes use under ``threshold`` of the CPUs."""
+    t0 = time.perf_counter()
+    busy = cpu_busy_fraction()
+    while busy is not None and busy >= threshold and time.perf_counter() - t0 < max_wait_s:
+        print(f"  waiting for an idle machine: CPUs {100 * busy:.0f} % busy")
+        time.sleep(5.0)
+        busy = cpu_busy_fraction()
+    return {"waited_s": time.perf_counter() - t0, "cpu_busy_fraction_at_start": busy}
 
 
 def single_run(cells: int, dt: float, n_steps: int, repeats: int) -> dict:
@@ -115,12 +153,14 @@ def oracle_run(oracle_simulate, dt: float, n_steps: int, repeats: int, reference
     params = {k: float(v) for k, v in cfg.params._asdict().items()}
     out = None
     times = []
+    _CPU_RATIOS.clear()
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         out = oracle_simulate(1, params, dt=dt, n_steps=n_steps, blades=cfg.settings.blades,
                               perturbation=params["perturbation"], semantics="surface",
                               save_every=cfg.settings.save_every)
         times.append(time.perf_counter() - t0)
+        _CPU_RATIOS.append((time.process_time() - c0) / times[-1])
     row = {"name": f"numpy oracle dt={dt:g}", "kind": "oracle", "dt_s": dt, "n_steps": n_steps,
            "repeats": repeats, **stats_ns(times, n_steps)}
     # Agreement with drilljax (K = 256): the oracle keeps the full history, so the
@@ -241,11 +281,20 @@ def hlo_check_batch(strategy: str, size: int, cells: int, dt: float, n_steps: in
 
     cfg = make_config(cells, dt, n_steps)
     n_devices = min(len(jax.devices()), size)
-    fn, mesh = dj_batch._compiled(cfg.settings, True, strategy, n_devices)
+    # drilljax.batch's private program cache (its layout has changed before: try both).
+    if hasattr(dj_batch, "_sharded") and hasattr(dj_batch, "_one_simulation"):
+        fn, mesh = dj_batch._sharded(dj_batch._one_simulation(cfg.settings, True), strategy, n_devices)
+        extra = (None,)
+    elif hasattr(dj_batch, "_compiled"):
+        fn, mesh = dj_batch._compiled(cfg.settings, True, strategy, n_devices)
+        extra = ()
+    else:
+        return {"program": f"simulate_batch {strategy} (batch {size})", "history_cells": cells,
+                "skipped": "drilljax.batch has neither _sharded nor _compiled"}
     params = batch_params(cfg.params, size)
     arrays = jax.device_put(jax.tree_util.tree_map(lambda x: np.asarray(x, np.float64), params),
                             NamedSharding(mesh, P("batch")))
-    text = fn.lower(arrays).compile().as_text()
+    text = fn.lower(arrays, *extra).compile().as_text()
     if hlo_dir:
         (hlo_dir / f"simulate_batch_{strategy}_K{cells}.hlo.txt").write_text(text)
     return {"program": f"simulate_batch {strategy} (batch {size})", "history_cells": cells, "dt_s": dt,
@@ -290,12 +339,14 @@ def machine_info() -> dict:
 
 
 def print_table(rows) -> None:
-    head = f"{'name':<40} {'ns/step med':>12} {'min':>10} {'max':>10} {'ratio':>9}  ratio of"
+    head = (f"{'name':<46} {'ns/step med':>11} {'min':>8} {'max':>8} {'ratio':>7} {'cpu/wall':>8}"
+            "  ratio of")
     print(head)
     print("-" * len(head))
     for r in rows:
-        ratio = f"{r['ratio']:9.3g}" if "ratio" in r else " " * 9
-        print(f"{r['name']:<40} {r['ns_median']:12.4g} {r['ns_min']:10.4g} {r['ns_max']:10.4g} {ratio}  "
+        ratio = f"{r['ratio']:7.3g}" if "ratio" in r else " " * 7
+        cpu = f"{np.median(r['cpu_over_wall']):8.2f}" if r.get("cpu_over_wall") else " " * 8
+        print(f"{r['name']:<46} {r['ns_median']:11.4g} {r['ns_min']:8.4g} {r['ns_max']:8.4g} {ratio} {cpu}  "
               f"{r.get('ratio_of', '')}")
 
 
@@ -306,6 +357,8 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=None, help="timed repeats (default 5, quick 1)")
     parser.add_argument("--save-hlo", action="store_true",
                         help="also write the compiled HLO text next to the JSON")
+    parser.add_argument("--wait-idle", type=float, default=0.0, metavar="SECONDS",
+                        help="first wait up to SECONDS until other processes leave the CPUs idle")
     args = parser.parse_args(argv)
 
     quick = args.quick
@@ -318,6 +371,8 @@ def main(argv=None) -> int:
     out_path = Path(args.out)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     hlo_dir = out_path.parent if args.save_hlo else None
+    idle = wait_until_idle(args.wait_idle) if args.wait_idle > 0 else {"waited_s": 0.0}
+    idle["cpu_busy_fraction_before"] = cpu_busy_fraction(1.0)
     load_before = os.getloadavg()
     t_start = time.perf_counter()
     print(f"len(jax.devices()) = {len(jax.devices())} ({jax.default_backend()}), "
@@ -363,21 +418,30 @@ def main(argv=None) -> int:
            hlo_check_batch("vmap", batches[0], 256, 1e-5, n_long, hlo_dir)]
 
     load_after = os.getloadavg()
+    idle["cpu_busy_fraction_after"] = cpu_busy_fraction(1.0)
     elapsed = time.perf_counter() - t_start
     print()
     print_table(rows)
     print()
     print(f"{'HLO program':<40} {'K':>6} {'f64[K] copies':>14} {'all copies':>11} {'small_call':>11}")
     for h in hlo:
+        if "skipped" in h:
+            print(f"{h['program']:<40} {h['history_cells']:>6}  skipped: {h['skipped']}")
+            continue
         print(f"{h['program']:<40} {h['history_cells']:>6} {h['history_buffer_copies']:>14} "
               f"{h['all_copy_instructions']:>11} {str(h['small_call_hoisted']):>11}")
     print()
     print(f"load average after: {load_after[0]:.2f} {load_after[1]:.2f} {load_after[2]:.2f}; "
           f"total {elapsed:.0f} s")
-    busy = max(load_before[0], load_after[0]) > 0.5 * (os.cpu_count() or 1)
+    # Our own run keeps up to every core busy, so the load average after it says little;
+    # the 1-min load before, and the other processes' CPU use just after, tell.
+    ncpu = os.cpu_count() or 1
+    busy_after = idle.get("cpu_busy_fraction_after")
+    busy = load_before[0] > 0.5 * ncpu or (busy_after is not None and busy_after > 0.25)
     if busy:
-        print("WARNING: the machine was loaded (1-min load average above half the core count); "
-              "timings may be inflated: rerun on an idle machine.")
+        print("WARNING: other processes were using the CPUs (1-min load before "
+              f"{load_before[0]:.2f}, CPUs {100 * (busy_after or 0):.0f} % busy just after); "
+              "timings may be inflated: rerun on an idle machine (--wait-idle 600).")
 
     result = {
         "benchmark": "experiments/bench_simulate.py",
@@ -387,6 +451,7 @@ def main(argv=None) -> int:
         "load_average_before": list(load_before),
         "load_average_after": list(load_after),
         "load_warning": busy,
+        "idle_check": idle,
         "elapsed_s": elapsed,
         "rows": rows,
         "numba_check": check,

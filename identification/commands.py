@@ -139,3 +139,165 @@ def add_regress_command(subparsers) -> argparse.ArgumentParser:
                    help="manifest only: start of the steady part [s] for every test (default: detected)")
     p.set_defaults(func=_cmd_regress)
     return p
+
+
+# ---------------------------------------------------------------- drilljax fit
+
+
+def plot_fit(result):
+    """Measured against simulated for each test, the drop-test curves and the loss history."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, axes = plt.subplots(2, 3, figsize=(14, 7.5))
+    panels = [("wob_n", "mean WOB [N]", 1.0), ("tob_nm", "mean TOB [N·m]", 1.0), ("rop_m_s", "ROP [mm/s]", 1e3)]
+    weights = [row["applied_weight_n"] for row in result.tests]
+    for ax, (feat, label, scale) in zip(axes[0], panels, strict=True):
+        meas = [row.get(f"measured_{feat}", np.nan) * scale for row in result.tests]
+        sim = [row.get(f"simulated_{feat}", np.nan) * scale for row in result.tests]
+        ax.plot(weights, meas, "o", label="measured")
+        ax.plot(weights, sim, "x", ms=9, label="simulated (fitted)")
+        ax.set_xlabel("total applied weight [N]")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend()
+    ax = axes[1][0]
+    for curve in result.drop_curves:
+        line, = ax.plot(curve["time_s"], np.asarray(curve["measured_m"]) * 1e3, ".", ms=3,
+                        label=f"{curve['test_id']} ({curve['kind']}) measured")
+        ax.plot(curve["time_s"], np.asarray(curve["simulated_m"]) * 1e3, "-", color=line.get_color(), lw=1)
+    ax.set_xlabel("time since release [s]")
+    ax.set_ylabel("position [mm]")
+    ax.set_title("drop tests (dots: measured, lines: fitted model)")
+    if result.drop_curves:
+        ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    ax = axes[1][1]
+    ax.semilogy(np.arange(len(result.loss_history)), result.loss_history, "o-")
+    ax.set_xlabel("accepted iteration")
+    ax.set_ylabel("loss ½Σr²")
+    ax.set_title("loss history (sigmas re-estimated between the two passes)")
+    ax.grid(alpha=0.3)
+    ax = axes[1][2]
+    ax.axis("off")
+    lines = [f"{k}: {v['value']:.5g} ± {v['stderr']:.2g}" for k, v in result.parameters.items()]
+    lines.append("converged" if result.converged else "NOT converged")
+    ax.text(0.0, 1.0, "\n".join(lines), va="top", family="monospace", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, steady_start_s=None,
+            progress=True):
+    """Load the data, start from the regression, fit, and write fit.json, fitted.toml, fit.png.
+
+    Returns (FitResult, RegressionResult or None).
+    """
+    from drilljax import io
+    from drilljax.config import Config, load_config
+    from identification.data import load_drilloff_series, load_drop_tests
+    from identification.fitting import fit
+    from identification.regression import regress
+
+    cfg = config if isinstance(config, Config) else load_config(config)
+    dataset = load_drilloff_series(drilloff, steady_start_s=steady_start_s) if drilloff else None
+    drops = load_drop_tests(drop) if drop else None
+    start, reg = {}, None
+    if dataset is not None and len(dataset) >= 3:
+        reg = regress(dataset.summary_frame(), cfg.params.radius_m, cfg.params.wearflat_length_m)
+        start = {k: reg.parameters[k].value for k in ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu")}
+    result = fit(cfg, dataset, drops, free=free, start=start, progress=progress)
+    payload = result.to_json_dict()
+    payload["regression_start"] = {k: v for k, v in start.items()}
+    png = _render_png(plot_fit(result))
+    toml = result.fitted_config.to_toml()
+    out_dir = Path(out_dir)
+    io.write_json(out_dir / "fit.json", payload)
+    io.write_text(out_dir / "fitted.toml", toml)
+    with io.atomic_path(out_dir / "fit.png") as tmp:
+        tmp.write_bytes(png)
+    return result, reg
+
+
+def _cmd_fit(args) -> int:
+    from drilljax.config import ConfigError
+    from identification.data import DataError
+    from identification.fitting import FitError
+
+    free = tuple(f.strip() for f in args.free.split(",") if f.strip()) if args.free else None
+    try:
+        result, _ = run_fit(args.config, args.drilloff, args.drop, args.out, free=free,
+                            steady_start_s=args.steady_start_s, progress=not args.quiet)
+    except (DataError, ConfigError, FitError) as err:
+        print(f"drilljax fit: {err}\nNothing was written.", file=sys.stderr)
+        return EXIT_USAGE
+    print(f"wrote {Path(args.out) / 'fit.json'}, fitted.toml, fit.png")
+    for name, est in result.parameters.items():
+        print(f"  {name:<22} {est['value']:.6g} ± {est['stderr']:.3g}   (start {est['start']:.6g})")
+    print("  converged" if result.converged else "  NOT converged")
+    for note in result.warnings:
+        print(f"  warning: {note}")
+    return 0
+
+
+def add_fit_command(subparsers) -> argparse.ArgumentParser:
+    from identification.fitting import FIT_PARAMETERS
+
+    p = subparsers.add_parser("fit", help="fit rock and rig parameters through the simulator",
+                              description="Joint least squares over drill-off and drop tests with the "
+                                          "variant-2 model; writes fit.json, fitted.toml and fit.png.")
+    p.add_argument("--drilloff", metavar="MANIFEST.csv", help="drill-off time-series manifest (SPEC §5)")
+    p.add_argument("--drop", metavar="MANIFEST.csv", help="drop-test manifest (SPEC §5)")
+    p.add_argument("--config", required=True, metavar="RIG.toml", help="rig configuration (variant 2)")
+    p.add_argument("--free", metavar="NAMES",
+                   help=f"comma-separated parameters to fit, among {', '.join(FIT_PARAMETERS)} "
+                        "(default: what the data inform)")
+    p.add_argument("--out", default="out", help="output directory (default: out)")
+    p.add_argument("--steady-start-s", type=float, default=None, metavar="S",
+                   help="start of the steady part [s] for every test (default: detected)")
+    p.add_argument("--quiet", action="store_true", help="no iteration log")
+    p.set_defaults(func=_cmd_fit)
+    return p
+
+
+# ---------------------------------------------------------------- drilljax synth
+
+
+def _cmd_synth(args) -> int:
+    import numpy as np
+
+    from drilljax.config import ConfigError, load_config
+    from identification.synthetic import make_lab_dataset
+
+    try:
+        cfg = load_config(args.config, overrides=args.set)
+        lo, hi, n = args.weights.split(":")
+        weights = np.linspace(float(lo), float(hi), int(n))
+    except ConfigError as err:
+        print(f"drilljax synth: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except ValueError:
+        print(f"drilljax synth: --weights must be LO:HI:N (N), got {args.weights!r}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        make_lab_dataset(cfg, args.out, applied_weights_n=weights, duration_s=args.duration, seed=args.seed)
+    except (ValueError, ConfigError) as err:
+        print(f"drilljax synth: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    print(f"wrote {args.out}/drilloff.csv ({len(weights)} tests), drops.csv, truth.json, rig.toml")
+    return 0
+
+
+def add_synth_command(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("synth", help="a synthetic lab dataset in the SPEC §5 formats",
+                              description="Simulate the lab rig with the config's (true) parameters over a "
+                                          "range of applied weights, sample at 1000 Hz, add sensor noise "
+                                          "and rotor unbalance, and write drill-off and drop-test files.")
+    p.add_argument("--config", required=True, metavar="RIG.toml", help="variant-2 config with the true parameters")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    p.add_argument("--weights", default="1300:2300:6", metavar="LO:HI:N", help="applied weights [N]")
+    p.add_argument("--duration", type=float, default=4.0, help="record length per drill-off test [s]")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="synthetic", help="output directory (default: synthetic)")
+    p.set_defaults(func=_cmd_synth)
+    return p

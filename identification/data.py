@@ -468,6 +468,11 @@ class TorqueCalibration:
         rpm = np.asarray(omega_rad_s) * 60.0 / TWO_PI
         return self.intercept_nm + self.per_rpm_nm * rpm + self.per_amp_nm * np.asarray(current_rms_a)
 
+    def current_rms(self, torque_nm, omega_rad_s):
+        """Inverse of :meth:`torque`: the RMS current [A] that eq. B.4 maps to ``torque_nm`` at Ω."""
+        rpm = np.asarray(omega_rad_s) * 60.0 / TWO_PI
+        return (np.asarray(torque_nm) - self.intercept_nm - self.per_rpm_nm * rpm) / self.per_amp_nm
+
     def torque_series(self, omega_rad_s, current_a):
         """Per-sample eq. B.4 with |i| in place of i_rms (an approximation) [N m], shape of the inputs."""
         return self.torque(omega_rad_s, np.abs(np.asarray(current_a)))

@@ -444,7 +444,7 @@ def plot_regression(result: RegressionResult, frame=None):
     ax.plot([s_cut], [e_cut], "*", color="C3", markersize=14,
             label=f"cutting point (ζε, ε) = ({s_cut:.4g}, {e_cut:.4g}) MPa")
     for tid, s, e in zip(ids, s_mpa, e_mpa, strict=False):
-        if np.isfinite(s) and np.isfinite(e) and len(ids) <= 25:
+        if np.isfinite(s) and np.isfinite(e) and len(ids) <= 12:
             ax.annotate(str(tid), (s, e), fontsize=6, xytext=(3, 3), textcoords="offset points")
     ax.set_xlabel("drilling strength S = WOB/(a d) [MPa]")
     ax.set_ylabel("specific energy E = 2 TOB/(a² d) [MPa]")

@@ -22,7 +22,6 @@ noise model) and ``rig.toml`` (the config the data was made with).
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 
 import jax
@@ -33,6 +32,7 @@ import pandas as pd
 from drilljax import io
 from drilljax.batch import simulate_batch
 from drilljax.drop_test import simulate_drop
+from identification.data import TorqueCalibration
 
 SAMPLE_RATE_HZ = 1000.0
 
@@ -56,19 +56,6 @@ class SensorNoise:
         return cls(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0))
 
 
-@dataclasses.dataclass(frozen=True)
-class TorqueCalibration:
-    """Appendix B, eq. B.4: T = intercept + speed_coeff * rpm + current_coeff * i [N m]."""
-
-    intercept_nm: float = 59.985
-    speed_coeff_nm_per_rpm: float = -0.295
-    current_coeff_nm_per_a: float = 26.48
-
-    def current_a(self, torque_nm, omega_rad_s):
-        rpm = np.asarray(omega_rad_s) * 60.0 / (2 * math.pi)
-        return (np.asarray(torque_nm) - self.intercept_nm - self.speed_coeff_nm_per_rpm * rpm) / self.current_coeff_nm_per_a
-
-
 def _batch(params, **fields):
     n = len(next(iter(fields.values())))
     base = jax.tree_util.tree_map(lambda x: jnp.full(n, x, jnp.float64), params)
@@ -77,8 +64,9 @@ def _batch(params, **fields):
 
 def make_lab_dataset(config, out_dir, *, applied_weights_n, duration_s: float = 4.0, seed: int = 0,
                      noise: SensorNoise = SensorNoise(), drop_kinds=("head", "head", "string", "string"),
-                     drop_duration_s: float = 0.5, perturbation: float = 0.2,
-                     calibration: TorqueCalibration = TorqueCalibration(), progress: bool = True) -> dict:
+                     drop_duration_s: float = 0.5, perturbation: float | None = None,
+                     calibration: TorqueCalibration = TorqueCalibration(), tool_label: str | None = None,
+                     progress: bool = True) -> dict:
     """Simulate and write a synthetic lab dataset in the SPEC §5 formats.
 
     Args:
@@ -89,8 +77,11 @@ def make_lab_dataset(config, out_dir, *, applied_weights_n, duration_s: float = 
       out_dir: folder to write (created).
       applied_weights_n: the drill-off tests' total applied weights [N].
       duration_s: length of each drill-off record [s]; the run starts in steady
-        drilling with a ``perturbation`` kick on V, so it begins with a transient.
+        drilling with a ``perturbation`` kick on V (default: the config's).
       seed: NumPy random seed of the noise.
+      tool_label: the manifest's ``tool`` column (default: the config's tool). A lab
+        names its tool configuration ("double-strong") even when the true constants
+        differ from Table 5.2, which is what a fit then finds out.
 
     Returns:
       The truth record written to ``truth.json``.
@@ -101,8 +92,10 @@ def make_lab_dataset(config, out_dir, *, applied_weights_n, duration_s: float = 
     rng = np.random.default_rng(seed)
     dt = config.dt_s
     save_every = max(1, round(1.0 / (SAMPLE_RATE_HZ * dt)))
-    run = config.replace({"numerics.duration_s": duration_s, "numerics.save_every": save_every,
-                          "numerics.perturbation": perturbation})
+    overrides = {"numerics.duration_s": duration_s, "numerics.save_every": save_every}
+    if perturbation is not None:
+        overrides["numerics.perturbation"] = perturbation
+    run = config.replace(overrides)
     weights = [float(w) for w in applied_weights_n]
     for w in weights:  # validate every weight before any compute
         run.replace({"operation.applied_weight_n": w})
@@ -121,7 +114,7 @@ def make_lab_dataset(config, out_dir, *, applied_weights_n, duration_s: float = 
         head = tr.head_position + 0.05 + unbalance + rng.normal(0, noise.head_position_m, n)
         deflection = tr.tool_compression + rng.normal(0, noise.tool_deflection_m, n)
         omega_meas = tr.omega + rng.normal(0, noise.speed_rad_s, n)
-        current = calibration.current_a(tr.tob, tr.omega) + rng.normal(0, noise.motor_current_a, n)
+        current = calibration.current_rms(tr.tob, tr.omega) + rng.normal(0, noise.motor_current_a, n)
         frame = pd.DataFrame({
             "time_s": t,
             "wob_n": tr.wob + rng.normal(0, noise.load_cell_n, n),
@@ -135,7 +128,7 @@ def make_lab_dataset(config, out_dir, *, applied_weights_n, duration_s: float = 
         files[name] = frame
         manifest.append({"test_id": f"T{i + 1:02d}", "file": name, "applied_weight_n": w,
                          "omega_rad_s": omega0, "bhp_psi": float(p.bhp_psi), "flow_gpm": float(p.flow_gpm),
-                         "tool": run.tool})
+                         "tool": tool_label or run.tool})
 
     drops = []
     n_drop = round(drop_duration_s / dt)

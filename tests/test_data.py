@@ -505,6 +505,8 @@ def test_motor_current_torque_uses_rms_over_the_steady_part(tmp_path):
     assert np.isclose(avg.current_rms_a, math.sqrt(2.5), rtol=1e-12)
     assert np.isclose(avg.tob_nm, 59.985 - 0.295 * rpm + 26.48 * math.sqrt(2.5), rtol=1e-12)
     assert data[0].tob_nm is None and data[0].torque_nm.shape == (600,)
+    cal = TorqueCalibration()
+    assert np.isclose(cal.torque(25.0, cal.current_rms(18.0, 25.0)), 18.0, rtol=1e-14)
 
 
 # --------------------------------------------------------------------------- time series: refusals

@@ -1,0 +1,143 @@
+"""``drilljax map``: a stability map over two config keys, to map.csv and map.png (SPEC §6).
+
+    drilljax map CONFIG.toml --x KEY=LO:HI:N --y KEY=LO:HI:N [--set KEY=VALUE]... [--out DIR]
+                 [--chunk-cells N] [--quiet]
+
+``--x operation.omega_rad_s=5:25:41`` sweeps Omega_o over ``numpy.linspace(5, 25,
+41)`` [rad/s]; values are in the key's SI unit (N, Pa, m, rad/s, ...). Every
+argument, the config and every swept value are checked before any compute;
+errors go to stderr with status 2. A rerun with the same arguments resumes an
+interrupted map from ``DIR/map.csv``.
+
+The lead wires :func:`add_map_command` into ``drilljax.cli.build_parser``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+EXIT_USAGE = 2
+
+
+class AxisError(ValueError):
+    """A ``--x``/``--y`` argument that is not ``KEY=LO:HI:N``."""
+
+
+def parse_axis(text: str, flag: str = "--x") -> tuple:
+    """``"KEY=LO:HI:N"`` -> ``(KEY, numpy.linspace(LO, HI, N))``.
+
+    LO and HI are floats in the key's SI unit, N >= 1 an integer; N = 1 needs
+    LO = HI. Raises AxisError naming the flag and what is wrong.
+    """
+    import numpy as np
+
+    key, eq, spec = str(text).partition("=")
+    key = key.strip()
+    example = f"e.g. {flag} operation.wob_n=30000:90000:25"
+    if not eq or not key:
+        raise AxisError(f"{flag} {text!r}: expected KEY=LO:HI:N with KEY as section.key ({example})")
+    parts = spec.split(":")
+    if len(parts) != 3:
+        raise AxisError(f"{flag} {text!r}: expected LO:HI:N after '{key}=', got {spec!r} ({example})")
+    try:
+        lo, hi = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise AxisError(f"{flag} {text!r}: LO and HI must be numbers, got {parts[0]!r} and {parts[1]!r}") \
+            from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise AxisError(f"{flag} {text!r}: LO and HI must be finite")
+    try:
+        n = int(parts[2])
+    except ValueError:
+        raise AxisError(f"{flag} {text!r}: N must be an integer number of values, got {parts[2]!r}") from None
+    if n < 1:
+        raise AxisError(f"{flag} {text!r}: N = {n} must be >= 1")
+    if n == 1 and lo != hi:
+        raise AxisError(f"{flag} {text!r}: N = 1 needs LO = HI (one value), got {lo:g} and {hi:g}")
+    if n > 1 and lo == hi:
+        raise AxisError(f"{flag} {text!r}: LO = HI = {lo:g} with N = {n} repeats one value; use N = 1")
+    return key, np.linspace(lo, hi, n)
+
+
+def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, title: str | None = None):
+    """Compute (or resume) a map and write ``out_dir``/map.csv, map.meta.json and map.png.
+
+    Args:
+      config: validated base Config.
+      x, y: ``(key, values)`` as for ``drilljax.maps.stability_map``.
+      out_dir: output directory (created).
+      quiet: no progress bar.
+      chunk_cells: cells per chunk (default by backend).
+      title: figure title (default: the config's source and duration).
+
+    Returns the map DataFrame. Raises ConfigError / MapResumeError before any compute.
+    """
+    from drilljax import io, plotting
+    from drilljax.maps import plot_map, stability_map
+
+    out_dir = Path(out_dir)
+    # Validate before creating anything, so a refused map leaves no directory behind.
+    from drilljax.maps import validate_grid
+
+    validate_grid(config, x, y)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    frame = stability_map(config, x, y, chunk_cells=chunk_cells, out_csv=out_dir / "map.csv",
+                          progress=not quiet)
+    where = Path(config.source).name if config.source else f"variant {config.variant}"
+    fig = plot_map(frame, x[0], y[0], title=title or f"{where}: {config.duration_s:g} s per cell, "
+                   f"window from {config.window_start_s:g} s")
+    io.save_figure(out_dir / "map.png", fig)
+    plotting.close(fig)
+    return frame
+
+
+def _cmd_map(args) -> int:
+    from drilljax.config import ConfigError, load_config
+    from drilljax.maps import MapResumeError
+
+    try:
+        x = parse_axis(args.x, "--x")
+        y = parse_axis(args.y, "--y")
+    except AxisError as err:
+        print(f"drilljax map: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    if args.chunk_cells is not None and args.chunk_cells < 1:
+        print(f"drilljax map: --chunk-cells {args.chunk_cells} must be >= 1", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        config = load_config(args.config, overrides=args.set)
+        frame = run_map(config, x, y, Path(args.out), quiet=args.quiet, chunk_cells=args.chunk_cells)
+    except (ConfigError, MapResumeError) as err:
+        print(f"drilljax map: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    out = Path(args.out)
+    counts = frame["regime"].where(frame["fault"] == "", "fault").value_counts()
+    if not args.quiet:
+        print(f"wrote {out}/map.csv, map.png ({len(frame)} cells)")
+    for regime, count in counts.items():
+        print(f"  {regime:<24} {count:6d} cells")
+    return 0
+
+
+def add_map_command(subparsers) -> argparse.ArgumentParser:
+    """Register ``map`` on an ``argparse`` subparsers object; returns its parser (``func`` set)."""
+    p = subparsers.add_parser(
+        "map", help="stability map over two config keys (map.csv, map.png)",
+        description="Simulate every cell of a grid over two physical parameters and label its regime "
+                    "(SPEC §6). Values are in the key's SI unit. A rerun resumes an interrupted map.")
+    p.add_argument("config", help="TOML configuration (SPEC §4)")
+    p.add_argument("--x", required=True, metavar="KEY=LO:HI:N",
+                   help="x axis: config key and linspace(LO, HI, N), e.g. operation.omega_rad_s=5:25:41")
+    p.add_argument("--y", required=True, metavar="KEY=LO:HI:N",
+                   help="y axis, e.g. operation.wob_n=30000:90000:25")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a config key (repeatable), e.g. --set numerics.duration_s=30")
+    p.add_argument("--out", default="out", help="output directory (default: out)")
+    p.add_argument("--chunk-cells", type=int, default=None, metavar="N",
+                   help="cells per chunk (default: 256 on CPU, 16384 on GPU)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_map)
+    return p

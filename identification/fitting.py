@@ -1,0 +1,507 @@
+"""Gradient-based identification through the simulator (``drilljax fit``).
+
+Every drill-off test is simulated with the variant-2 rig model at its own applied
+weight, speed, pressure and flow (one compiled function for the whole dataset,
+sharded over devices), and every drop test with the same equations
+(``drilljax.drop_test``). One joint weighted least-squares loss
+
+    L(z) = 1/2 sum_i r_i(z)^2,   r_i = (simulated_i - measured_i) / sigma_i
+
+is minimised over the free parameters, mapped to stay positive as
+p = p_start exp(z), by Levenberg-Marquardt steps written as an optax gradient
+transformation (``scale_by_levenberg_marquardt``).
+
+Residuals: per drill-off test the window means of WOB, TOB and ROP and, where the
+files carry the tool deflection, its standard deviation over the window (the
+axial-motion feature; offsets cancel); per drop test the position curve.
+
+Jacobians: forward mode (``jax.jacfwd`` of each test's features with respect to
+z, memory independent of the simulated time). Where the bit loses contact
+(V or Omega through zero), explicit Euler steps through the c1 = -2e5 sigmoid band
+and the pathwise derivative is meaningless (non-finite or absurdly large; see the
+README). Such a test is flagged and its Jacobian is taken as a central secant over
+a finite step (``FitOptions.secant_step`` in z, i.e. a few percent in the
+parameters), which averages over the fast switching. Which test used which is
+reported; nothing is silent.
+
+Standard errors come from the Gauss-Newton J^T J at the optimum, with each
+residual group's sigma re-estimated from its own residuals, so
+cov(z) = s^2 (J^T J)^-1 and stderr(p) = p stderr(z).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from typing import NamedTuple, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from drilljax.batch import map_over_devices
+from drilljax.drop_test import simulate_drop
+from drilljax.simulation import _simulate_pure
+
+FIT_PARAMETERS = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu", "tool_stiffness_n_m", "tool_damping_ns_m",
+                  "rack_pinion_ns_m", "seal_ns_m")
+ROCK_PARAMETERS = FIT_PARAMETERS[:4]
+FEATURES = ("wob_n", "tob_nm", "rop_m_s", "deflection_std_m")
+# Initial residual scales (re-estimated from the residuals after a first convergence).
+_INITIAL_RELATIVE_SIGMA = {"wob_n": 0.01, "tob_nm": 0.01, "rop_m_s": 0.01, "deflection_std_m": 0.05}
+_INITIAL_DROP_SIGMA_M = 1e-3
+
+
+class FitError(ValueError):
+    """The data cannot identify what was asked (e.g. a free parameter nothing depends on)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class FitOptions:
+    """Knobs of the fit.
+
+    max_iterations: Levenberg-Marquardt iterations per pass (two passes: the second
+      after re-estimating each residual group's sigma).
+    tolerance: converged when the relative loss decrease and the largest step in z
+      fall below it.
+    secant_step: half-width in z of the central secant used where forward-mode
+      derivatives are meaningless (0.02: +-2 % in the parameter).
+    jacobian_limit: a forward-mode relative sensitivity d ln f/d z of a window mean
+      (WOB, TOB, ROP) above this marks the test's derivative as meaningless.
+    drop_points: samples of each drop curve used as residuals.
+    """
+
+    max_iterations: int = 20
+    tolerance: float = 1e-7
+    secant_step: float = 0.02
+    jacobian_limit: float = 1e3
+    drop_points: int = 100
+    initial_damping: float = 1e-3
+
+
+class LMState(NamedTuple):
+    damping: jax.Array
+
+
+def scale_by_levenberg_marquardt(initial_damping: float = 1e-3) -> optax.GradientTransformationExtraArgs:
+    """Levenberg-Marquardt as an optax transformation.
+
+    ``update(grads, state, params, *, hessian, improved)`` turns the loss gradient
+    g = J^T r into the step -(J^T J + lambda diag(J^T J))^-1 g. ``improved`` (did
+    the last step lower the loss?) adapts lambda: /3 on success, x4 on failure.
+    """
+
+    def init(params):
+        del params
+        return LMState(jnp.asarray(initial_damping, jnp.float64))
+
+    def update(grads, state, params=None, *, hessian, improved=True, **_):
+        del params
+        damping = jnp.where(improved, state.damping / 3.0, state.damping * 4.0)
+        diag = jnp.diag(hessian)
+        system = hessian + damping * jnp.diag(jnp.where(diag > 0, diag, 1.0))
+        step = -jnp.linalg.solve(system, grads)
+        return step, LMState(damping)
+
+    return optax.GradientTransformationExtraArgs(init, update)
+
+
+# ------------------------------------------------------------------ per-test model
+
+
+def _apply(base, z, reference, free: tuple):
+    return base._replace(**{name: reference[i] * jnp.exp(z[i]) for i, name in enumerate(free)})
+
+
+def _features(params, settings, window_sample: int):
+    """Window means of WOB, TOB, ROP and the std of the tool deflection (simulated)."""
+    tr = _simulate_pure(params, settings)
+    x = tr.tool_compression[window_sample:]
+    std = jnp.sqrt(jnp.mean((x - jnp.mean(x)) ** 2) + 1e-30)
+    s = tr.summary
+    return jnp.stack([s.wob_n, s.tob_nm, s.rop_m_s, std]), tr.fault.step
+
+
+def _drilloff_value(member, shared, *, settings, window_sample, free):
+    base, z = member
+    reference = shared
+    return _features(_apply(base, z, reference, free), settings, window_sample)
+
+
+def _drilloff_jacobian(member, shared, *, settings, window_sample, free):
+    base = member
+    z, reference = shared
+
+    def f(zz):
+        return _features(_apply(base, zz, reference, free), settings, window_sample)[0]
+
+    value, fault = _features(_apply(base, z, reference, free), settings, window_sample)
+    return value, jax.jacfwd(f)(z), fault
+
+
+# ------------------------------------------------------------------ results
+
+
+@dataclasses.dataclass
+class FitResult:
+    """Outcome of :func:`fit` (SPEC §6 ``fit.json`` via :meth:`to_json_dict`)."""
+
+    parameters: dict  # name -> {"value", "stderr", "start"}
+    fixed: dict  # name -> value (not free)
+    correlation: np.ndarray
+    free: tuple
+    loss_history: list
+    converged: bool
+    iterations: int
+    tests: list  # per drill-off test: measured and simulated features, jacobian method
+    drops: list  # per drop: rms residual, kind
+    warnings: list
+    fitted_config: object
+    drop_curves: list = dataclasses.field(default_factory=list)
+
+    def to_json_dict(self) -> dict:
+        return {
+            "parameters": {k: {"value": v["value"], "stderr": v["stderr"]} for k, v in self.parameters.items()},
+            "start": {k: v["start"] for k, v in self.parameters.items()},
+            "fixed": self.fixed,
+            "free": list(self.free),
+            "correlation": {"names": list(self.free), "matrix": np.asarray(self.correlation).tolist()},
+            "loss_history": self.loss_history,
+            "converged": self.converged,
+            "iterations": self.iterations,
+            "tests": self.tests,
+            "drops": self.drops,
+            "warnings": self.warnings,
+        }
+
+
+# ------------------------------------------------------------------ the fit
+
+
+class _Problem:
+    """Everything fixed for one dataset: batched test inputs, targets, compiled functions."""
+
+    def __init__(self, config, dataset, drops, free, options: FitOptions, start: dict):
+        self.config = config
+        self.options = options
+        self.free = tuple(free)
+        self.tests = list(dataset) if dataset is not None else []
+        self.drops = list(drops or [])
+        dt = config.dt_s
+        self.reference = jnp.asarray([float(start[name]) for name in self.free], jnp.float64)
+
+        # One Settings for every test, so the dataset compiles once: the shortest
+        # record, and the latest steady start as the analysis window.
+        if self.tests:
+            duration = min(float(t.time_s[-1] - t.time_s[0]) for t in self.tests)
+            window = min(max(float(t.steady.start_s - t.time_s[0]) for t in self.tests), 0.8 * duration)
+            sample_dt = float(np.median([t.dt_s for t in self.tests]))
+            save_every = max(1, round(sample_dt / dt))
+            run = config.replace({"numerics.duration_s": duration, "analysis.window_start_s": window,
+                                  "numerics.save_every": save_every})
+            self.settings = run.settings
+            self.window_sample = self.settings.window_start_step // save_every
+            bases = [config.replace(t.operation()).params for t in self.tests]
+            self.base = jax.tree_util.tree_map(lambda *xs: jnp.asarray(xs, jnp.float64), *bases)
+            self.measured, self.mask = self._measured_features()
+            self.value_fn = functools.partial(_drilloff_value, settings=self.settings,
+                                              window_sample=self.window_sample, free=self.free)
+            self.jac_fn = functools.partial(_drilloff_jacobian, settings=self.settings,
+                                            window_sample=self.window_sample, free=self.free)
+        self.drop_data = [self._drop_target(d) for d in self.drops]
+        self.sigma = self._initial_sigma()
+
+    # -- targets
+    def _measured_features(self):
+        rows, masks = [], []
+        for t in self.tests:
+            a = t.averages
+            defl = np.nan
+            if t.tool_deflection_m is not None and not self.config.settings.rigid_coupling:
+                x = t.tool_deflection_m[t.steady_slice]
+                x = x - np.polyval(np.polyfit(t.time_s[t.steady_slice], x, 1), t.time_s[t.steady_slice])
+                # White sensor noise adds var(diff)/2 to the variance; the vibration (a few
+                # Hz at 1 kHz sampling) barely changes between samples. Remove the noise.
+                noise_var = np.var(np.diff(x)) / 2
+                defl = math.sqrt(max(np.var(x) - noise_var, 0.0))
+            rows.append([a.wob_n, a.tob_nm, a.rop_m_s, defl])
+            masks.append([True, True, True, np.isfinite(defl)])
+        return np.asarray(rows), np.asarray(masks)
+
+    def _drop_target(self, drop):
+        dt = self.config.dt_s
+        sample_dt = drop.dt_s
+        save_every = max(1, round(sample_dt / dt))
+        n = len(drop.time_s)
+        n_steps = n * save_every
+        pick = np.unique(np.linspace(0, n - 1, min(self.options.drop_points, n)).round().astype(int))
+        return {"drop": drop, "save_every": save_every, "n_steps": n_steps, "pick": pick,
+                "measured": np.asarray(drop.position_m)[pick]}
+
+    def _initial_sigma(self):
+        sig = {}
+        if self.tests:
+            scale = np.abs(np.where(self.mask, self.measured, 1.0))
+            rel = np.asarray([_INITIAL_RELATIVE_SIGMA[f] for f in FEATURES])
+            sig["drilloff"] = np.maximum(scale * rel, 1e-12)
+        for kind in ("head", "string"):
+            sig[kind] = _INITIAL_DROP_SIGMA_M
+        return sig
+
+    # -- model evaluation
+    def drilloff(self, z, *, jacobian: bool):
+        if not self.tests:
+            return None
+        shared = (z, self.reference)
+        if not jacobian:
+            n = len(self.tests)
+            members = (self.base, jnp.broadcast_to(z, (n, z.size)))
+            value, fault = map_over_devices(self.value_fn, members, self.reference)
+            return np.asarray(value), None, np.asarray(fault), None
+        value, jac, fault = map_over_devices(self.jac_fn, self.base, shared)
+        value, jac, fault = np.asarray(value), np.array(jac), np.asarray(fault)
+        methods = ["forward-mode"] * len(self.tests)
+        # Relative sensitivities d ln f/d z of the window means: order 1 for a smooth
+        # response (d ln ROP/d ln eps is about -1); through a contact switch they blow up.
+        relative = jac[:, :3] / np.maximum(np.abs(value[:, :3, None]), 1e-300)
+        bad = [i for i in range(len(self.tests))
+               if not np.all(np.isfinite(jac[i][self.mask[i]]))
+               or np.max(np.abs(relative[i])) > self.options.jacobian_limit]
+        if bad:
+            jac[bad] = self._secant(z, bad)
+            for i in bad:
+                methods[i] = f"secant (+-{self.options.secant_step:g} in log p)"
+        return value, jac, fault, methods
+
+    def _secant(self, z, tests):
+        h = self.options.secant_step
+        p = z.size
+        members_z, index = [], []
+        for i in tests:
+            for k in range(p):
+                for sign in (1.0, -1.0):
+                    members_z.append(np.asarray(z) + sign * h * np.eye(p)[k])
+                    index.append(i)
+        base = jax.tree_util.tree_map(lambda x: x[np.asarray(index)], self.base)
+        value, _ = map_over_devices(self.value_fn, (base, jnp.asarray(np.stack(members_z))), self.reference)
+        value = np.asarray(value).reshape(len(tests), p, 2, len(FEATURES))
+        return np.transpose((value[:, :, 0] - value[:, :, 1]) / (2 * h), (0, 2, 1))
+
+    def drop(self, target, z, *, jacobian: bool):
+        drop = target["drop"]
+        base = self.config.params
+        reference = self.reference
+        free = self.free
+        rigid = self.config.settings.rigid_coupling
+
+        def f(zz):
+            p = _apply(jax.tree_util.tree_map(jnp.asarray, base), zz, reference, free)
+            _, pos = simulate_drop(p, kind=drop.kind, dt_s=self.config.dt_s, n_steps=target["n_steps"],
+                                   save_every=target["save_every"], rigid_coupling=rigid)
+            return pos[target["pick"]]
+
+        if jacobian:
+            return np.asarray(f(z)), np.asarray(jax.jacfwd(f)(z))
+        return np.asarray(f(z)), None
+
+    def residuals(self, z, *, jacobian: bool):
+        parts, jparts, info = [], [], {}
+        if self.tests:
+            value, jac, fault, methods = self.drilloff(z, jacobian=jacobian)
+            r = (value - self.measured) / self.sigma["drilloff"]
+            parts.append(r[self.mask])
+            info.update(value=value, fault=fault, methods=methods)
+            if jacobian:
+                jparts.append((jac / self.sigma["drilloff"][:, :, None])[self.mask])
+        info["drops"] = []
+        for target in self.drop_data:
+            sim, jac = self.drop(target, z, jacobian=jacobian)
+            sigma = self.sigma[target["drop"].kind]
+            parts.append((sim - target["measured"]) / sigma)
+            info["drops"].append(sim)
+            if jacobian:
+                jparts.append(jac / sigma)
+        r = np.concatenate(parts)
+        return r, (np.concatenate(jparts) if jacobian else None), info
+
+    def reestimate_sigma(self, z, n_free: int):
+        """Each group's sigma from its own residuals at z (dof-corrected)."""
+        r, _, info = self.residuals(z, jacobian=False)
+        n_total = r.size
+        correction = max(1.0 - n_free / max(n_total, 1), 0.1)
+        if self.tests:
+            raw = info["value"] - self.measured
+            new = self.sigma["drilloff"].copy()
+            for j in range(len(FEATURES)):
+                m = self.mask[:, j]
+                if m.any():
+                    rms = math.sqrt(np.mean(raw[m, j] ** 2) / correction)
+                    floor = 1e-6 * np.mean(np.abs(self.measured[m, j]))
+                    new[m, j] = max(rms, floor)
+            self.sigma["drilloff"] = new
+        for kind in ("head", "string"):
+            res = [sim - t["measured"] for sim, t in zip(info["drops"], self.drop_data, strict=True)
+                   if t["drop"].kind == kind]
+            if res:
+                allres = np.concatenate(res)
+                self.sigma[kind] = max(math.sqrt(np.mean(allres**2) / correction), 1e-9)
+
+
+def _levenberg_marquardt(problem: _Problem, z, options: FitOptions, history: list, progress: bool):
+    opt = scale_by_levenberg_marquardt(options.initial_damping)
+    state = opt.init(z)
+    r, jac, info = problem.residuals(z, jacobian=True)
+    loss = 0.5 * float(r @ r)
+    history.append(loss)
+    improved = True
+    converged = False
+    iterations = 0
+    for it in range(options.max_iterations):
+        iterations = it + 1
+        grad = jnp.asarray(jac.T @ r)
+        hess = jnp.asarray(jac.T @ jac)
+        step, state = opt.update(grad, state, z, hessian=hess, improved=improved)
+        # Gauss-Newton's predicted decrease: below the tolerance there is nothing left
+        # to gain (on chaotic tests the loss is noisy at that level).
+        predicted = -float(grad @ step) - 0.5 * float(step @ (hess @ step))
+        # With unit sigmas, a predicted gain of 1e-3 in 1/2 chi^2 moves the parameters by
+        # ~0.05 standard errors: statistically nothing.
+        if improved and predicted < max(options.tolerance * loss, 1e-3):
+            converged = True
+            break
+        z_try = optax.apply_updates(z, step)
+        r_try, _, _ = problem.residuals(z_try, jacobian=False)
+        loss_try = 0.5 * float(r_try @ r_try)
+        if progress:
+            print(f"  iteration {iterations}: loss {loss:.6g} -> {loss_try:.6g} "
+                  f"(damping {float(state.damping):.2g})", flush=True)
+        improved = bool(np.isfinite(loss_try) and loss_try < loss)
+        if improved:
+            decrease = (loss - loss_try) / max(loss, 1e-300)
+            z = z_try
+            r, jac, info = problem.residuals(z, jacobian=True)
+            loss = 0.5 * float(r @ r)
+            history.append(loss)
+            if decrease < options.tolerance and float(jnp.max(jnp.abs(step))) < 1e3 * options.tolerance:
+                converged = True
+                break
+        elif float(state.damping) > 1e6:
+            # No direction lowers the loss any more: the minimum within round-off.
+            converged = True
+            break
+    return z, r, jac, info, converged, iterations
+
+
+def default_free(dataset, drops, config) -> tuple:
+    """What the data can inform: the rock always; R_rp/R_seal with head/string drops; the tool
+    constants where the files carry the tool deflection (and the tool is not "none")."""
+    free = list(ROCK_PARAMETERS)
+    kinds = {d.kind for d in (drops or [])}
+    if dataset is not None and not config.settings.rigid_coupling and any(
+            t.tool_deflection_m is not None for t in dataset):
+        free += ["tool_stiffness_n_m", "tool_damping_ns_m"]
+    if "head" in kinds:
+        free.append("rack_pinion_ns_m")
+    if "string" in kinds:
+        free.append("seal_ns_m")
+    return tuple(free)
+
+
+def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start: Optional[dict] = None,
+        options: FitOptions = FitOptions(), progress: bool = True) -> FitResult:
+    """Fit the free parameters of a variant-2 config to drill-off and drop-test data.
+
+    Args:
+      config: the rig ``Config`` (variant 2): known constants and the starting values
+        of everything not in ``start``.
+      dataset: ``identification.data.DrilloffDataset`` (or a list of its tests), or None.
+      drops: list of ``identification.data.DropTest``, or None.
+      free: names from ``FIT_PARAMETERS`` (default: :func:`default_free`).
+      start: starting values by name (e.g. the regression estimate); others from the config.
+
+    Returns:
+      ``FitResult``.
+    """
+    if config.variant != 2:
+        raise FitError("fitting uses the lab-rig model: the config must be variant 2")
+    if dataset is None and not drops:
+        raise FitError("nothing to fit: give drill-off tests, drop tests or both")
+    free = tuple(free) if free else default_free(dataset, drops, config)
+    unknown = [f for f in free if f not in FIT_PARAMETERS]
+    if unknown:
+        raise FitError(f"cannot fit {', '.join(unknown)}; choose among {', '.join(FIT_PARAMETERS)}")
+    if config.settings.rigid_coupling and any(f.startswith("tool_") for f in free):
+        raise FitError('rig.tool = "none" has no tool spring or damper: do not free tool_stiffness_n_m/'
+                       "tool_damping_ns_m")
+    if not dataset and any(f in ROCK_PARAMETERS for f in free):
+        raise FitError("the rock parameters need drill-off tests: give --drilloff or leave them fixed")
+    kinds = {d.kind for d in (drops or [])}
+    if "rack_pinion_ns_m" in free and "head" not in kinds and not dataset:
+        raise FitError("rack_pinion_ns_m needs head drop tests")
+    values = {name: float(getattr(config.params, name)) for name in FIT_PARAMETERS}
+    values.update({k: float(v) for k, v in (start or {}).items()})
+    problem = _Problem(config, dataset, drops, free, options, values)
+    warnings = []
+
+    z = jnp.zeros(len(free), jnp.float64)
+    history: list = []
+    z, r, jac, info, converged1, it1 = _levenberg_marquardt(problem, z, options, history, progress)
+    # Second pass with each residual group's sigma estimated from its residuals.
+    problem.reestimate_sigma(z, len(free))
+    z, r, jac, info, converged, it2 = _levenberg_marquardt(problem, z, options, history, progress)
+    converged = converged and converged1
+
+    jtj = jac.T @ jac
+    dof = max(r.size - len(free), 1)
+    s2 = float(r @ r) / dof
+    rank = np.linalg.matrix_rank(jtj)
+    if rank < len(free):
+        warnings.append(f"J^T J has rank {rank} < {len(free)} free parameters: some combination is not "
+                        "identifiable from these data; its standard errors are infinite")
+        cov = np.full((len(free), len(free)), np.inf)
+        corr = np.full((len(free), len(free)), np.nan)
+    else:
+        cov = s2 * np.linalg.inv(jtj)
+        sd = np.sqrt(np.diag(cov))
+        corr = cov / np.outer(sd, sd)
+    fitted = {name: float(problem.reference[i] * np.exp(float(z[i]))) for i, name in enumerate(free)}
+    parameters = {
+        name: {"value": fitted[name], "stderr": fitted[name] * math.sqrt(cov[i, i]), "start": values[name]}
+        for i, name in enumerate(free)
+    }
+    fixed = {name: values[name] for name in FIT_PARAMETERS if name not in free}
+
+    tests = []
+    if problem.tests:
+        methods = info.get("methods") or ["forward-mode"] * len(problem.tests)
+        for i, t in enumerate(problem.tests):
+            row = {"test_id": t.test_id, "applied_weight_n": t.applied_weight_n, "jacobian": methods[i]}
+            for j, feat in enumerate(FEATURES):
+                if problem.mask[i, j]:
+                    row[f"measured_{feat}"] = float(problem.measured[i, j])
+                    row[f"simulated_{feat}"] = float(info["value"][i, j])
+            if int(info["fault"][i]) >= 0:
+                warnings.append(f"test {t.test_id}: the simulation faulted (see drilljax simulate)")
+            tests.append(row)
+        secant = [t["test_id"] for t in tests if t["jacobian"] != "forward-mode"]
+        if secant:
+            warnings.append(f"tests {', '.join(secant)}: forward-mode derivatives are meaningless (the bit "
+                            "loses contact: V passes through zero, where explicit Euler steps through the "
+                            "c1 sigmoid band); their Jacobians are central secants over "
+                            f"+-{options.secant_step:g} in log p")
+    drop_rows, drop_curves = [], []
+    for sim, target in zip(info["drops"], problem.drop_data, strict=True):
+        d = target["drop"]
+        resid = sim - target["measured"]
+        drop_rows.append({"test_id": d.test_id, "kind": d.kind, "rms_residual_m": float(np.sqrt(np.mean(resid**2)))})
+        drop_curves.append({"test_id": d.test_id, "kind": d.kind, "time_s": d.time_s[target["pick"]],
+                            "measured_m": target["measured"], "simulated_m": sim})
+    if not converged:
+        warnings.append(f"not converged after {options.max_iterations} iterations per pass")
+    fitted_params = config.params._replace(**fitted)
+    return FitResult(parameters=parameters, fixed=fixed, correlation=corr, free=free, loss_history=history,
+                     converged=converged, iterations=it1 + it2, tests=tests, drops=drop_rows,
+                     warnings=warnings, fitted_config=config.with_params(fitted_params),
+                     drop_curves=drop_curves)
