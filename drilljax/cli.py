@@ -12,6 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 EXIT_USAGE = 2
 EXIT_FAILED = 1
 
@@ -82,6 +84,48 @@ DEMO_CASES = (
 )
 
 
+DEMO_DATA = Path(__file__).resolve().parents[1] / "data" / "examples"
+
+
+def _demo_identification(out: Path, quiet: bool) -> None:
+    """Regress and fit the shipped synthetic dataset; print truth, regression and fit side by side."""
+    import json
+    import warnings
+
+    from drilljax.config import load_config
+    from identification.commands import run_fit, run_regression
+
+    if not (DEMO_DATA / "drilloff.csv").exists():
+        print(f"\n(no shipped dataset at {DEMO_DATA}; skipping identification)")
+        return
+    rig = load_config(DEMO_DATA / "rig.toml")
+    truth = json.loads((DEMO_DATA / "truth.json").read_text())["parameters"]
+    print(f"\n== Identification on {DEMO_DATA} (synthetic: the truth is known)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reg = run_regression(DEMO_DATA / "drilloff.csv", rig, out / "regress")
+        fitted, _ = run_fit(rig, DEMO_DATA / "drilloff.csv", DEMO_DATA / "drops.csv", out / "fit", progress=False)
+    print(f"  {'parameter':<20} {'true':>12} {'regression':>12} {'fit':>12} {'fit stderr':>11}")
+    for name, est in fitted.parameters.items():
+        r = reg.parameters[name].value if name in reg.parameters else float("nan")
+        print(f"  {name:<20} {truth[name]:>12.6g} {r:>12.6g} {est['value']:>12.6g} {est['stderr']:>11.3g}")
+    print("  fit converged" if fitted.converged else "  fit NOT converged")
+    print(f"  wrote {out / 'regress'}/regression.*, {out / 'fit'}/fit.json, fitted.toml, fit.png")
+
+
+def _demo_map(out: Path, quiet: bool) -> None:
+    try:
+        from drilljax.cli_map import run_map
+    except ImportError:  # pragma: no cover
+        return
+    from drilljax.config import load_config
+
+    print("\n== Coarse WOB x Omega stability map of the field preset (Table 4.1 base)")
+    config = load_config({"preset": "table4.1-sim2"}, overrides={"numerics.duration_s": 15.0})
+    run_map(config, ("operation.wob_n", np.linspace(30e3, 90e3, 4)),
+            ("operation.omega_rad_s", np.linspace(8.0, 24.0, 4)), out / "map", quiet)
+
+
 def _cmd_demo(args) -> int:
     from drilljax.config import load_config
 
@@ -95,6 +139,10 @@ def _cmd_demo(args) -> int:
         print(f"\n== {title}  ->  {out / name}")
         summary = run_simulation(config, out / name, quiet=args.quiet, title=title)
         _print_summary(summary)
+    if not args.no_identification:
+        _demo_identification(out, args.quiet)
+    if not args.no_map:
+        _demo_map(out, args.quiet)
     print(f"\ndemo finished in {time.perf_counter() - started:.1f} s; outputs under {out}/")
     return 0
 
@@ -129,6 +177,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demo", help="the pipeline on presets and shipped data")
     p.add_argument("--out", default="demo_out", help="output directory (default: demo_out)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--no-identification", action="store_true", help="skip the regression and fit")
+    p.add_argument("--no-map", action="store_true", help="skip the stability map")
     p.set_defaults(func=_cmd_demo)
     return parser
 

@@ -73,7 +73,7 @@ class FitOptions:
     drop_points: samples of each drop curve used as residuals.
     """
 
-    max_iterations: int = 20
+    max_iterations: int = 40
     tolerance: float = 1e-7
     secant_step: float = 0.02
     jacobian_limit: float = 1e3
@@ -141,6 +141,14 @@ def _drilloff_jacobian(member, shared, *, settings, window_sample, free):
     return value, jax.jacfwd(f)(z), fault
 
 
+@functools.lru_cache(maxsize=16)
+def _drilloff_functions(settings, window_sample: int, free: tuple):
+    # The same function objects for the same dataset shape, so that the compiled
+    # sharded maps (keyed by function) are reused by every iteration and every fit.
+    return (functools.partial(_drilloff_value, settings=settings, window_sample=window_sample, free=free),
+            functools.partial(_drilloff_jacobian, settings=settings, window_sample=window_sample, free=free))
+
+
 # ------------------------------------------------------------------ results
 
 
@@ -206,11 +214,9 @@ class _Problem:
             bases = [config.replace(t.operation()).params for t in self.tests]
             self.base = jax.tree_util.tree_map(lambda *xs: jnp.asarray(xs, jnp.float64), *bases)
             self.measured, self.mask = self._measured_features()
-            self.value_fn = functools.partial(_drilloff_value, settings=self.settings,
-                                              window_sample=self.window_sample, free=self.free)
-            self.jac_fn = functools.partial(_drilloff_jacobian, settings=self.settings,
-                                            window_sample=self.window_sample, free=self.free)
+            self.value_fn, self.jac_fn = _drilloff_functions(self.settings, self.window_sample, self.free)
         self.drop_data = [self._drop_target(d) for d in self.drops]
+        self.chaos = np.zeros_like(self.measured) if self.tests else None
         self.sigma = self._initial_sigma()
 
     # -- targets
@@ -284,9 +290,14 @@ class _Problem:
                 for sign in (1.0, -1.0):
                     members_z.append(np.asarray(z) + sign * h * np.eye(p)[k])
                     index.append(i)
+        # Pad to the size for all tests, so that one compiled batch serves every iteration.
+        full = len(self.tests) * 2 * p
+        used = len(index)
+        members_z += [members_z[-1]] * (full - used)
+        index += [index[-1]] * (full - used)
         base = jax.tree_util.tree_map(lambda x: x[np.asarray(index)], self.base)
         value, _ = map_over_devices(self.value_fn, (base, jnp.asarray(np.stack(members_z))), self.reference)
-        value = np.asarray(value).reshape(len(tests), p, 2, len(FEATURES))
+        value = np.asarray(value)[:used].reshape(len(tests), p, 2, len(FEATURES))
         return np.transpose((value[:, :, 0] - value[:, :, 1]) / (2 * h), (0, 2, 1))
 
     def drop(self, target, z, *, jacobian: bool):
@@ -326,6 +337,26 @@ class _Problem:
         r = np.concatenate(parts)
         return r, (np.concatenate(jparts) if jacobian else None), info
 
+    def measure_chaos(self, z, kick: float = 1e-6):
+        """Twin runs: features at the start kick p and at p (1 + kick), per test.
+
+        A smooth response moves by ~kick; a chaotic one by its own fluctuation, which a
+        window mean cannot average away. That spread is added to each residual's sigma,
+        so chaotic tests weigh what they are worth and the standard errors include it.
+        Returns the relative spread of the window means (n_tests, 4).
+        """
+        if not self.tests:
+            return None
+        n = len(self.tests)
+        members = (self.base, jnp.broadcast_to(z, (n, z.size)))
+        twin = (self.base._replace(perturbation=self.base.perturbation * (1 + kick) + kick), members[1])
+        a, _ = map_over_devices(self.value_fn, members, self.reference)
+        b, _ = map_over_devices(self.value_fn, twin, self.reference)
+        a, b = np.asarray(a), np.asarray(b)
+        self.chaos = np.abs(a - b)
+        self.sigma["drilloff"] = np.sqrt(self.sigma["drilloff"] ** 2 + self.chaos**2)
+        return self.chaos / np.maximum(np.abs(a), 1e-300)
+
     def reestimate_sigma(self, z, n_free: int):
         """Each group's sigma from its own residuals at z (dof-corrected)."""
         r, _, info = self.residuals(z, jacobian=False)
@@ -340,7 +371,7 @@ class _Problem:
                     rms = math.sqrt(np.mean(raw[m, j] ** 2) / correction)
                     floor = 1e-6 * np.mean(np.abs(self.measured[m, j]))
                     new[m, j] = max(rms, floor)
-            self.sigma["drilloff"] = new
+            self.sigma["drilloff"] = np.sqrt(new**2 + self.chaos**2)
         for kind in ("head", "string"):
             res = [sim - t["measured"] for sim, t in zip(info["drops"], self.drop_data, strict=True)
                    if t["drop"].kind == kind]
@@ -395,9 +426,9 @@ def _levenberg_marquardt(problem: _Problem, z, options: FitOptions, history: lis
 
 
 def default_free(dataset, drops, config) -> tuple:
-    """What the data can inform: the rock always; R_rp/R_seal with head/string drops; the tool
+    """What the data can inform: the rock with drill-off tests; R_rp/R_seal with head/string drops; the tool
     constants where the files carry the tool deflection (and the tool is not "none")."""
-    free = list(ROCK_PARAMETERS)
+    free = list(ROCK_PARAMETERS) if dataset else []
     kinds = {d.kind for d in (drops or [])}
     if dataset is not None and not config.settings.rigid_coupling and any(
             t.tool_deflection_m is not None for t in dataset):
@@ -447,6 +478,14 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
 
     z = jnp.zeros(len(free), jnp.float64)
     history: list = []
+    chaos = problem.measure_chaos(z)
+    if chaos is not None:
+        noisy = [(t.test_id, float(chaos[i, :3].max())) for i, t in enumerate(problem.tests)
+                 if chaos[i, :3].max() > 1e-4]
+        if noisy:
+            warnings.append("chaotic response (a 1e-6 change of the start kick moves the window means by "
+                            + ", ".join(f"{tid}: {c:.1e}" for tid, c in noisy)
+                            + "); that spread is added to those tests' residual sigmas and to the errors")
     z, r, jac, info, converged1, it1 = _levenberg_marquardt(problem, z, options, history, progress)
     # Second pass with each residual group's sigma estimated from its residuals.
     problem.reestimate_sigma(z, len(free))
@@ -477,7 +516,9 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     if problem.tests:
         methods = info.get("methods") or ["forward-mode"] * len(problem.tests)
         for i, t in enumerate(problem.tests):
-            row = {"test_id": t.test_id, "applied_weight_n": t.applied_weight_n, "jacobian": methods[i]}
+            row = {"test_id": t.test_id, "applied_weight_n": t.applied_weight_n, "jacobian": methods[i],
+                   "chaos_relative_spread": float(np.max(problem.chaos[i, :3] /
+                                                         np.maximum(np.abs(problem.measured[i, :3]), 1e-300)))}
             for j, feat in enumerate(FEATURES):
                 if problem.mask[i, j]:
                     row[f"measured_{feat}"] = float(problem.measured[i, j])

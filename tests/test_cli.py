@@ -76,8 +76,37 @@ def test_fault_at_run_time_writes_nothing(tmp_path, capsys):
 
 
 def test_demo_runs_and_prints_summaries(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path / "demo"), "--quiet"]) == 0
+    assert main(["demo", "--out", str(tmp_path / "demo"), "--quiet", "--no-identification", "--no-map"]) == 0
     out = capsys.readouterr().out
     assert "stick-slip" in out and "regime" in out
     for case in ("field", "field-stick-slip", "lab"):
         assert (tmp_path / "demo" / case / "plot.png").exists()
+
+
+def test_synth_regress_fit_and_the_fitted_config_simulates(tmp_path, capsys):
+    rig = _write(tmp_path, 'variant = 2\npreset = "lab-double-strong"\n[operation]\napplied_weight_n = 446.53\n')
+    data = tmp_path / "data"
+    assert main(["synth", "--config", str(rig), "--weights", "1400:2200:3", "--duration", "1.0",
+                 "--out", str(data)]) == 0
+    assert main(["regress", str(data / "drilloff.csv"), "--config", str(rig), "--out", str(tmp_path / "r")]) == 0
+    reg = json.loads((tmp_path / "r" / "regression.json").read_text())
+    assert set(reg["parameters"]) >= {"epsilon_pa", "zeta", "sigma_pa", "gamma_mu"}
+    out = tmp_path / "f"
+    assert main(["fit", "--drilloff", str(data / "drilloff.csv"), "--drop", str(data / "drops.csv"),
+                 "--config", str(rig), "--free", "epsilon_pa,sigma_pa,rack_pinion_ns_m", "--out", str(out),
+                 "--quiet"]) == 0
+    fit = json.loads((out / "fit.json").read_text())
+    assert set(fit["parameters"]) == {"epsilon_pa", "sigma_pa", "rack_pinion_ns_m"}
+    assert all(v["stderr"] > 0 for v in fit["parameters"].values())
+    assert (out / "fit.png").stat().st_size > 10_000
+    capsys.readouterr()
+    assert main(["simulate", str(out / "fitted.toml"), "--out", str(tmp_path / "s"), "--quiet",
+                 "--set", "numerics.duration_s=0.2", "--set", "analysis.window_start_s=0.1"]) == 0
+
+
+def test_fit_refuses_bad_free_names(tmp_path, capsys):
+    rig = _write(tmp_path, 'variant = 2\npreset = "lab-double-strong"\n')
+    drops = tmp_path / "drops.csv"
+    drops.write_text("test_id,file,kind\n")
+    assert main(["fit", "--drop", str(drops), "--config", str(rig), "--free", "nope"]) == 2
+    assert "drilljax fit:" in capsys.readouterr().err

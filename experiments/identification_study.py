@@ -1,0 +1,96 @@
+"""Regression against the gradient fit on synthetic lab data from three tools (issue 3).
+
+For each tool (rigid 3e7 N/m, double strong 662 kN/m, soft 150 kN/m) a synthetic dataset
+is made with known parameters (``identification.synthetic``), reduced and regressed
+(thesis eq. 5.1-5.4), then fitted through the simulator starting from the regression.
+Writes results/identification_study.csv (one row per tool and parameter: truth, regression,
+fit, errors in percent, fit stderr) and prints the table.
+
+    python experiments/identification_study.py [--quick] [--out results]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+import drilljax
+import drilljax.io
+from identification.data import load_drilloff_series, load_drop_tests
+from identification.fitting import FitOptions, fit
+from identification.regression import regress
+from identification.synthetic import make_lab_dataset
+
+ROCK = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu")
+TOOLS = {  # name: (nominal config overrides, true stiffness, weights)
+    # Above ~1250 N the rigid tool bounces chaotically in this model (bit-bounce, negative
+    # ROP); its tests start where cutting does (~950 N) and stop below that.
+    "rigid": ({"rig.tool": "rigid"}, 1.08 * 3.0e7, (1000.0, 1250.0)),
+    "double-strong": ({"rig.tool": "double-strong"}, 1.08 * 662_428.95, (1300.0, 2300.0)),
+    "soft-150kN/m": ({"rig.tool": "custom", "rig.tool_stiffness_n_m": 150e3, "rig.tool_damping_ns_m": 2500.0},
+                     1.08 * 150e3, (1300.0, 2300.0)),
+}
+TRUE_ROCK = {"rock.epsilon_pa": 1.10 * 116.729e6, "rock.zeta": 0.95 * 0.8269, "rock.sigma_pa": 1.05 * 11.682e6,
+             "rock.gamma_mu": 1.10 * 7.4473 * 0.25}
+TRUE_RIG = {"rig.tool_damping_ns_m": 2200.0, "rig.rack_pinion_ns_m": 190.0, "rig.seal_ns_m": 700.0,
+            "operation.applied_weight_n": 362.47 + 84.06}
+
+
+def study_tool(name, nominal_over, k_true, weights, *, n_tests, duration_s, seed):
+    nominal = drilljax.load_config({"preset": "lab-double-strong"},
+                                   overrides={**nominal_over, "operation.applied_weight_n": 362.47 + 84.06})
+    true = nominal.replace({**TRUE_ROCK, **TRUE_RIG, "rig.tool": "custom", "rig.tool_stiffness_n_m": k_true})
+    with tempfile.TemporaryDirectory() as tmp:
+        make_lab_dataset(true, tmp, applied_weights_n=np.linspace(*weights, n_tests), duration_s=duration_s,
+                         seed=seed, tool_label=nominal.tool)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            dataset = load_drilloff_series(Path(tmp) / "drilloff.csv")
+        drops = load_drop_tests(Path(tmp) / "drops.csv")
+        reg = regress(dataset.summary_frame(), nominal.params.radius_m, nominal.params.wearflat_length_m)
+        start = {k: reg.parameters[k].value for k in ROCK}
+        t0 = time.perf_counter()
+        result = fit(nominal, dataset, drops, start=start, options=FitOptions(), progress=False)
+        seconds = time.perf_counter() - t0
+    rows = []
+    truth = true.params._asdict()
+    for pname, est in result.parameters.items():
+        reg_value = reg.parameters[pname].value if pname in ROCK else np.nan
+        rows.append({
+            "tool": name, "parameter": pname, "true": truth[pname],
+            "regression": reg_value, "regression_error_pct": 100 * (reg_value / truth[pname] - 1),
+            "fit": est["value"], "fit_error_pct": 100 * (est["value"] / truth[pname] - 1),
+            "fit_stderr": est["stderr"], "fit_error_in_stderr": (est["value"] - truth[pname]) / est["stderr"],
+            "converged": result.converged, "fit_seconds": seconds,
+            "secant_tests": sum(t["jacobian"] != "forward-mode" for t in result.tests),
+        })
+    return rows
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="tiny sizes for CI (numbers not meaningful)")
+    ap.add_argument("--out", default="results")
+    args = ap.parse_args(argv)
+    n_tests, duration = (4, 1.0) if args.quick else (8, 4.0)
+    rows = []
+    for name, (over, k, weights) in TOOLS.items():
+        print(f"== {name}", flush=True)
+        rows += study_tool(name, over, k, weights, n_tests=n_tests, duration_s=duration, seed=11)
+    frame = pd.DataFrame(rows)
+    out = Path(args.out)
+    drilljax.io.write_csv(out / "identification_study.csv", frame)
+    with pd.option_context("display.width", 200, "display.max_columns", 20):
+        print(frame[["tool", "parameter", "true", "regression_error_pct", "fit_error_pct", "fit_error_in_stderr",
+                     "converged", "secant_tests", "fit_seconds"]].to_string(index=False, float_format="%.4g"))
+    print(f"wrote {out / 'identification_study.csv'}")
+
+
+if __name__ == "__main__":
+    main()

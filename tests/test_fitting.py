@@ -1,0 +1,106 @@
+"""Synthetic lab data and the fit through the simulator."""
+
+import json
+import warnings
+
+import jax
+import numpy as np
+import pytest
+
+from conftest import preset_config
+from drilljax.drop_test import simulate_drop
+from identification.data import load_drilloff_series, load_drop_tests
+from identification.fitting import FitError, fit
+from identification.synthetic import SensorNoise, make_lab_dataset
+
+TRUE = {"rig.rack_pinion_ns_m": 190.0, "rig.seal_ns_m": 700.0, "operation.applied_weight_n": 446.53,
+        "rock.epsilon_pa": 1.1 * 116.729e6}
+
+
+@pytest.fixture(scope="module")
+def small_dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("synth")
+    true = preset_config("lab-double-strong", **{k.replace(".", "__"): v for k, v in TRUE.items()})
+    truth = make_lab_dataset(true, out, applied_weights_n=[1400.0, 1800.0, 2200.0], duration_s=1.0, seed=3)
+    return out, true, truth
+
+
+def test_head_drop_matches_the_closed_form():
+    p = preset_config("lab-single-strong").params
+    t, x = (np.asarray(a) for a in simulate_drop(p, kind="head", dt_s=1e-5, n_steps=50_000, save_every=100))
+    w, r, m = p.applied_weight_n - p.weight_bottom_n, p.rack_pinion_ns_m, p.mass_top_kg
+    exact = w / r * (t - m / r * (1 - np.exp(-r * t / m)))
+    assert np.max(np.abs(x - exact)) < 1e-4 * exact.max()  # Euler's O(dt)
+
+
+def test_synthetic_files_load_and_carry_the_truth(small_dataset):
+    out, true, truth = small_dataset
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(out / "drilloff.csv")
+    drops = load_drop_tests(out / "drops.csv")
+    assert len(ds) == 3 and [d.kind for d in drops] == ["head", "head", "string", "string"]
+    assert json.loads((out / "truth.json").read_text())["parameters"]["seal_ns_m"] == 700.0
+    test = ds.tests[0]
+    assert test.head_position_m is not None and test.tool_deflection_m is not None
+    assert abs(test.dt_s - 1e-3) < 1e-12  # 1000 Hz like the thesis's DAQ
+    # The unbalance at 1x, 2x, 3x Omega is on the head position, not on the deflection.
+    freq = np.fft.rfftfreq(test.time_s.size, test.dt_s)
+    spec = np.abs(np.fft.rfft(test.head_position_m - np.polyval(np.polyfit(test.time_s, test.head_position_m, 1),
+                                                                 test.time_s)))
+    f1 = true.params.omega_rad_s / (2 * np.pi)
+    assert abs(freq[np.argmax(spec[freq > 1]) + np.sum(freq <= 1)] - f1) < 1.5
+
+
+def test_noise_free_synthetic_averages_equal_the_simulator(tmp_path):
+    cfg = preset_config("lab-double-strong", numerics__duration_s=1.0)
+    make_lab_dataset(cfg, tmp_path, applied_weights_n=[1894.302], duration_s=1.0, noise=SensorNoise.none())
+    ds = load_drilloff_series(tmp_path / "drilloff.csv", steady_start_s=0.5)
+    from drilljax import simulate
+    s = simulate(cfg.params, cfg.settings).summary
+    avg = ds.tests[0].averages
+    assert avg.wob_n == pytest.approx(float(s.wob_n), rel=2e-3)  # 1 kHz samples vs every step
+    assert avg.rop_m_s == pytest.approx(float(s.rop_m_s), rel=2e-3)
+    assert avg.tob_nm == pytest.approx(float(s.tob_nm), rel=2e-3)
+
+
+def test_drop_tests_alone_recover_rack_pinion_and_seal(small_dataset):
+    out, true, _ = small_dataset
+    nominal = preset_config("lab-double-strong", operation__applied_weight_n=446.53)
+    drops = load_drop_tests(out / "drops.csv")
+    result = fit(nominal, None, drops, progress=False)
+    assert result.free == ("rack_pinion_ns_m", "seal_ns_m")
+    for name in result.free:
+        truth = getattr(true.params, name)
+        assert abs(result.parameters[name]["value"] / truth - 1) < 0.02, name
+        assert abs(result.parameters[name]["value"] - truth) < 4 * result.parameters[name]["stderr"], name
+    assert result.converged
+
+
+def test_fit_compiles_once_per_dataset_shape(small_dataset):
+    out, _, _ = small_dataset
+    nominal = preset_config("lab-double-strong", operation__applied_weight_n=446.53)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(out / "drilloff.csv")
+    fit(nominal, ds, None, free=("epsilon_pa", "sigma_pa"), progress=False)
+    compiles = []
+    jax.monitoring.register_event_duration_secs_listener(
+        lambda name, *_a, **_k: compiles.append(name) if "backend_compile" in name else None)
+    # Same shapes, other values: a different start must reuse every compiled function.
+    result = fit(nominal, ds, None, free=("epsilon_pa", "sigma_pa"), start={"epsilon_pa": 1.2e8},
+                 progress=False)
+    assert compiles == []
+    assert result.parameters["epsilon_pa"]["value"] > 0
+
+
+def test_fit_refuses_what_the_data_cannot_inform(small_dataset):
+    out, _, _ = small_dataset
+    nominal = preset_config("lab-double-strong")
+    drops = load_drop_tests(out / "drops.csv")
+    with pytest.raises(FitError, match="rock parameters need drill-off tests"):
+        fit(nominal, None, drops, free=("epsilon_pa",), progress=False)
+    with pytest.raises(FitError, match="cannot fit mass_kg"):
+        fit(nominal, None, drops, free=("mass_kg",), progress=False)
+    with pytest.raises(FitError, match="variant 2"):
+        fit(preset_config("table4.1-sim2"), None, drops, progress=False)
