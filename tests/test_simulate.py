@@ -4,9 +4,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import preset_config
 
 import drilljax.simulation as simulation
-from conftest import preset_config
 from drilljax import SimulationError, simulate, simulate_batch
 from drilljax.bit_rock import steady_depth_of_cut
 from drilljax.parameters import Settings
@@ -64,7 +64,8 @@ def _energy_terms(cfg, dt):
     wob, tob = np.asarray(tr.wob), np.asarray(tr.tob)
     # The twist is not sampled; integrate phi' = Omega_o - Omega the same way the simulator does.
     _, tob0 = simulation.bit_rock_forces(p, float(tr.depth_of_cut[0]), p.omega_rad_s, float(v[0]))
-    phi = float(tob0) / p.torsional_stiffness_nm_rad + np.concatenate([[0.0], np.cumsum(dt * (p.omega_rad_s - omega[:-1]))])
+    twist_change = np.concatenate([[0.0], np.cumsum(dt * (p.omega_rad_s - omega[:-1]))])
+    phi = float(tob0) / p.torsional_stiffness_nm_rad + twist_change
     energy = 0.5 * p.inertia_kgm2 * omega**2 + 0.5 * p.mass_kg * v**2 + 0.5 * p.torsional_stiffness_nm_rad * phi**2
     power_in = p.torsional_stiffness_nm_rad * phi * p.omega_rad_s + p.wob_n * v  # top drive + weight
     dissipated = wob * v + tob * omega  # bit-rock
