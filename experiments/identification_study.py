@@ -23,7 +23,7 @@ import pandas as pd
 import drilljax
 import drilljax.io
 from identification.data import load_drilloff_series, load_drop_tests
-from identification.fitting import FitOptions, fit
+from identification.fitting import FitError, FitOptions, fit
 from identification.regression import regress
 from identification.synthetic import make_lab_dataset
 
@@ -56,10 +56,22 @@ def study_tool(name, nominal_over, k_true, weights, *, n_tests, duration_s, seed
         reg = regress(dataset.summary_frame(), nominal.params.radius_m, nominal.params.wearflat_length_m)
         start = {k: reg.parameters[k].value for k in ROCK}
         t0 = time.perf_counter()
-        result = fit(nominal, dataset, drops, start=start, options=FitOptions(), progress=False)
+        try:
+            result = fit(nominal, dataset, drops, start=start, options=FitOptions(), progress=False)
+        except FitError as err:  # refused: e.g. every test chaotic
+            print(f"  fit refused: {err}")
+            result = None
         seconds = time.perf_counter() - t0
     rows = []
     truth = true.params._asdict()
+    if result is None:
+        for pname in ROCK:
+            reg_value = reg.parameters[pname].value
+            rows.append({"tool": name, "parameter": pname, "true": truth[pname], "regression": reg_value,
+                         "regression_error_pct": 100 * (reg_value / truth[pname] - 1), "fit": np.nan,
+                         "fit_error_pct": np.nan, "fit_stderr": np.nan, "fit_error_in_stderr": np.nan,
+                         "converged": "refused (chaotic)", "fit_seconds": seconds, "secant_tests": 0})
+        return rows
     for pname, est in result.parameters.items():
         reg_value = reg.parameters[pname].value if pname in ROCK else np.nan
         rows.append({

@@ -71,6 +71,9 @@ class FitOptions:
     jacobian_limit: a forward-mode relative sensitivity d ln f/d z of a window mean
       (WOB, TOB, ROP) above this marks the test's derivative as meaningless.
     drop_points: samples of each drop curve used as residuals.
+    chaos_limit: a test whose window means move by more than this (relative) under a
+      1e-6 change of the start kick is chaotic: its means are one draw of a random
+      variable, not a function of the parameters, and it is excluded from the fit.
     """
 
     max_iterations: int = 40
@@ -79,6 +82,7 @@ class FitOptions:
     jacobian_limit: float = 1e3
     drop_points: int = 100
     initial_damping: float = 1e-3
+    chaos_limit: float = 3e-4
 
 
 class LMState(NamedTuple):
@@ -168,6 +172,7 @@ class FitResult:
     warnings: list
     fitted_config: object
     drop_curves: list = dataclasses.field(default_factory=list)
+    excluded: list = dataclasses.field(default_factory=list)
 
     def to_json_dict(self) -> dict:
         return {
@@ -182,6 +187,7 @@ class FitResult:
             "tests": self.tests,
             "drops": self.drops,
             "warnings": self.warnings,
+            "excluded_tests": self.excluded,
         }
 
 
@@ -479,18 +485,43 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     z = jnp.zeros(len(free), jnp.float64)
     history: list = []
     chaos = problem.measure_chaos(z)
+    excluded = []
     if chaos is not None:
-        noisy = [(t.test_id, float(chaos[i, :3].max())) for i, t in enumerate(problem.tests)
-                 if chaos[i, :3].max() > 1e-4]
+        spread = chaos[:, :3].max(axis=1)
+        noisy = [(t.test_id, float(spread[i])) for i, t in enumerate(problem.tests) if 1e-4 < spread[i]]
+        excluded = [t.test_id for i, t in enumerate(problem.tests) if spread[i] > options.chaos_limit]
         if noisy:
             warnings.append("chaotic response (a 1e-6 change of the start kick moves the window means by "
                             + ", ".join(f"{tid}: {c:.1e}" for tid, c in noisy)
                             + "); that spread is added to those tests' residual sigmas and to the errors")
+        if excluded:
+            problem.mask[spread > options.chaos_limit] = False
+            warnings.append(f"tests {', '.join(excluded)} excluded: chaotic beyond {options.chaos_limit:g} "
+                            "(their window means are not a function of the parameters)")
+            kept = len(problem.tests) - len(excluded)
+            if any(f in ROCK_PARAMETERS for f in free) and kept < 3:
+                raise FitError(
+                    f"{len(excluded)} of {len(problem.tests)} drill-off tests are chaotic (window means move "
+                    f"by up to {spread.max():.1e} under a 1e-6 change of the start kick), leaving {kept}: too "
+                    "few to fit the rock parameters. Use longer records, other weights or tool, or the "
+                    "regression (drilljax regress).")
     z, r, jac, info, converged1, it1 = _levenberg_marquardt(problem, z, options, history, progress)
     # Second pass with each residual group's sigma estimated from its residuals.
     problem.reestimate_sigma(z, len(free))
     z, r, jac, info, converged, it2 = _levenberg_marquardt(problem, z, options, history, progress)
     converged = converged and converged1
+    if problem.tests:
+        # The optimum may sit where the response is chaotic although the start did not.
+        kept = problem.mask[:, 0].copy()
+        sigma_before = problem.sigma["drilloff"].copy()
+        spread = problem.measure_chaos(z)[:, :3].max(axis=1)
+        problem.sigma["drilloff"] = sigma_before
+        late = [t.test_id for i, t in enumerate(problem.tests) if kept[i] and spread[i] > options.chaos_limit]
+        if late:
+            raise FitError(
+                f"the fit moved into a chaotic regime: at its optimum tests {', '.join(late)} have window means "
+                f"that move by up to {spread.max():.1e} under a 1e-6 change of the start kick, so that optimum "
+                "is not a reliable estimate. Use longer records, other weights or tool, or the regression.")
 
     jtj = jac.T @ jac
     dof = max(r.size - len(free), 1)
@@ -545,4 +576,4 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     return FitResult(parameters=parameters, fixed=fixed, correlation=corr, free=free, loss_history=history,
                      converged=converged, iterations=it1 + it2, tests=tests, drops=drop_rows,
                      warnings=warnings, fitted_config=config.with_params(fitted_params),
-                     drop_curves=drop_curves)
+                     drop_curves=drop_curves, excluded=excluded)

@@ -6,8 +6,8 @@ import warnings
 import jax
 import numpy as np
 import pytest
-
 from conftest import preset_config
+
 from drilljax.drop_test import simulate_drop
 from identification.data import load_drilloff_series, load_drop_tests
 from identification.fitting import FitError, fit
@@ -104,3 +104,15 @@ def test_fit_refuses_what_the_data_cannot_inform(small_dataset):
         fit(nominal, None, drops, free=("mass_kg",), progress=False)
     with pytest.raises(FitError, match="variant 2"):
         fit(preset_config("table4.1-sim2"), None, drops, progress=False)
+
+
+def test_chaotic_tests_are_excluded_and_all_chaotic_is_refused(tmp_path):
+    # The rigid tool bounces chaotically in this model: a 1e-6 change of the start kick
+    # moves its 4 s window means by ~1 %. The fit refuses rather than return a wrong optimum.
+    rigid = preset_config("lab-rigid", operation__applied_weight_n=446.53)
+    make_lab_dataset(rigid, tmp_path, applied_weights_n=[1900.0, 2000.0, 2100.0], duration_s=4.0, seed=5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(tmp_path / "drilloff.csv")
+    with pytest.raises(FitError, match="3 of 3 drill-off tests are chaotic"):
+        fit(rigid, ds, None, progress=False)
