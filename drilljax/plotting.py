@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import matplotlib
-
-matplotlib.use("Agg")  # headless by default; notebooks switch back with %matplotlib inline
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+# No matplotlib.use() here: a library must not switch a notebook's backend. On a
+# machine without a display matplotlib picks Agg by itself; the CLI saves files only.
+import matplotlib.pyplot as plt
+import numpy as np
 
 
 def plot_trajectory(trajectory, *, omega0_rad_s: float, window_start_s: float, title: str = ""):

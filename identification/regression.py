@@ -388,10 +388,7 @@ def plot_regression(result: RegressionResult, frame=None):
     Returns:
       a matplotlib Figure (close it with ``matplotlib.pyplot.close``).
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # no matplotlib.use(): never switch a notebook's backend
 
     d = result.depth_of_cut_m
     ids = result.test_ids

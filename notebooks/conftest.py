@@ -1,0 +1,11 @@
+"""pytest configuration for the notebooks: ``pytest --nbmake notebooks`` runs them at a small size.
+
+pytest imports this file before nbmake starts any kernel, and the kernels inherit the
+environment, so every notebook sees ``DRILLJAX_NOTEBOOK_QUICK=1`` and uses short runs,
+coarse maps and a small fit (see the ``QUICK`` cell near the top of each notebook).
+The stored outputs come from a full run (the variable unset).
+"""
+
+import os
+
+os.environ["DRILLJAX_NOTEBOOK_QUICK"] = "1"
