@@ -29,8 +29,9 @@ from identification.synthetic import make_lab_dataset
 
 ROCK = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu")
 TOOLS = {  # name: (nominal config overrides, true stiffness, weights)
-    # Above ~1250 N the rigid tool bounces chaotically in this model (bit-bounce, negative
-    # ROP); its tests start where cutting does (~950 N) and stop below that.
+    # With this study's true parameters (rock +-5-10 % off Table 5.1) the rigid tool bounces
+    # chaotically above ~1250 N (results/README.md: from 1750 N with Table 5.1's own values);
+    # its tests start where cutting does (~950 N) and stop below that. They are chaotic anyway.
     "rigid": ({"rig.tool": "rigid"}, 1.08 * 3.0e7, (1000.0, 1250.0)),
     "double-strong": ({"rig.tool": "double-strong"}, 1.08 * 662_428.95, (1300.0, 2300.0)),
     "soft-150kN/m": ({"rig.tool": "custom", "rig.tool_stiffness_n_m": 150e3, "rig.tool_damping_ns_m": 2500.0},

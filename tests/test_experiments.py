@@ -1,0 +1,91 @@
+"""Every thesis-reproduction script (experiments/fig4_*, fig5_*, table4_3) runs with --quick.
+
+Each is imported and its ``main(["--quick", "--out", tmp])`` called in-process (the compiled
+simulators are shared between scripts of one worker). A script passes if it returns 0, writes
+the CSV and PNG files it documents (non-empty, readable) and records its runtime.
+"""
+
+import importlib
+import sys
+from pathlib import Path
+
+import matplotlib
+import pandas as pd
+import pytest
+
+matplotlib.use("Agg")
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+SCRIPTS = {
+    "fig4_2_omega_effect": ["fig4_2_summary.csv", "fig4_2_timeseries.csv", "fig4_2_omega_effect.png",
+                            "fig4_2_rest_start.png"],
+    "fig4_3_stick_phase": ["fig4_3_summary.csv", "fig4_3_zoom.csv", "fig4_3_stick_phase.png"],
+    "fig4_4_wob_effect": ["fig4_4_summary.csv", "fig4_4_timeseries.csv", "fig4_4_wob_effect.png"],
+    "fig4_5_6_table42": ["fig4_5_6_summary.csv", "fig4_5_6_timeseries.csv", "fig4_5_table42.png",
+                         "fig4_6_table42.png"],
+    "table4_3": ["table4_3.csv", "table4_3_candidates.csv", "fig4_7_wearflat.png"],
+    "fig4_8_zeta_beta": ["fig4_8_summary.csv", "fig4_8_timeseries.csv", "fig4_8_zeta_beta.png"],
+    "fig4_9_10_velocity_weakening": ["fig4_9_10_sweep.csv", "fig4_9_10_by_speed.csv", "fig4_10_timeseries.csv",
+                                     "fig4_9_tob.png", "fig4_10_depth_of_cut.png"],
+    "fig5_5_drilloff_regression": ["fig5_5_regression.csv", "fig5_5_tests.csv", "fig5_5_drilloff_regression.png"],
+    "fig5_8_9_drop_tests": ["fig5_8_9_summary.csv", "fig5_8_9_drops.csv", "fig5_8_9_drop_tests.png"],
+    "fig5_11_14_performance": ["table5_6.csv", "table5_7.csv", "fig5_11_14_rows.csv", "fig5_11_14_sweep.csv",
+                               "fig5_11_14_rigid_bounce.csv", "fig5_11_14_sensitivity.csv",
+                               "fig5_11_14_duration.csv", "fig5_11_14_duration_summary.csv", "table5_6_7_summary.csv",
+                               "fig5_11_rigid.png",
+                               "fig5_12_single_strong.png", "fig5_13_double_strong.png", "fig5_14_comparison.png",
+                               "fig5_11_14_rigid_bounce.png"],
+    "fig5_15_20_frequency": ["fig5_15_20_summary.csv", "fig5_15_16_displacement.csv", "fig5_17_20_spectra.csv",
+                             "fig5_15_16_axial_displacement.png", "fig5_17_fft_simulated.png",
+                             "fig5_18_20_unbalance.png"],
+}
+
+
+def _check_table_5_7(out: Path):
+    # The thesis's inputs are carried through unchanged and the static d0 of the 1894.302 N
+    # row is the thesis's simulated 0.630 mm within 0.5 % (README, SPEC §3).
+    tab = pd.read_csv(out / "table5_7.csv")
+    thesis = pd.read_csv(ROOT / "data" / "thesis" / "table_5_7.csv", comment="#")
+    assert set(tab.total_applied_weight_n) == set(thesis.total_applied_weight_n)
+    row = tab[(tab.total_applied_weight_n == 1894.302)].iloc[0]
+    assert abs(row.pct_static_d0_vs_thesis_sim) < 0.5
+
+
+def _check_spectra(out: Path):
+    # §5.4.2: 3.92 Hz fundamental for the 24.602 rad/s row; the spectrum's resolution is 1/record.
+    s = pd.read_csv(out / "fig5_15_20_summary.csv")
+    sim = s[(s.case == "simulated") & (s.total_applied_weight_n == 2127.37)]
+    assert (sim.one_x_hz.round(2) == 3.92).all()
+    assert ((sim.resolution_hz - 1 / sim.record_s).abs() < 1e-9).all()
+
+
+EXTRA_CHECKS = {"fig5_11_14_performance": _check_table_5_7, "fig5_15_20_frequency": _check_spectra}
+
+
+def test_every_script_is_listed():
+    found = {p.stem for pattern in ("fig4_*.py", "fig5_*.py", "table4_3.py")
+             for p in (ROOT / "experiments").glob(pattern)}
+    assert found == set(SCRIPTS)
+
+
+@pytest.mark.parametrize("script", sorted(SCRIPTS))
+def test_script_runs_quick(script, tmp_path):
+    module = importlib.import_module(f"experiments.{script}")
+    assert module.main(["--quick", "--out", str(tmp_path)]) == 0
+    for name in SCRIPTS[script]:
+        path = tmp_path / name
+        assert path.is_file() and path.stat().st_size > 0, name
+        if name.endswith(".csv"):
+            frame = pd.read_csv(path)
+            assert len(frame) > 0 and len(frame.columns) > 1, name
+        else:
+            assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    runtimes = pd.read_csv(tmp_path / "runtimes.csv")
+    assert ((runtimes.script == script) & (runtimes["mode"] == "quick")).sum() == 1
+    if script in EXTRA_CHECKS:
+        EXTRA_CHECKS[script](tmp_path)
+
+
