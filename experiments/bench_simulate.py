@@ -79,34 +79,50 @@ def make_config(cells: int, dt: float, n_steps: int):
     return cfg
 
 
-_CPU_RATIOS: list = []  # process CPU time / wall time of the timed calls of the last time_calls
+RETRY = {"retries": 0, "wait_s": 30.0}  # set by main(): reruns of a contended measurement
 
 
-def time_calls(fn, repeats: int):
-    """(seconds of the first call, which compiles; list of seconds of the next ``repeats`` calls).
+def time_calls(fn, repeats: int, expected_cpu: float = 1.0):
+    """Time ``fn``: (seconds of the first call, which compiles; seconds of the next ``repeats``; info).
 
-    Also records, per timed call, this process's CPU time over the wall time: ~1 for
-    one trajectory (~n_devices for a batch) when no other process takes the cores.
+    info["cpu_over_wall"] is this process's CPU time over the wall time per timed
+    call: ~1 for one trajectory, ~n_devices for a batch, when no other process
+    takes the cores. A measurement with any repeat under 0.85 * expected_cpu is
+    contended: it is repeated (after waiting for idle CPUs) up to RETRY["retries"]
+    times, and the least contended attempt (highest minimum) is kept.
     """
     t0 = time.perf_counter()
     fn()
     first = time.perf_counter() - t0
-    times = []
-    _CPU_RATIOS.clear()
-    for _ in range(repeats):
-        c0, t0 = time.process_time(), time.perf_counter()
-        fn()
-        wall = time.perf_counter() - t0
-        times.append(wall)
-        _CPU_RATIOS.append((time.process_time() - c0) / wall)
-    return first, times
+    best = None
+    for attempt in range(1 + RETRY["retries"]):
+        if attempt:
+            wait_until_idle(RETRY["wait_s"], quiet=True)
+        times, ratios = [], []
+        for _ in range(repeats):
+            c0, t0 = time.process_time(), time.perf_counter()
+            fn()
+            wall = time.perf_counter() - t0
+            times.append(wall)
+            ratios.append((time.process_time() - c0) / wall)
+        if np.median(times) < 0.2:
+            # a call of milliseconds (--quick) is dominated by its serial dispatch: expect one core
+            expected_cpu = min(expected_cpu, 1.0)
+        score = float(np.min(ratios))
+        if best is None or score > best[0]:
+            best = (score, times, ratios)
+        if score >= 0.85 * expected_cpu:
+            break
+    score, times, ratios = best
+    info = {"cpu_over_wall": [round(float(x), 3) for x in ratios], "expected_cpu_over_wall": expected_cpu,
+            "attempts": attempt + 1, "contended": score < 0.85 * expected_cpu}
+    return first, times, info
 
 
-def stats_ns(times, steps: int) -> dict:
+def stats_ns(times, steps: int, info: dict | None = None) -> dict:
     ns = np.asarray(times) / steps * 1e9
     return {"ns_median": float(np.median(ns)), "ns_min": float(ns.min()), "ns_max": float(ns.max()),
-            "ns_all": [float(x) for x in ns], "cpu_over_wall": [round(float(x), 3) for x in _CPU_RATIOS],
-            "load_avg_1min": os.getloadavg()[0]}
+            "ns_all": [float(x) for x in ns], **(info or {}), "load_avg_1min": os.getloadavg()[0]}
 
 
 def cpu_busy_fraction(interval_s: float = 2.0) -> float | None:
@@ -125,14 +141,23 @@ def cpu_busy_fraction(interval_s: float = 2.0) -> float | None:
     return 1.0 - (idle1 - idle0) / max(total1 - total0, 1e-9)
 
 
-def wait_until_idle(max_wait_s: float, threshold: float = 0.15) -> dict:
-    """Wait (at most ``max_wait_s``) until other processes use under ``threshold`` of the CPUs."""
+def wait_until_idle(max_wait_s: float, threshold: float = 0.15, quiet: bool = False) -> dict:
+    """Wait (at most ``max_wait_s``) until other processes use under ``threshold`` of the CPUs.
+
+    Idle means three consecutive 2-second samples under the threshold.
+    """
     t0 = time.perf_counter()
-    busy = cpu_busy_fraction()
-    while busy is not None and busy >= threshold and time.perf_counter() - t0 < max_wait_s:
-        print(f"  waiting for an idle machine: CPUs {100 * busy:.0f} % busy")
-        time.sleep(5.0)
+    calm = 0
+    busy = None
+    while time.perf_counter() - t0 < max_wait_s:
         busy = cpu_busy_fraction()
+        if busy is None:
+            break
+        calm = calm + 1 if busy < threshold else 0
+        if calm >= 3:
+            break
+        if not quiet and calm == 0:
+            print(f"  waiting for an idle machine: CPUs {100 * busy:.0f} % busy")
     return {"waited_s": time.perf_counter() - t0, "cpu_busy_fraction_at_start": busy}
 
 
@@ -142,27 +167,28 @@ def single_run(cells: int, dt: float, n_steps: int, repeats: int) -> dict:
     def run():
         jax.block_until_ready(drilljax.simulate(cfg.params, cfg.settings))
 
-    first, times = time_calls(run, repeats)
+    first, times, info = time_calls(run, repeats)
     return {"name": f"drilljax single K={cells} dt={dt:g}", "kind": "drilljax", "history_cells": cells,
             "dt_s": dt, "n_steps": n_steps, "repeats": repeats, "first_call_s": first,
-            **stats_ns(times, n_steps)}
+            **stats_ns(times, n_steps, info)}
 
 
 def oracle_run(oracle_simulate, dt: float, n_steps: int, repeats: int, reference: dict | None) -> dict:
     cfg = make_config(256, dt, n_steps)
     params = {k: float(v) for k, v in cfg.params._asdict().items()}
     out = None
-    times = []
-    _CPU_RATIOS.clear()
+    times, ratios = [], []
     for _ in range(repeats):
         c0, t0 = time.process_time(), time.perf_counter()
         out = oracle_simulate(1, params, dt=dt, n_steps=n_steps, blades=cfg.settings.blades,
                               perturbation=params["perturbation"], semantics="surface",
                               save_every=cfg.settings.save_every)
         times.append(time.perf_counter() - t0)
-        _CPU_RATIOS.append((time.process_time() - c0) / times[-1])
+        ratios.append((time.process_time() - c0) / times[-1])
+    info = {"cpu_over_wall": [round(float(x), 3) for x in ratios], "expected_cpu_over_wall": 1.0,
+            "attempts": 1, "contended": float(np.median(ratios)) < 0.85}
     row = {"name": f"numpy oracle dt={dt:g}", "kind": "oracle", "dt_s": dt, "n_steps": n_steps,
-           "repeats": repeats, **stats_ns(times, n_steps)}
+           "repeats": repeats, **stats_ns(times, n_steps, info)}
     # Agreement with drilljax (K = 256): the oracle keeps the full history, so the
     # difference is drilljax's 1/K interpolation error, not round-off.
     trajectory = drilljax.simulate(cfg.params, cfg.settings)
@@ -217,9 +243,9 @@ def numba_run(cells: int, dt: float, n_steps: int, repeats: int, reference: dict
         simulate_ring(p, blades=cfg.settings.blades, history_cells=cells, dt=dt, n_steps=n_steps,
                       save_every=cfg.settings.save_every, surface=True)
 
-    first, times = time_calls(run, repeats)
+    first, times, info = time_calls(run, repeats)
     row = {"name": f"numba ring K={cells} dt={dt:g}", "kind": "numba", "history_cells": cells, "dt_s": dt,
-           "n_steps": n_steps, "repeats": repeats, "first_call_s": first, **stats_ns(times, n_steps)}
+           "n_steps": n_steps, "repeats": repeats, "first_call_s": first, **stats_ns(times, n_steps, info)}
     if reference:
         row["ratio"] = row["ns_median"] / reference["ns_median"]
         row["ratio_of"] = f"numba / {reference['name']}"
@@ -241,14 +267,14 @@ def batch_run(size: int, strategy: str, cells: int, dt: float, n_steps: int, rep
         jax.block_until_ready(drilljax.simulate_batch(params, cfg.settings, summary_only=True,
                                                       strategy=strategy))
 
-    first, times = time_calls(run, repeats)
+    first, times, info = time_calls(run, repeats, expected_cpu=float(min(len(jax.devices()), size)))
     row = {"name": f"batch {size} {strategy} K={cells} dt={dt:g}", "kind": "batch", "batch": size,
            "strategy": strategy, "history_cells": cells, "dt_s": dt, "n_steps": n_steps, "repeats": repeats,
            "first_call_s": first, "wall_s_median": float(np.median(times)),
-           **stats_ns(times, n_steps * size)}
+           **stats_ns(times, n_steps * size, info)}
     # throughput ratio: single-trajectory ns/step over batched ns per trajectory-step
     row["ratio"] = reference["ns_median"] / row["ns_median"]
-    row["ratio_of"] = f"throughput vs {reference['name']} (n_steps={reference['n_steps']})"
+    row["ratio_of"] = f"throughput vs {reference['name']} ({reference['n_steps']:g} steps)"
     return row
 
 
@@ -346,8 +372,12 @@ def print_table(rows) -> None:
     for r in rows:
         ratio = f"{r['ratio']:7.3g}" if "ratio" in r else " " * 7
         cpu = f"{np.median(r['cpu_over_wall']):8.2f}" if r.get("cpu_over_wall") else " " * 8
-        print(f"{r['name']:<46} {r['ns_median']:11.4g} {r['ns_min']:8.4g} {r['ns_max']:8.4g} {ratio} {cpu}  "
-              f"{r.get('ratio_of', '')}")
+        flag = "*" if r.get("contended") else " "
+        print(f"{r['name']:<45}{flag} {r['ns_median']:11.4g} {r['ns_min']:8.4g} {r['ns_max']:8.4g} {ratio} "
+              f"{cpu}  {r.get('ratio_of', '')}")
+    if any(r.get("contended") for r in rows):
+        print("* contended: this process got under 85 % of the CPU time it should have (cpu/wall), "
+              "other processes were running")
 
 
 def main(argv=None) -> int:
@@ -359,7 +389,10 @@ def main(argv=None) -> int:
                         help="also write the compiled HLO text next to the JSON")
     parser.add_argument("--wait-idle", type=float, default=0.0, metavar="SECONDS",
                         help="first wait up to SECONDS until other processes leave the CPUs idle")
+    parser.add_argument("--retries", type=int, default=None,
+                        help="reruns of a measurement that other processes slowed (default 3, quick 0)")
     args = parser.parse_args(argv)
+    RETRY["retries"] = args.retries if args.retries is not None else (0 if args.quick else 3)
 
     quick = args.quick
     n_long = 20_000 if quick else 1_000_000  # single trajectories, numba, oracle, batch 64
@@ -407,9 +440,15 @@ def main(argv=None) -> int:
     print(f"numba done ({time.perf_counter() - t_start:.0f} s)")
 
     # 4. batches
-    for size, n_steps, ref in ((batches[0], n_long, s256), (batches[1], n_short, s256s)):
+    # The reference is the 1e6-step single trajectory (its per-step cost, the call
+    # overhead amortised); the ratio to a single run of the batch's own length is kept too.
+    for size, n_steps in ((batches[0], n_long), (batches[1], n_short)):
         for strategy in ("map", "vmap"):
-            rows.append(batch_run(size, strategy, 256, 1e-5, n_steps, repeats, ref))
+            row = batch_run(size, strategy, 256, 1e-5, n_steps, repeats, s256)
+            same = s256 if n_steps == n_long else s256s
+            row["ratio_vs_same_steps_single"] = same["ns_median"] / row["ns_median"]
+            row["same_steps_single"] = same["name"]
+            rows.append(row)
             print(f"batch {size} {strategy} done ({time.perf_counter() - t_start:.0f} s)")
 
     # 5. HLO
@@ -437,10 +476,15 @@ def main(argv=None) -> int:
     # the 1-min load before, and the other processes' CPU use just after, tell.
     ncpu = os.cpu_count() or 1
     busy_after = idle.get("cpu_busy_fraction_after")
-    busy = load_before[0] > 0.5 * ncpu or (busy_after is not None and busy_after > 0.25)
+    contended = [r["name"] for r in rows if r.get("contended")]
+    idle_at_start = idle.get("cpu_busy_fraction_at_start")
+    idle_confirmed = idle_at_start is not None and idle_at_start < 0.15
+    busy = ((load_before[0] > 0.5 * ncpu and not idle_confirmed)
+            or (busy_after is not None and busy_after > 0.25) or bool(contended))
     if busy:
         print("WARNING: other processes were using the CPUs (1-min load before "
-              f"{load_before[0]:.2f}, CPUs {100 * (busy_after or 0):.0f} % busy just after); "
+              f"{load_before[0]:.2f}, CPUs {100 * (busy_after or 0):.0f} % busy just after, "
+              f"{len(contended)} contended rows); "
               "timings may be inflated: rerun on an idle machine (--wait-idle 600).")
 
     result = {
@@ -451,6 +495,7 @@ def main(argv=None) -> int:
         "load_average_before": list(load_before),
         "load_average_after": list(load_after),
         "load_warning": busy,
+        "contended_rows": contended,
         "idle_check": idle,
         "elapsed_s": elapsed,
         "rows": rows,
@@ -462,7 +507,11 @@ def main(argv=None) -> int:
                            "the repeats after a first, compiling call",
             "ratio": "see ratio_of per row: oracle and numba rows are ns ratios to drilljax "
                      "(>1 slower); batch rows are throughput ratios single/batch (>1 faster); the K=4096 "
-                     "row is ns(K=4096)/ns(K=256) at equal dt",
+                     "row is ns(K=4096)/ns(K=256) at equal dt. Batch ratios are against the 1e6-step single "
+                     "trajectory; ratio_vs_same_steps_single uses a single run as long as the batch's (it "
+                     "carries simulate()'s fixed per-call cost, ~1 ms, over fewer steps)",
+            "cpu_over_wall": "process CPU time / wall time per timed call; a row is 'contended' when any "
+                             "repeat got under 0.85 of the expected value (1, or the devices a batch uses)",
             "history_buffer_copies": "copy instructions producing f64[K] in the compiled HLO (0: in-place)",
         },
     }
