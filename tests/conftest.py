@@ -4,14 +4,9 @@ import jax
 import pytest
 
 import drilljax  # noqa: F401
-from drilljax.config import load_config
+from helpers import preset_config
 
 assert jax.config.jax_enable_x64
-
-
-def preset_config(name, **overrides):
-    """A validated Config from a preset with dotted-key overrides (numerics_dt_s -> numerics.dt_s)."""
-    return load_config({"preset": name}, overrides={k.replace("__", "."): v for k, v in overrides.items()})
 
 
 @pytest.fixture

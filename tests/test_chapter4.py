@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
+from helpers import preset_config
 
-from conftest import preset_config
 from drilljax import simulate
 from drilljax.analysis import axial_vibration, dominant_frequency
 

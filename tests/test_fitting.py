@@ -6,7 +6,7 @@ import warnings
 import jax
 import numpy as np
 import pytest
-from conftest import preset_config
+from helpers import preset_config
 
 from drilljax.drop_test import simulate_drop
 from identification.data import load_drilloff_series, load_drop_tests

@@ -11,10 +11,10 @@ falling 16x per 4x finer cells, i.e. it is the interpolation, not a modelling di
 
 import numpy as np
 import pytest
-
-from conftest import preset_config
-from drilljax.simulation import simulate
+from helpers import preset_config
 from oracle import oracle_simulate
+
+from drilljax.simulation import simulate
 
 
 def _both(config, semantics="delay"):

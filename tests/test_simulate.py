@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import preset_config
+from helpers import preset_config
 
 import drilljax.simulation as simulation
 from drilljax import SimulationError, simulate, simulate_batch

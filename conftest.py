@@ -1,4 +1,4 @@
-"""pytest configuration for the notebooks: ``pytest --nbmake notebooks`` runs them at a small size.
+"""Root pytest configuration: ``pytest --nbmake notebooks`` runs the notebooks at a small size.
 
 pytest imports this file before nbmake starts any kernel, and the kernels inherit the
 environment, so every notebook sees ``DRILLJAX_NOTEBOOK_QUICK=1`` and uses short runs,
