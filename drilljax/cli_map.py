@@ -2,6 +2,7 @@
 
     drilljax map CONFIG.toml --x KEY=LO:HI:N --y KEY=LO:HI:N [--set KEY=VALUE]... [--out DIR]
                  [--chunk-cells N] [--quiet]
+                 [--distributed [--coordinator HOST:PORT --num-processes N --process-id I]]
 
 ``--x operation.omega_rad_s=5:25:41`` sweeps Omega_o over ``numpy.linspace(5, 25,
 41)`` [rad/s]; values are in the key's SI unit (N, Pa, m, rad/s, ...). Every
@@ -75,17 +76,21 @@ def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, tit
 
     Returns the map DataFrame. Raises ConfigError / MapResumeError before any compute.
     """
+    import jax
+
     from drilljax import io, plotting
-    from drilljax.maps import plot_map, stability_map
+    from drilljax.maps import plot_map, stability_map, validate_grid
 
     out_dir = Path(out_dir)
     # Validate before creating anything, so a refused map leaves no directory behind.
-    from drilljax.maps import validate_grid
-
     validate_grid(config, x, y)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    writer = jax.process_index() == 0  # multi-host: process 0 writes, the others compute
+    if writer:
+        out_dir.mkdir(parents=True, exist_ok=True)
     frame = stability_map(config, x, y, chunk_cells=chunk_cells, out_csv=out_dir / "map.csv",
                           progress=not quiet)
+    if not writer:
+        return frame
     where = Path(config.source).name if config.source else f"variant {config.variant}"
     fig = plot_map(frame, x[0], y[0], title=title or f"{where}: {config.duration_s:g} s per cell, "
                    f"window from {config.window_start_s:g} s")
@@ -96,7 +101,7 @@ def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, tit
 
 def _cmd_map(args) -> int:
     from drilljax.config import ConfigError, load_config
-    from drilljax.maps import MapResumeError
+    from drilljax.maps import MapResumeError, validate_grid
 
     try:
         x = parse_axis(args.x, "--x")
@@ -109,17 +114,40 @@ def _cmd_map(args) -> int:
         return EXIT_USAGE
     try:
         config = load_config(args.config, overrides=args.set)
+        validate_grid(config, x, y)  # every refusal before the distributed runtime starts
+        if args.distributed:
+            _initialize_distributed(args)
         frame = run_map(config, x, y, Path(args.out), quiet=args.quiet, chunk_cells=args.chunk_cells)
     except (ConfigError, MapResumeError) as err:
         print(f"drilljax map: {err}", file=sys.stderr)
         return EXIT_USAGE
     out = Path(args.out)
+    if args.distributed:
+        import jax
+
+        if jax.process_index() != 0:
+            return 0
     counts = frame["regime"].where(frame["fault"] == "", "fault").value_counts()
     if not args.quiet:
         print(f"wrote {out}/map.csv, map.png ({len(frame)} cells)")
     for regime, count in counts.items():
         print(f"  {regime:<24} {count:6d} cells")
     return 0
+
+
+def _initialize_distributed(args) -> None:
+    """``jax.distributed.initialize`` before any computation (one process per host).
+
+    Without ``--coordinator``/``--num-processes``/``--process-id`` JAX reads
+    ``JAX_COORDINATOR_ADDRESS`` or detects the cluster (SLURM, Open MPI, ...).
+    """
+    import jax
+
+    # CPU hosts need a cross-process collectives backend for the result gather;
+    # GPUs use NCCL and ignore this.
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(coordinator_address=args.coordinator, num_processes=args.num_processes,
+                               process_id=args.process_id)
 
 
 def add_map_command(subparsers) -> argparse.ArgumentParser:
@@ -139,5 +167,13 @@ def add_map_command(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--chunk-cells", type=int, default=None, metavar="N",
                    help="cells per chunk (default: 256 on CPU, 16384 on GPU)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    g = p.add_argument_group("multi-host (docs/maps.md): run the same command once per host")
+    g.add_argument("--distributed", action="store_true",
+                   help="call jax.distributed.initialize() first; the map is sharded over every host's "
+                        "devices and process 0 writes the outputs")
+    g.add_argument("--coordinator", default=None, metavar="HOST:PORT",
+                   help="coordinator address (default: $JAX_COORDINATOR_ADDRESS or cluster detection)")
+    g.add_argument("--num-processes", type=int, default=None, metavar="N", help="number of processes")
+    g.add_argument("--process-id", type=int, default=None, metavar="I", help="this process, 0..N-1")
     p.set_defaults(func=_cmd_map)
     return p

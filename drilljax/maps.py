@@ -147,7 +147,8 @@ def _as_values(key: str, values, axis: str) -> np.ndarray:
         raise ConfigError(f"map {axis} = {key}: need a non-empty 1-D sequence of values, "
                           f"got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ConfigError(f"map {axis} = {key}: every value must be finite, got {arr[~np.isfinite(arr)][0]!r}")
+        bad = arr[~np.isfinite(arr)][0]
+        raise ConfigError(f"map {axis} = {key}: every value must be finite, got {bad!r}")
     if np.unique(arr).size != arr.size:
         raise ConfigError(f"map {axis} = {key}: the values must be distinct")
     return arr
@@ -262,7 +263,10 @@ def _rows_text(rows) -> str:
 
 def _frame_from_text(text: str, columns: list) -> pd.DataFrame:
     """Parse map.csv text into the frame ``stability_map`` returns (same for file or memory)."""
-    frame = pd.read_csv(_io.StringIO(text), float_precision="round_trip",
+    # Exact round trip of the repr-written floats: pandas >= 3 parses exactly by default
+    # (and deprecates the option); older pandas needs float_precision="round_trip".
+    exact = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
+    frame = pd.read_csv(_io.StringIO(text), **exact,
                         dtype={"regime": str, "fault": str}, keep_default_na=False,
                         na_values={c: [""] for c in columns if c not in ("regime", "fault")})
     for col in ("regime", "fault"):
@@ -358,7 +362,8 @@ def _prepare_output(out_csv: Path, record: dict, columns: list, xs, ys) -> int:
             if len(row) != len(columns):
                 raise MapResumeError(f"{out_csv}, line {line}: {len(row)} fields, expected {len(columns)}")
             if i >= len(xs) * len(ys):
-                raise MapResumeError(f"{out_csv}, line {line}: more rows than the grid's {len(xs) * len(ys)} cells")
+                raise MapResumeError(f"{out_csv}, line {line}: more rows than the grid's "
+                                     f"{len(xs) * len(ys)} cells")
             if float(row[0]) != xs[i % nx] or float(row[1]) != ys[i // nx]:
                 raise MapResumeError(f"{out_csv}, line {line}: ({columns[0]}, {columns[1]}) = ({row[0]}, "
                                      f"{row[1]}) is not grid cell {i} ({xs[i % nx]!r}, {ys[i // nx]!r})")
@@ -411,6 +416,11 @@ def stability_map(config: Config, x, y, *, chunk_cells: Optional[int] = None, ou
       on_chunk: called as ``on_chunk(cells_done, cells_total)`` after each chunk
         is written (progress hooks; tests use it to simulate a crash).
 
+    Multi-host: after ``jax.distributed.initialize()`` every process makes the
+    same call; the chunks are sharded over all global devices and process 0
+    writes ``out_csv`` (docs/maps.md). Processes other than 0 return only the
+    cells computed in this call.
+
     Returns:
       DataFrame, one row per cell (y outer, x inner): ``map_columns(xkey, ykey)``.
       Summary metrics in SI units as in summary.json, ``first_stick_time_s`` NaN
@@ -451,6 +461,12 @@ def stability_map(config: Config, x, y, *, chunk_cells: Optional[int] = None, ou
     # vector width, i.e. on the per-device batch).
     chunk = max(chunk, 2 * n_dev)
 
+    # Multi-host (jax.distributed.initialize): every process runs this same call
+    # (SPMD); chunks are sharded over all global devices, the results gathered to
+    # every process, and process 0 alone writes the CSV and tells the others where
+    # to resume.
+    multi = jax.process_count() > 1
+    writer = jax.process_index() == 0
     done = 0
     out_path = None
     if out_csv is not None:
@@ -458,7 +474,20 @@ def stability_map(config: Config, x, y, *, chunk_cells: Optional[int] = None, ou
         record = _fingerprint_record(base, xkey, xs, ykey, ys, columns)
         record["note"] = ("drilljax stability map; rows are cells y-outer x-inner; the fingerprint covers "
                           "format, axes, columns and config_toml")
-        done = _prepare_output(out_path, record, columns, xs, ys)
+        refusal = None
+        if writer:
+            try:
+                done = _prepare_output(out_path, record, columns, xs, ys)
+            except MapResumeError as err:
+                refusal, done = err, -1
+        if multi:
+            from jax.experimental import multihost_utils
+
+            done = int(multihost_utils.broadcast_one_to_all(np.int64(done)))
+        if refusal is not None:
+            raise refusal
+        if done < 0:
+            raise MapResumeError(f"process 0 refused to resume {out_path} (see its error)")
 
     settings = base.settings
     params0 = base.params
@@ -477,7 +506,7 @@ def stability_map(config: Config, x, y, *, chunk_cells: Optional[int] = None, ou
     undeal = np.argsort(deal)
 
     texts = []
-    with tqdm(total=n_cells, initial=done, unit="cell", desc="map", disable=not progress) as bar:
+    with tqdm(total=n_cells, initial=done, unit="cell", desc="map", disable=not (progress and writer)) as bar:
         start = done
         while start < n_cells:
             stop = min(start + chunk, n_cells)
@@ -485,14 +514,13 @@ def stability_map(config: Config, x, y, *, chunk_cells: Optional[int] = None, ou
             params = cls(**{name: arr[idx[deal]] for name, arr in fields.items()})
             summary, fault = simulate_batch(params, settings, summary_only=True, check=False,
                                             devices=n_dev, strategy=strategy)
-            summary, fault = jax.device_get((summary, fault))
+            summary, fault = _fetch((summary, fault))
             keep = undeal[: stop - start]
-            summary = jax.tree_util.tree_map(lambda a: np.asarray(a)[keep], summary)
-            fault = jax.tree_util.tree_map(lambda a: np.asarray(a)[keep], fault)
+            summary, fault = jax.tree_util.tree_map(lambda a, k=keep: np.asarray(a)[k], (summary, fault))
             rows = _cell_rows(summary, fault, cell_x[start:stop], cell_y[start:stop],
                               fields["radius_m"][start:stop], fields["omega_rad_s"][start:stop], meta)
             text = _rows_text(rows)
-            if out_path is not None:
+            if out_path is not None and writer:
                 _append(out_path, text)
             else:
                 texts.append(text)
@@ -501,11 +529,22 @@ def stability_map(config: Config, x, y, *, chunk_cells: Optional[int] = None, ou
             if on_chunk is not None:
                 on_chunk(start, n_cells)
 
-    if out_path is not None:
+    if out_path is not None and writer:
         text = out_path.read_text(encoding="utf-8")
-    else:
+    else:  # on processes other than 0: the cells computed in this call
         text = _rows_text([columns]) + "".join(texts)
     return _frame_from_text(text, columns)
+
+
+def _fetch(tree):
+    """Device results to NumPy; gathered from every process when they span several hosts."""
+    import jax
+
+    if all(getattr(leaf, "is_fully_addressable", True) for leaf in jax.tree_util.tree_leaves(tree)):
+        return jax.device_get(tree)
+    from jax.experimental import multihost_utils
+
+    return multihost_utils.process_allgather(tree, tiled=True)
 
 
 # --------------------------------------------------------------------------- plotting
@@ -521,7 +560,8 @@ REGIME_COLOURS = {
 }
 
 _LABELS = {
-    "operation.wob_n": "WOB_o", "operation.omega_rad_s": "Ω_o", "operation.applied_weight_n": "applied weight",
+    "operation.wob_n": "WOB_o", "operation.omega_rad_s": "Ω_o",
+    "operation.applied_weight_n": "applied weight",
     "operation.bhp_psi": "bottom-hole pressure", "operation.flow_gpm": "flow rate",
     "rock.epsilon_pa": "ε", "rock.sigma_pa": "σ", "rock.zeta": "ζ", "rock.gamma_mu": "γμ",
     "bit.radius_m": "bit radius a", "bit.wearflat_length_m": "wearflat length l",
@@ -541,7 +581,7 @@ _UNITS = (
 
 
 def axis_unit(key: str) -> tuple:
-    """``(label with unit, factor from SI)`` for an axis, from the key's suffix (``_n`` -> kN, ``_pa`` -> MPa)."""
+    """``(label with unit, factor from SI)`` of an axis from its key suffix (``_n``: kN, ``_pa``: MPa)."""
     name = key.rpartition(".")[2]
     label = _LABELS.get(key, key)
     for suffix, unit, factor in _UNITS:
