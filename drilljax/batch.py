@@ -12,8 +12,8 @@ the fastest way to run a batch depends on the backend (SPEC §2, measured in
 * GPU/TPU: a scan iteration costs microseconds whatever the batch, so ``vmap``
   over a large batch per device.
 
-The batch axis is split over ``jax.devices()`` with ``shard_map`` in both cases;
-results do not depend on the number of devices.
+The batch axis is split over ``jax.devices()`` with ``shard_map`` in both cases, with
+at least two members per device; results then do not depend on the number of devices.
 """
 
 from __future__ import annotations
@@ -62,7 +62,9 @@ def map_over_devices(fn, batched, shared=None, *, strategy: str | None = None, d
     if strategy not in STRATEGIES:
         raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
     n = batch_size(batched)
-    n_devices = min(devices or len(jax.devices()), len(jax.devices()), n)
+    # At least two members per device: XLA compiles a lax.map of length 1 differently,
+    # and in chaotic cells that round-off difference grows to O(1).
+    n_devices = max(1, min(devices or len(jax.devices()), len(jax.devices()), n // 2))
     compiled, mesh = _sharded(fn, strategy, n_devices)
     padded = -(-n // n_devices) * n_devices
     # Pad with copies of the last member so each device gets an equal share.

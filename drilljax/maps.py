@@ -24,9 +24,9 @@ per-device program, variant 1, K = 1024, measured in ``experiments/bench_map.py`
 see docs/maps.md): inputs and outputs are O(chunk) floats, 128 B + ~140 B per
 cell (16 parameters in; 12 summary values and the fault record out, float64).
 The running state is O(K) per trajectory in flight: one per device with
-``"map"`` (22.6 KiB per device, whatever the chunk), the whole chunk with
+``"map"`` (22.1 KiB per device, whatever the chunk), the whole chunk with
 ``"vmap"`` (~8.4 KiB per cell: the K-cell history dominates; 16384 cells ~
-137 MiB). A 256 x 256 map therefore needs a few MiB per chunk on the CPU, plus
+135 MiB). A 256 x 256 map therefore needs a few MiB per chunk on the CPU, plus
 the returned DataFrame (~20 columns x 65536 rows, ~10 MiB).
 
 Crash safety and resume (``out_csv``): a sidecar ``<name>.meta.json`` stores a
