@@ -2,9 +2,9 @@
 
 import jax
 import pytest
+from helpers import preset_config
 
 import drilljax  # noqa: F401
-from helpers import preset_config
 
 assert jax.config.jax_enable_x64
 
