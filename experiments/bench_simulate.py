@@ -55,6 +55,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from experiments.machine import cpu_busy_fraction, wait_until_idle  # noqa: E402
 from experiments.numba_ring import STATE_FIELDS, simulate_ring  # noqa: E402
 
 PRESET = "table4.1-sim2"
@@ -125,40 +126,8 @@ def stats_ns(times, steps: int, info: dict | None = None) -> dict:
             "ns_all": [float(x) for x in ns], **(info or {}), "load_avg_1min": os.getloadavg()[0]}
 
 
-def cpu_busy_fraction(interval_s: float = 2.0) -> float | None:
-    """System-wide busy fraction of all CPUs over ``interval_s`` (from /proc/stat; None elsewhere)."""
-    def sample():
-        fields = [float(x) for x in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
-        idle = fields[3] + (fields[4] if len(fields) > 4 else 0.0)
-        return sum(fields), idle
-
-    try:
-        total0, idle0 = sample()
-        time.sleep(interval_s)
-        total1, idle1 = sample()
-    except (OSError, ValueError, IndexError):
-        return None
-    return 1.0 - (idle1 - idle0) / max(total1 - total0, 1e-9)
 
 
-def wait_until_idle(max_wait_s: float, threshold: float = 0.15, quiet: bool = False) -> dict:
-    """Wait (at most ``max_wait_s``) until other processes use under ``threshold`` of the CPUs.
-
-    Idle means three consecutive 2-second samples under the threshold.
-    """
-    t0 = time.perf_counter()
-    calm = 0
-    busy = None
-    while time.perf_counter() - t0 < max_wait_s:
-        busy = cpu_busy_fraction()
-        if busy is None:
-            break
-        calm = calm + 1 if busy < threshold else 0
-        if calm >= 3:
-            break
-        if not quiet and calm == 0:
-            print(f"  waiting for an idle machine: CPUs {100 * busy:.0f} % busy")
-    return {"waited_s": time.perf_counter() - t0, "cpu_busy_fraction_at_start": busy}
 
 
 def single_run(cells: int, dt: float, n_steps: int, repeats: int) -> dict:
