@@ -94,6 +94,11 @@ class Settings:
       window_start_step: first step of the analysis window of the summary metrics.
       start: "steady" or "rest".
       method: integrator, "euler".
+      interval_mean_forces: sample WOB and TOB as their means over each sample's
+        ``save_every`` steps (a DAQ's anti-alias averaging) instead of the value at
+        the sample instant. Bit-bounce impacts last less than a 1 kHz sample; point
+        samples catch or miss them at random, which makes the sampled mean WOB a
+        noisy (and, on a bouncing bit, initial-condition-sensitive) estimate.
     """
 
     variant: int
@@ -107,6 +112,7 @@ class Settings:
     window_start_step: int = 50_000
     start: str = "steady"
     method: str = "euler"
+    interval_mean_forces: bool = False
 
     def __post_init__(self):
         # Programmer errors only; user input is validated in drilljax.config first.

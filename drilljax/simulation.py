@@ -311,9 +311,19 @@ def _run_blocks(params, carry, d0, settings: Settings, n_blocks: int):
     def block(carry, _):
         state = carry[0]
         carry, out = advance_one(carry)
-        carry = lax.fori_loop(
-            1, settings.save_every, lambda _, c: advance_one(c)[0], carry, unroll=min(_UNROLL, settings.save_every)
-        )
+        unroll = min(_UNROLL, settings.save_every)
+        if settings.interval_mean_forces:
+            def accumulate(_, c):
+                inner, (sum_wob, sum_tob) = c
+                inner, o = advance_one(inner)
+                return inner, (sum_wob + o.wob, sum_tob + o.tob)
+
+            carry, (sum_wob, sum_tob) = lax.fori_loop(1, settings.save_every, accumulate,
+                                                      (carry, (out.wob, out.tob)), unroll=unroll)
+            wob, tob = sum_wob / settings.save_every, sum_tob / settings.save_every
+        else:
+            carry = lax.fori_loop(1, settings.save_every, lambda _, c: advance_one(c)[0], carry, unroll=unroll)
+            wob, tob = out.wob, out.tob
         mech = state.mech
         sample = {
             "theta": mech.theta,
@@ -321,8 +331,8 @@ def _run_blocks(params, carry, d0, settings: Settings, n_blocks: int):
             "u": mech.u,
             "v": mech.v,
             "depth_of_cut": out.depth_of_cut,
-            "wob": out.wob,
-            "tob": out.tob,
+            "wob": wob,
+            "tob": tob,
             **module.extra_outputs(params, mech),
         }
         return carry, sample

@@ -29,10 +29,12 @@ from identification.synthetic import make_lab_dataset
 
 ROCK = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu")
 TOOLS = {  # name: (nominal config overrides, true stiffness, weights)
-    # With this study's true parameters (rock +-5-10 % off Table 5.1) the rigid tool bounces
-    # chaotically above ~1250 N (results/README.md: from 1750 N with Table 5.1's own values);
-    # its tests start where cutting does (~950 N) and stop below that. They are chaotic anyway.
-    "rigid": ({"rig.tool": "rigid"}, 1.08 * 3.0e7, (1000.0, 1250.0)),
+    # The rigid tool chatters at ~300 Hz and its bit vibrates through V = 0 every cycle. At the
+    # thesis's dt = 1e-5 s explicit Euler is unstable inside the friction contact band there
+    # (identification.fitting.friction_band_dt_limit_s: 3.9e-7 s) and the runs are chaotic, so
+    # the rigid tool is simulated below that limit. Above ~2000 N it bounces chaotically even
+    # then (results/README.md), so its tests stop below.
+    "rigid": ({"rig.tool": "rigid", "numerics.dt_s": 2.5e-7}, 1.08 * 3.0e7, (1200.0, 1900.0)),
     "double-strong": ({"rig.tool": "double-strong"}, 1.08 * 662_428.95, (1300.0, 2300.0)),
     "soft-150kN/m": ({"rig.tool": "custom", "rig.tool_stiffness_n_m": 150e3, "rig.tool_damping_ns_m": 2500.0},
                      1.08 * 150e3, (1300.0, 2300.0)),
@@ -71,7 +73,8 @@ def study_tool(name, nominal_over, k_true, weights, *, n_tests, duration_s, seed
             rows.append({"tool": name, "parameter": pname, "true": truth[pname], "regression": reg_value,
                          "regression_error_pct": 100 * (reg_value / truth[pname] - 1), "fit": np.nan,
                          "fit_error_pct": np.nan, "fit_stderr": np.nan, "fit_error_in_stderr": np.nan,
-                         "converged": "refused (chaotic)", "fit_seconds": seconds, "secant_tests": 0})
+                         "converged": "refused (chaotic)", "fit_seconds": seconds, "secant_tests": 0,
+                         "dt_s": nominal.dt_s})
         return rows
     for pname, est in result.parameters.items():
         reg_value = reg.parameters[pname].value if pname in ROCK else np.nan
@@ -82,6 +85,7 @@ def study_tool(name, nominal_over, k_true, weights, *, n_tests, duration_s, seed
             "fit_stderr": est["stderr"], "fit_error_in_stderr": (est["value"] - truth[pname]) / est["stderr"],
             "converged": result.converged, "fit_seconds": seconds,
             "secant_tests": sum(t["jacobian"] != "forward-mode" for t in result.tests),
+            "excluded_tests": len(result.excluded), "dt_s": nominal.dt_s,
         })
     return rows
 
@@ -90,10 +94,12 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sizes for CI (numbers not meaningful)")
     ap.add_argument("--out", default="results")
+    ap.add_argument("--tools", default=",".join(TOOLS), help=f"comma-separated subset of {', '.join(TOOLS)}")
     args = ap.parse_args(argv)
     n_tests, duration = (4, 1.0) if args.quick else (8, 4.0)
     rows = []
-    for name, (over, k, weights) in TOOLS.items():
+    for name in args.tools.split(","):
+        over, k, weights = TOOLS[name]
         print(f"== {name}", flush=True)
         rows += study_tool(name, over, k, weights, n_tests=n_tests, duration_s=duration, seed=11)
     frame = pd.DataFrame(rows)

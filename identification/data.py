@@ -57,6 +57,7 @@ import pandas as pd
 
 from drilljax.io import write_csv
 from drilljax.presets import TOOLS
+from identification import estimators
 
 __all__ = [
     "DataError",
@@ -446,6 +447,11 @@ def _depth_units(table: _Table, column: str, depth_m: np.ndarray, wob: np.ndarra
 # ---------------------------------------------------------------- torque and steady state
 
 
+def _array(x):
+    # JAX arrays (traced inside the fit) pass through; lists and scalars become NumPy.
+    return x if hasattr(x, "shape") else np.asarray(x)
+
+
 @dataclasses.dataclass(frozen=True)
 class TorqueCalibration:
     """Motor torque from speed and current, thesis Appendix B eq. B.4.
@@ -464,14 +470,14 @@ class TorqueCalibration:
     per_amp_nm: float = 26.48
 
     def torque(self, omega_rad_s, current_rms_a):
-        """Eq. B.4 with rpm = Ω·60/(2π) [N m]."""
-        rpm = np.asarray(omega_rad_s) * 60.0 / TWO_PI
-        return self.intercept_nm + self.per_rpm_nm * rpm + self.per_amp_nm * np.asarray(current_rms_a)
+        """Eq. B.4 with rpm = Ω·60/(2π) [N m] (NumPy or JAX arrays)."""
+        rpm = _array(omega_rad_s) * 60.0 / TWO_PI
+        return self.intercept_nm + self.per_rpm_nm * rpm + self.per_amp_nm * _array(current_rms_a)
 
     def current_rms(self, torque_nm, omega_rad_s):
         """Inverse of :meth:`torque`: the RMS current [A] that eq. B.4 maps to ``torque_nm`` at Ω."""
-        rpm = np.asarray(omega_rad_s) * 60.0 / TWO_PI
-        return (np.asarray(torque_nm) - self.intercept_nm - self.per_rpm_nm * rpm) / self.per_amp_nm
+        rpm = _array(omega_rad_s) * 60.0 / TWO_PI
+        return (_array(torque_nm) - self.intercept_nm - self.per_rpm_nm * rpm) / self.per_amp_nm
 
     def torque_series(self, omega_rad_s, current_a):
         """Per-sample eq. B.4 with |i| in place of i_rms (an approximation) [N m], shape of the inputs."""
@@ -668,7 +674,9 @@ class SteadyAverages:
     """Averages of one test over its steady window (SPEC §6 summary definitions).
 
     Attributes:
-      rop_m_s: least-squares slope of the bit position [m/s].
+      rop_m_s: least-squares slope of the bit position [m/s], with the 1x-3x angle harmonics
+        (rotor unbalance, blade passing) fitted out beside it where the window spans at
+        least two revolutions (:func:`identification.estimators.rop_slope`).
       omega_rad_s: mean measured Ω [rad/s].
       depth_of_cut_m: d = 2π·ROP/Ω [m per revolution].
       wob_n: mean WOB [N].
@@ -948,7 +956,7 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
                 f"{series_table.path.name} "
                 f"(record {t[0]:.6g}..{t[-1]:.6g} s); the steady part needs at least {MIN_SAMPLES} and must "
                 f"lie inside the record", i, label)
-        averages = _averages(series, index, calibration)
+        averages = _averages(series, index, calibration, detection.harmonics)
         if averages.omega_rad_s <= 0:
             raise series_table.error("the mean speed over the steady part is not positive",
                                      index, "omega_rad_s")
@@ -974,12 +982,16 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
     return DrilloffDataset(manifest_path, tuple(tests), calibration)
 
 
-def _averages(series: dict, index: int, calibration: TorqueCalibration) -> SteadyAverages:
+def _averages(series: dict, index: int, calibration: TorqueCalibration,
+              harmonics: int = SteadyDetection.harmonics) -> SteadyAverages:
     t = series["time_s"][index:]
     u = series["bit_position_m"][index:]
-    tc = t - t.mean()
-    rop = float(np.dot(tc, u - u.mean()) / np.dot(tc, tc))
-    omega = float(series["omega_rad_s"][index:].mean())
+    omega_series = series["omega_rad_s"][index:]
+    weight = np.ones_like(t)
+    theta = estimators.rotation_angle(t, omega_series)
+    used = estimators.harmonics_resolved(theta, t.size, harmonics)
+    rop = float(estimators.rop_slope(t, theta, u, weight, used))
+    omega = float(omega_series.mean())
     depth = TWO_PI * rop / omega if omega > 0 else math.inf
     wob = float(series["wob_n"][index:].mean())
     current_rms = None

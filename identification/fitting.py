@@ -44,6 +44,8 @@ import optax
 from drilljax.batch import map_over_devices
 from drilljax.drop_test import simulate_drop
 from drilljax.simulation import _simulate_pure
+from identification import estimators
+from identification.data import SteadyDetection
 
 FIT_PARAMETERS = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu", "tool_stiffness_n_m", "tool_damping_ns_m",
                   "rack_pinion_ns_m", "seal_ns_m")
@@ -119,38 +121,50 @@ def _apply(base, z, reference, free: tuple):
     return base._replace(**{name: reference[i] * jnp.exp(z[i]) for i, name in enumerate(free)})
 
 
-def _features(params, settings, window_sample: int):
-    """Window means of WOB, TOB, ROP and the std of the tool deflection (simulated)."""
+def _features(params, settings, sensors, harmonics: int, calibration):
+    """The test's features from the simulated series sampled like the data (SPEC §6 averages).
+
+    ``sensors``: (weight, from_current): the window over the saved samples, shape
+    (n_samples,), and 1.0 where the test's TOB comes from motor current. The
+    estimators are the loaders' own (:mod:`identification.estimators`): mean WOB, TOB
+    (mean, or eq. B.4 from mean speed and RMS current), ROP (slope with angle
+    harmonics) and the detrended standard deviation of the tool deflection.
+    """
+    weight, from_current = sensors
     tr = _simulate_pure(params, settings)
-    x = tr.tool_compression[window_sample:]
-    std = jnp.sqrt(jnp.mean((x - jnp.mean(x)) ** 2) + 1e-30)
-    s = tr.summary
-    return jnp.stack([s.wob_n, s.tob_nm, s.rop_m_s, std]), tr.fault.step
+    t, theta = tr.t, tr.theta
+    wob = estimators.weighted_mean(tr.wob, weight, jnp)
+    current = calibration.current_rms(tr.tob, tr.omega)
+    tob = jnp.where(from_current > 0, estimators.tob_from_current(tr.omega, current, weight, calibration, jnp),
+                    estimators.weighted_mean(tr.tob, weight, jnp))
+    rop = estimators.rop_slope(t, theta, tr.u, weight, harmonics, jnp)
+    deflection = estimators.vibration_std(t, tr.tool_compression, weight, jnp)
+    return jnp.stack([wob, tob, rop, deflection]), tr.fault.step
 
 
-def _drilloff_value(member, shared, *, settings, window_sample, free):
-    base, z = member
+def _drilloff_value(member, shared, *, settings, harmonics, calibration, free):
+    base, sensors, z = member
     reference = shared
-    return _features(_apply(base, z, reference, free), settings, window_sample)
+    return _features(_apply(base, z, reference, free), settings, sensors, harmonics, calibration)
 
 
-def _drilloff_jacobian(member, shared, *, settings, window_sample, free):
-    base = member
+def _drilloff_jacobian(member, shared, *, settings, harmonics, calibration, free):
+    base, sensors = member
     z, reference = shared
 
     def f(zz):
-        return _features(_apply(base, zz, reference, free), settings, window_sample)[0]
+        return _features(_apply(base, zz, reference, free), settings, sensors, harmonics, calibration)[0]
 
-    value, fault = _features(_apply(base, z, reference, free), settings, window_sample)
+    value, fault = _features(_apply(base, z, reference, free), settings, sensors, harmonics, calibration)
     return value, jax.jacfwd(f)(z), fault
 
 
 @functools.lru_cache(maxsize=16)
-def _drilloff_functions(settings, window_sample: int, free: tuple):
+def _drilloff_functions(settings, harmonics: int, calibration, free: tuple):
     # The same function objects for the same dataset shape, so that the compiled
     # sharded maps (keyed by function) are reused by every iteration and every fit.
-    return (functools.partial(_drilloff_value, settings=settings, window_sample=window_sample, free=free),
-            functools.partial(_drilloff_jacobian, settings=settings, window_sample=window_sample, free=free))
+    kw = {"settings": settings, "harmonics": harmonics, "calibration": calibration, "free": free}
+    return functools.partial(_drilloff_value, **kw), functools.partial(_drilloff_jacobian, **kw)
 
 
 # ------------------------------------------------------------------ results
@@ -206,39 +220,58 @@ class _Problem:
         dt = config.dt_s
         self.reference = jnp.asarray([float(start[name]) for name in self.free], jnp.float64)
 
-        # One Settings for every test, so the dataset compiles once: the shortest
-        # record, and the latest steady start as the analysis window.
+        # One Settings for every test, so the dataset compiles once: the simulated series
+        # are sampled like the data (sample k at k * sample_dt from the record's start)
+        # and each test's features are taken over its own steady window by weights.
         if self.tests:
-            duration = min(float(t.time_s[-1] - t.time_s[0]) for t in self.tests)
-            window = min(max(float(t.steady.start_s - t.time_s[0]) for t in self.tests), 0.8 * duration)
             sample_dt = float(np.median([t.dt_s for t in self.tests]))
+            odd = [t.test_id for t in self.tests if abs(t.dt_s / sample_dt - 1) > 1e-6]
+            if odd:
+                raise FitError(f"tests {', '.join(odd)} are sampled at another rate than the others "
+                               f"({1 / sample_dt:g} Hz); fit tests of one sampling rate together")
             save_every = max(1, round(sample_dt / dt))
-            run = config.replace({"numerics.duration_s": duration, "analysis.window_start_s": window,
-                                  "numerics.save_every": save_every})
-            self.settings = run.settings
-            self.window_sample = self.settings.window_start_step // save_every
+            if abs(save_every * dt / sample_dt - 1) > 1e-6:
+                raise FitError(f"the sampling step {sample_dt:g} s is not a whole number of simulation steps "
+                               f"(numerics.dt_s = {dt:g} s); choose a dt_s that divides it")
+            n_samples = max(len(t.time_s) for t in self.tests)
+            duration = n_samples * save_every * dt
+            window = min(float(t.steady.start_s - t.time_s[0]) for t in self.tests)
+            run = config.replace({"numerics.duration_s": duration, "numerics.save_every": save_every,
+                                  "analysis.window_start_s": min(window, 0.5 * duration)})
+            self.settings = dataclasses.replace(run.settings, interval_mean_forces=True)
+            self.harmonics = min(
+                estimators.harmonics_resolved(estimators.rotation_angle(t.time_s[t.steady_slice],
+                                                                        t.omega_rad_s[t.steady_slice]),
+                                              len(t.time_s) - t.steady.start_index, SteadyDetection.harmonics)
+                for t in self.tests)
+            weight = np.zeros((len(self.tests), self.settings.n_samples))
+            for i, t in enumerate(self.tests):
+                weight[i, t.steady.start_index:len(t.time_s)] = 1.0
+            from_current = np.asarray([float(t.averages.torque_source == "motor_current_a") for t in self.tests])
+            self.sensors = (jnp.asarray(weight), jnp.asarray(from_current))
+            calibration = self.tests[0].calibration
             bases = [config.replace(t.operation()).params for t in self.tests]
             self.base = jax.tree_util.tree_map(lambda *xs: jnp.asarray(xs, jnp.float64), *bases)
             self.measured, self.mask = self._measured_features()
-            self.value_fn, self.jac_fn = _drilloff_functions(self.settings, self.window_sample, self.free)
+            self.value_fn, self.jac_fn = _drilloff_functions(self.settings, self.harmonics, calibration, self.free)
         self.drop_data = [self._drop_target(d) for d in self.drops]
         self.chaos = np.zeros_like(self.measured) if self.tests else None
         self.sigma = self._initial_sigma()
 
     # -- targets
     def _measured_features(self):
+        """The data's features by the estimators the simulated side uses (:func:`_features`)."""
         rows, masks = [], []
         for t in self.tests:
-            a = t.averages
+            window = t.steady_slice
+            time = t.time_s[window] - t.time_s[0]
+            weight = np.ones_like(time)
+            theta = estimators.rotation_angle(time, t.omega_rad_s[window])
+            rop = float(estimators.rop_slope(time, theta, t.bit_position_m[window], weight, self.harmonics))
             defl = np.nan
             if t.tool_deflection_m is not None and not self.config.settings.rigid_coupling:
-                x = t.tool_deflection_m[t.steady_slice]
-                x = x - np.polyval(np.polyfit(t.time_s[t.steady_slice], x, 1), t.time_s[t.steady_slice])
-                # White sensor noise adds var(diff)/2 to the variance; the vibration (a few
-                # Hz at 1 kHz sampling) barely changes between samples. Remove the noise.
-                noise_var = np.var(np.diff(x)) / 2
-                defl = math.sqrt(max(np.var(x) - noise_var, 0.0))
-            rows.append([a.wob_n, a.tob_nm, a.rop_m_s, defl])
+                defl = float(estimators.vibration_std(time, t.tool_deflection_m[window], weight))
+            rows.append([t.averages.wob_n, t.averages.tob_nm, rop, defl])
             masks.append([True, True, True, np.isfinite(defl)])
         return np.asarray(rows), np.asarray(masks)
 
@@ -269,10 +302,10 @@ class _Problem:
         shared = (z, self.reference)
         if not jacobian:
             n = len(self.tests)
-            members = (self.base, jnp.broadcast_to(z, (n, z.size)))
+            members = (self.base, self.sensors, jnp.broadcast_to(z, (n, z.size)))
             value, fault = map_over_devices(self.value_fn, members, self.reference)
             return np.asarray(value), None, np.asarray(fault), None
-        value, jac, fault = map_over_devices(self.jac_fn, self.base, shared)
+        value, jac, fault = map_over_devices(self.jac_fn, (self.base, self.sensors), shared)
         value, jac, fault = np.asarray(value), np.array(jac), np.asarray(fault)
         methods = ["forward-mode"] * len(self.tests)
         # Relative sensitivities d ln f/d z of the window means: order 1 for a smooth
@@ -301,8 +334,9 @@ class _Problem:
         used = len(index)
         members_z += [members_z[-1]] * (full - used)
         index += [index[-1]] * (full - used)
-        base = jax.tree_util.tree_map(lambda x: x[np.asarray(index)], self.base)
-        value, _ = map_over_devices(self.value_fn, (base, jnp.asarray(np.stack(members_z))), self.reference)
+        base, sensors = jax.tree_util.tree_map(lambda x: x[np.asarray(index)], (self.base, self.sensors))
+        value, _ = map_over_devices(self.value_fn, (base, sensors, jnp.asarray(np.stack(members_z))),
+                                    self.reference)
         value = np.asarray(value)[:used].reshape(len(tests), p, 2, len(FEATURES))
         return np.transpose((value[:, :, 0] - value[:, :, 1]) / (2 * h), (0, 2, 1))
 
@@ -344,24 +378,35 @@ class _Problem:
         return r, (np.concatenate(jparts) if jacobian else None), info
 
     def measure_chaos(self, z, kick: float = 1e-6):
-        """Twin runs: features at the start kick p and at p (1 + kick), per test.
+        """Twin runs: features at the start kick p and at p (1 + kick) + kick, per test, and once more at a
+        kick ten times smaller.
 
-        A smooth response moves by ~kick; a chaotic one by its own fluctuation, which a
-        window mean cannot average away. That spread is added to each residual's sigma,
-        so chaotic tests weigh what they are worth and the standard errors include it.
-        Returns the relative spread of the window means (n_tests, 4).
+        A smooth response moves in proportion to the kick (however sensitive it is: a
+        growing vibration's amplitude is set by the kick); a chaotic one moves by its
+        own fluctuation, which does not shrink with the kick. The spread at ``kick`` is
+        added to each residual's sigma, so sensitive tests weigh what they are worth and
+        the standard errors include it.
+
+        Returns (relative spread of the window means at ``kick``, shape (n_tests, 4);
+        ratio of the spreads at kick/10 and at kick of the WOB, TOB and ROP means,
+        shape (n_tests,): about 0.1 for a smooth response, about 1 for a chaotic one).
         """
         if not self.tests:
             return None
         n = len(self.tests)
-        members = (self.base, jnp.broadcast_to(z, (n, z.size)))
-        twin = (self.base._replace(perturbation=self.base.perturbation * (1 + kick) + kick), members[1])
-        a, _ = map_over_devices(self.value_fn, members, self.reference)
-        b, _ = map_over_devices(self.value_fn, twin, self.reference)
-        a, b = np.asarray(a), np.asarray(b)
+        members = (self.base, self.sensors, jnp.broadcast_to(z, (n, z.size)))
+
+        def kicked(k):
+            twin = (self.base._replace(perturbation=self.base.perturbation * (1 + k) + k), *members[1:])
+            return np.asarray(map_over_devices(self.value_fn, twin, self.reference)[0])
+
+        a = np.asarray(map_over_devices(self.value_fn, members, self.reference)[0])
+        b, c = kicked(kick), kicked(0.1 * kick)
         self.chaos = np.abs(a - b)
         self.sigma["drilloff"] = np.sqrt(self.sigma["drilloff"] ** 2 + self.chaos**2)
-        return self.chaos / np.maximum(np.abs(a), 1e-300)
+        scale = np.maximum(np.abs(a), 1e-300)
+        big, small = (np.abs(a - b) / scale)[:, :3].max(axis=1), (np.abs(a - c) / scale)[:, :3].max(axis=1)
+        return self.chaos / scale, small / np.maximum(big, 1e-300)
 
     def reestimate_sigma(self, z, n_free: int):
         """Each group's sigma from its own residuals at z (dof-corrected)."""
@@ -431,6 +476,37 @@ def _levenberg_marquardt(problem: _Problem, z, options: FitOptions, history: lis
     return z, r, jac, info, converged, iterations
 
 
+def _chaotic(spread, shrink, options: FitOptions):
+    """Chaotic: moved beyond ``chaos_limit`` by the kick, and by no less than a third of that by a ten times
+    smaller kick (a smooth response would move ten times less)."""
+    return (spread > options.chaos_limit) & (shrink > 0.3)
+
+
+def friction_band_dt_limit_s(params, rigid_coupling: bool) -> float:
+    """Largest explicit-Euler step [s] that is stable inside the friction contact band.
+
+    The friction force a l σ Hv Hd switches on over |V| ~ 1/|c1| (eq. 3.8-3.10): its
+    slope there, a l σ |c1|/4 at the band's centre, is a damping of ~1e7-1e8 N s/m on
+    the lab rig. Explicit Euler on M V' = -c V is stable only for dt c / M < 2, so
+    with dt above 8 M / (a l σ |c1|) every passage of V through zero (a vibrating or
+    bouncing bit) is integrated unstably: the run turns chaotic and its averages
+    depend on dt. M is the bottom mass (the whole string for tool "none").
+    """
+    p = params
+    mass = p.mass_bottom_kg + (p.mass_top_kg if rigid_coupling else 0.0)
+    return float(8.0 * mass / (p.radius_m * p.wearflat_length_m * p.sigma_pa * abs(p.c1)))
+
+
+def _friction_band_advice(config) -> str:
+    limit = friction_band_dt_limit_s(config.params, config.settings.rigid_coupling)
+    if config.dt_s <= limit:
+        return ""
+    return (f" Note: numerics.dt_s = {config.dt_s:g} s is above {limit:.2g} s, the explicit-Euler stability limit "
+            "inside the friction contact band (identification.fitting.friction_band_dt_limit_s); where the bit "
+            "vibrates through V = 0 this chaos may be an integration artifact (on the rigid tool it is: regular at "
+            f"dt_s <= 1e-6 s); try a dt_s below {limit:.2g} s that divides the sampling step.")
+
+
 def default_free(dataset, drops, config) -> tuple:
     """What the data can inform: the rock with drill-off tests; R_rp/R_seal with head/string drops; the tool
     constants where the files carry the tool deflection (and the tool is not "none")."""
@@ -487,24 +563,28 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     chaos = problem.measure_chaos(z)
     excluded = []
     if chaos is not None:
+        chaos, shrink = chaos
         spread = chaos[:, :3].max(axis=1)
+        chaotic = _chaotic(spread, shrink, options)
         noisy = [(t.test_id, float(spread[i])) for i, t in enumerate(problem.tests) if 1e-4 < spread[i]]
-        excluded = [t.test_id for i, t in enumerate(problem.tests) if spread[i] > options.chaos_limit]
+        excluded = [t.test_id for i, t in enumerate(problem.tests) if chaotic[i]]
         if noisy:
-            warnings.append("chaotic response (a 1e-6 change of the start kick moves the window means by "
+            warnings.append("sensitive response (a 1e-6 change of the start kick moves the window means by "
                             + ", ".join(f"{tid}: {c:.1e}" for tid, c in noisy)
                             + "); that spread is added to those tests' residual sigmas and to the errors")
         if excluded:
-            problem.mask[spread > options.chaos_limit] = False
-            warnings.append(f"tests {', '.join(excluded)} excluded: chaotic beyond {options.chaos_limit:g} "
-                            "(their window means are not a function of the parameters)")
+            problem.mask[chaotic] = False
+            warnings.append(f"tests {', '.join(excluded)} excluded: chaotic (window means move by more than "
+                            f"{options.chaos_limit:g} under a 1e-6 change of the start kick, and no less under "
+                            "a ten times smaller one: they are not a function of the parameters)"
+                            + _friction_band_advice(config))
             kept = len(problem.tests) - len(excluded)
             if any(f in ROCK_PARAMETERS for f in free) and kept < 3:
                 raise FitError(
                     f"{len(excluded)} of {len(problem.tests)} drill-off tests are chaotic (window means move "
                     f"by up to {spread.max():.1e} under a 1e-6 change of the start kick), leaving {kept}: too "
                     "few to fit the rock parameters. Use longer records, other weights or tool, or the "
-                    "regression (drilljax regress).")
+                    "regression (drilljax regress)." + _friction_band_advice(config))
     z, r, jac, info, converged1, it1 = _levenberg_marquardt(problem, z, options, history, progress)
     # Second pass with each residual group's sigma estimated from its residuals.
     problem.reestimate_sigma(z, len(free))
@@ -514,14 +594,17 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
         # The optimum may sit where the response is chaotic although the start did not.
         kept = problem.mask[:, 0].copy()
         sigma_before = problem.sigma["drilloff"].copy()
-        spread = problem.measure_chaos(z)[:, :3].max(axis=1)
+        chaos, shrink = problem.measure_chaos(z)
+        spread = chaos[:, :3].max(axis=1)
+        chaotic = _chaotic(spread, shrink, options)
         problem.sigma["drilloff"] = sigma_before
-        late = [t.test_id for i, t in enumerate(problem.tests) if kept[i] and spread[i] > options.chaos_limit]
+        late = [t.test_id for i, t in enumerate(problem.tests) if kept[i] and chaotic[i]]
         if late:
             raise FitError(
                 f"the fit moved into a chaotic regime: at its optimum tests {', '.join(late)} have window means "
                 f"that move by up to {spread.max():.1e} under a 1e-6 change of the start kick, so that optimum "
-                "is not a reliable estimate. Use longer records, other weights or tool, or the regression.")
+                "is not a reliable estimate. Use longer records, other weights or tool, or the regression."
+                + _friction_band_advice(config))
 
     jtj = jac.T @ jac
     dof = max(r.size - len(free), 1)

@@ -3,6 +3,8 @@
 ``make_lab_dataset`` simulates drill-off tests over a range of applied weights and
 drop tests, samples them at 1000 Hz like the thesis's DAQ (§5.1.1) and adds:
 
+* WOB and motor current as means over each 1 ms sample interval (a DAQ's
+  anti-alias averaging; bit-bounce impacts are shorter than a sample);
 * load-cell noise on WOB [N];
 * motor-current noise: the torque is recorded as motor current through the
   Appendix B calibration (eq. B.4) inverted, i = (T - 59.985 + 0.295 rpm)/26.48;
@@ -101,7 +103,8 @@ def make_lab_dataset(config, out_dir, *, applied_weights_n, duration_s: float = 
         run.replace({"operation.applied_weight_n": w})
     p = run.params
     batch = _batch(p, applied_weight_n=weights)
-    trajectories = simulate_batch(batch, run.settings)
+    # The DAQ averages the load cell and the motor current over each sample interval.
+    trajectories = simulate_batch(batch, dataclasses.replace(run.settings, interval_mean_forces=True))
 
     manifest, files = [], {}
     omega0 = float(p.omega_rad_s)

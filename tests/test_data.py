@@ -433,8 +433,14 @@ def test_series_round_trip_and_averages(tests):
             assert k == start
         assert len(cols["time_s"]) - k >= 10
         t, u = cols["time_s"][k:], cols["bit_position_m"][k:]
-        rop = np.polyfit(t - t.mean(), u, 1)[0]
-        omega = cols["omega_rad_s"][k:].mean()
+        om = cols["omega_rad_s"][k:]
+        theta = np.concatenate([[0.0], np.cumsum(0.5 * (om[1:] + om[:-1]) * np.diff(t))])
+        revs = (theta.max() - theta.min()) / TWO_PI
+        design = [np.ones_like(t), t - t.mean()]
+        if revs >= 2 and len(t) / revs >= 12:  # the 1x-3x angle harmonics are fitted out beside the slope
+            design += [f(h * theta) for h in (1, 2, 3) for f in (np.cos, np.sin)]
+        rop = np.linalg.lstsq(np.stack(design, axis=1), u, rcond=None)[0][1]
+        omega = om.mean()
         avg = test.averages
         assert np.isclose(avg.rop_m_s, rop, rtol=1e-9, atol=1e-15)
         assert np.isclose(avg.omega_rad_s, omega, rtol=1e-12)

@@ -10,7 +10,7 @@ from helpers import preset_config
 
 from drilljax.drop_test import simulate_drop
 from identification.data import load_drilloff_series, load_drop_tests
-from identification.fitting import FitError, fit
+from identification.fitting import FitError, FitOptions, _Problem, fit, friction_band_dt_limit_s
 from identification.synthetic import SensorNoise, make_lab_dataset
 
 TRUE = {"rig.rack_pinion_ns_m": 190.0, "rig.seal_ns_m": 700.0, "operation.applied_weight_n": 446.53,
@@ -59,9 +59,34 @@ def test_noise_free_synthetic_averages_equal_the_simulator(tmp_path):
     from drilljax import simulate
     s = simulate(cfg.params, cfg.settings).summary
     avg = ds.tests[0].averages
-    assert avg.wob_n == pytest.approx(float(s.wob_n), rel=2e-3)  # 1 kHz samples vs every step
-    assert avg.rop_m_s == pytest.approx(float(s.rop_m_s), rel=2e-3)
-    assert avg.tob_nm == pytest.approx(float(s.tob_nm), rel=2e-3)
+    # WOB samples are interval means (the DAQ's anti-alias averaging): their mean over the
+    # window is the every-step mean.
+    assert avg.wob_n == pytest.approx(float(s.wob_n), rel=1e-9)
+    assert avg.rop_m_s == pytest.approx(float(s.rop_m_s), rel=2e-3)  # 1 kHz samples, harmonics out
+    assert avg.tob_nm == pytest.approx(float(s.tob_nm), rel=2e-3)  # eq. B.4 from RMS current
+
+
+@pytest.mark.parametrize("preset", ["lab-double-strong", "lab-none"])
+def test_simulated_sensors_reproduce_noise_free_data_at_the_truth(tmp_path, preset):
+    # The fit computes its features from the simulated series with the loaders' own
+    # estimators, sampled like the data: at the true parameters every residual vanishes
+    # (to the round-off of another compilation), whatever the estimators' biases.
+    cfg = preset_config(preset, operation__applied_weight_n=446.53)
+    make_lab_dataset(cfg, tmp_path, applied_weights_n=[1500.0, 1900.0, 2300.0], duration_s=1.0,
+                     noise=SensorNoise.none(), progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(tmp_path / "drilloff.csv")
+    free = ("epsilon_pa", "zeta")
+    problem = _Problem(cfg, ds, None, free, FitOptions(), {n: float(getattr(cfg.params, n)) for n in free})
+    value, _, _, _ = problem.drilloff(jax.numpy.zeros(2), jacobian=False)
+    measured = problem.measured
+    assert problem.harmonics == 3
+    np.testing.assert_allclose(value[:, :3], measured[:, :3], rtol=1e-5)
+    if preset == "lab-double-strong":
+        np.testing.assert_allclose(value[:, 3], measured[:, 3], rtol=1e-4)
+    else:
+        assert np.isnan(measured[:, 3]).all()  # no tool: no deflection feature
 
 
 def test_drop_tests_alone_recover_rack_pinion_and_seal(small_dataset):
@@ -106,13 +131,36 @@ def test_fit_refuses_what_the_data_cannot_inform(small_dataset):
         fit(preset_config("table4.1-sim2"), None, drops, progress=False)
 
 
-def test_chaotic_tests_are_excluded_and_all_chaotic_is_refused(tmp_path):
-    # The rigid tool bounces chaotically in this model: a 1e-6 change of the start kick
-    # moves its 4 s window means by ~1 %. The fit refuses rather than return a wrong optimum.
+def test_friction_band_step_limit():
+    p = preset_config("lab-rigid").params
+    slope = p.radius_m * p.wearflat_length_m * p.sigma_pa * abs(p.c1) / 4  # d(friction)/dV at the band centre
+    limit = friction_band_dt_limit_s(p, rigid_coupling=False)
+    assert limit * slope / p.mass_bottom_kg == pytest.approx(2.0)
+    assert friction_band_dt_limit_s(p, rigid_coupling=True) == pytest.approx(
+        limit * (p.mass_bottom_kg + p.mass_top_kg) / p.mass_bottom_kg)
+
+
+def test_rigid_tool_chaos_at_dt_1e5_is_refused_and_gone_below_the_friction_band_limit(tmp_path):
+    # The rigid tool chatters at ~300 Hz; its bit passes V = 0 every cycle. At dt = 1e-5 s
+    # explicit Euler is unstable in the friction band and the runs are chaotic: the fit refuses,
+    # and says why. Below the limit the same rig is regular and its tests are all kept.
     rigid = preset_config("lab-rigid", operation__applied_weight_n=446.53)
-    make_lab_dataset(rigid, tmp_path, applied_weights_n=[1900.0, 2000.0, 2100.0], duration_s=4.0, seed=5)
+    make_lab_dataset(rigid, tmp_path / "coarse", applied_weights_n=[1900.0, 2000.0, 2100.0], duration_s=2.0,
+                     seed=5, progress=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        ds = load_drilloff_series(tmp_path / "drilloff.csv")
-    with pytest.raises(FitError, match="3 of 3 drill-off tests are chaotic"):
+        ds = load_drilloff_series(tmp_path / "coarse" / "drilloff.csv")
+    with pytest.raises(FitError, match="of 3 drill-off tests are chaotic.*integration artifact"):
         fit(rigid, ds, None, progress=False)
+
+    fine = rigid.replace({"numerics.dt_s": 2.5e-7})
+    make_lab_dataset(fine, tmp_path / "fine", applied_weights_n=[1300.0, 1600.0, 1900.0], duration_s=1.0,
+                     seed=5, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(tmp_path / "fine" / "drilloff.csv")
+    free = ("epsilon_pa",)
+    problem = _Problem(fine, ds, None, free, FitOptions(), {"epsilon_pa": fine.params.epsilon_pa})
+    spread, shrink = problem.measure_chaos(jax.numpy.zeros(1))
+    assert np.all(spread[:, :3] < 1e-3)
+    assert np.all(shrink < 0.2)  # moves in proportion to the kick: smooth, not chaotic

@@ -1,5 +1,7 @@
 """simulate(): steady states, identities, gradients, batching, compilation, faults."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -202,3 +204,21 @@ def test_multi_cell_crossing_is_refused_at_run_time(sim2):
 def test_params_type_is_checked(sim2, lab):
     with pytest.raises(TypeError, match="variant 1 needs FieldStringParams"):
         simulate(lab.params, sim2.settings)
+
+
+def test_interval_mean_forces_average_every_step_of_their_sample():
+    # A bouncing bit: the rigid tool at dt = 1e-5 (contact spikes shorter than a sample).
+    cfg = preset_config("lab-rigid", numerics__duration_s=0.5, numerics__save_every=100,
+                        operation__applied_weight_n=2100.0)
+    point = simulate(cfg.params, cfg.settings, check=False)
+    settings = dataclasses.replace(cfg.settings, interval_mean_forces=True)
+    mean = simulate(cfg.params, settings, check=False)
+    # Same states (to round-off: another compilation); the forces of sample k are the mean
+    # over steps 100 k ... 100 k + 99.
+    np.testing.assert_allclose(mean.u, point.u, rtol=1e-9, atol=1e-15)
+    assert mean.wob[0] != point.wob[0] or mean.wob[1] != point.wob[1]
+    half = settings.window_start_step // settings.save_every
+    assert float(jnp.mean(mean.wob[half:])) == pytest.approx(float(mean.summary.wob_n), rel=1e-12)
+    assert float(jnp.mean(mean.tob[half:])) == pytest.approx(float(mean.summary.tob_nm), rel=1e-12)
+    # Point samples of the same run miss or catch the spikes: their mean is off.
+    assert abs(float(jnp.mean(point.wob[half:])) / float(mean.summary.wob_n) - 1) > 1e-6

@@ -1,0 +1,88 @@
+"""Window estimators shared by the data reduction and the fit's simulated sensors.
+
+A drill-off test is reduced to a few numbers over its steady window (the mean WOB,
+the TOB, the ROP, the spread of the tool deflection). The fit compares them with
+the same numbers computed from the simulated series sampled like the data, by
+these same functions, so that every estimator bias (sampling of fast bit-rock
+transients, RMS current in eq. B.4, the finite window) cancels between the two
+sides instead of biasing the fitted parameters.
+
+Every function takes a 0/1 (or general non-negative) ``weight`` over the samples,
+shape (N,), marking the window, and an array namespace ``xp`` (``numpy`` for the
+loaders, ``jax.numpy`` inside the fit, where they are traced, vmapped and
+differentiated). Shapes: all series (N,); results scalars.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+TWO_PI = 2.0 * math.pi
+
+
+def rotation_angle(time_s, omega_rad_s, xp=np):
+    """θ(t) = ∫Ω dt by the trapezoidal rule, θ(t_0) = 0 [rad], shape (N,)."""
+    steps = 0.5 * (omega_rad_s[1:] + omega_rad_s[:-1]) * (time_s[1:] - time_s[:-1])
+    return xp.concatenate([xp.zeros(1, dtype=steps.dtype), xp.cumsum(steps)])
+
+
+def weighted_mean(y, weight, xp=np):
+    """Σ w y / Σ w."""
+    return xp.sum(weight * y) / xp.sum(weight)
+
+
+def harmonics_resolved(theta_window, n_samples: int, harmonics: int) -> int:
+    """How many angle harmonics a window can carry: all ``harmonics`` if it spans at least two revolutions
+    with at least four samples per period of the highest; else 0 (a plain straight-line fit)."""
+    revolutions = (float(np.max(theta_window)) - float(np.min(theta_window))) / TWO_PI
+    if harmonics <= 0 or revolutions < 2.0 or n_samples / revolutions < 4 * harmonics:
+        return 0
+    return harmonics
+
+
+def rop_slope(time_s, theta, position_m, weight, harmonics: int, xp=np):
+    """ROP [m/s]: the weighted least-squares slope c1 of
+
+        U(t) = c0 + c1 (t - t̄) + Σ_{h ≤ harmonics} (a_h cos hθ + b_h sin hθ).
+
+    The angle harmonics take out vibration locked to the rotation (the 1x/2x/3x
+    rotor unbalance of thesis Fig. 5.18-5.19 and the blades' n x Ω axial motion),
+    which would otherwise bias a plain slope over a window of non-whole turns.
+    ``harmonics`` = 0 gives the plain slope of SPEC §6.
+    """
+    tc = time_s - weighted_mean(time_s, weight, xp)
+    cols = [xp.ones_like(tc), tc]
+    for h in range(1, harmonics + 1):
+        cols += [xp.cos(h * theta), xp.sin(h * theta)]
+    x = xp.stack(cols, axis=1)
+    y = position_m - weighted_mean(position_m, weight, xp)
+    xw = x * weight[:, None]
+    coef = xp.linalg.solve(xw.T @ x, xw.T @ y)
+    return coef[1]
+
+
+def tob_from_current(omega_rad_s, current_a, weight, calibration, xp=np):
+    """TOB [N m] by thesis eq. B.4 from the window's mean speed and RMS motor current (eq. B.1)."""
+    current_rms = xp.sqrt(weighted_mean(current_a**2, weight, xp))
+    return calibration.torque(weighted_mean(omega_rad_s, weight, xp), current_rms)
+
+
+def vibration_std(time_s, x, weight, xp=np):
+    """Standard deviation [m] of a series about its weighted linear trend, less white sensor noise.
+
+    White noise of variance s² adds s² to var(x) and 2 s² to var(Δx), while a vibration
+    far below the sampling rate barely changes between samples; so var(x) - var(Δx)/2
+    estimates the vibration's own variance. Floored at zero.
+    """
+    tc = time_s - weighted_mean(time_s, weight, xp)
+    xm = x - weighted_mean(x, weight, xp)
+    slope = xp.sum(weight * tc * xm) / xp.sum(weight * tc * tc)
+    r = xm - slope * tc
+    var = weighted_mean(r * r, weight, xp)
+    pair = weight[1:] * weight[:-1]
+    dr = r[1:] - r[:-1]
+    diff_var = xp.sum(pair * dr * dr) / xp.maximum(xp.sum(pair), 1.0) - (
+        xp.sum(pair * dr) / xp.maximum(xp.sum(pair), 1.0)) ** 2
+    return xp.sqrt(xp.maximum(var - 0.5 * diff_var, 0.0) + 1e-30)
