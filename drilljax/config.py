@@ -30,13 +30,13 @@ import difflib
 import math
 import numbers
 import os
-import tempfile
 import tomllib
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, Optional
 
 from drilljax import presets as _presets
+from drilljax.io import write_text
 from drilljax.parameters import FieldStringParams, LabRigParams, Params, Settings, params_class
 
 __all__ = [
@@ -1004,21 +1004,9 @@ class Config:
         return "\n".join(lines) + "\n"
 
     def write_toml(self, path) -> Path:
-        """Write :meth:`to_toml` to ``path`` atomically (temporary file, then rename)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(self.to_toml())
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
-        return path
+        """Write :meth:`to_toml` to ``path`` atomically (temporary file, then rename), readable as ``open()``
+        would leave it (not the temporary file's private 0600)."""
+        return write_text(path, self.to_toml())
 
 
 # --------------------------------------------------------------------------- reference docs

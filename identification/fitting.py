@@ -11,9 +11,15 @@ is minimised over the free parameters, mapped to stay positive as
 p = p_start exp(z), by Levenberg-Marquardt steps written as an optax gradient
 transformation (``scale_by_levenberg_marquardt``).
 
-Residuals: per drill-off test the window means of WOB, TOB and ROP and, where the
-files carry the tool deflection, its standard deviation over the window (the
-axial-motion feature; offsets cancel); per drop test the position curve.
+Residuals: per drill-off test its WOB, TOB and ROP and, where the files carry the
+tool deflection, that deflection's detrended standard deviation (the axial-motion
+feature; offsets cancel); per drop test the position curve. The simulated features
+come from the simulated series sampled like the data (the same sampling step, WOB
+and current averaged over each sample interval as a DAQ does, each test's own
+steady window) and reduced by the loaders' own estimators
+(``identification.estimators``: ROP with the 1x-3x angle harmonics fitted out, TOB by
+eq. B.4 from the RMS current where the data give current), so every estimator bias
+is the same on both sides and cancels.
 
 Jacobians: forward mode (``jax.jacfwd`` of each test's features with respect to
 z, memory independent of the simulated time). Where the bit loses contact
@@ -23,6 +29,13 @@ README). Such a test is flagged and its Jacobian is taken as a central secant ov
 a finite step (``FitOptions.secant_step`` in z, i.e. a few percent in the
 parameters), which averages over the fast switching. Which test used which is
 reported; nothing is silent.
+
+Chaos: twin runs with the start kick changed by 1e-6 and by 1e-7 measure how much
+each test's features depend on the start. That spread is added to the residual
+sigmas; a test whose spread exceeds ``chaos_limit`` and does not shrink with the
+kick is chaotic and excluded (the fit refuses if too few remain, or if its optimum
+turns chaotic). Where that happens above ``friction_band_dt_limit_s`` the message
+says the chaos may be an integration artifact (it is on the rigid tool).
 
 Standard errors come from the Gauss-Newton J^T J at the optimum, with each
 residual group's sigma re-estimated from its own residuals, so
@@ -74,8 +87,10 @@ class FitOptions:
       (WOB, TOB, ROP) above this marks the test's derivative as meaningless.
     drop_points: samples of each drop curve used as residuals.
     chaos_limit: a test whose window means move by more than this (relative) under a
-      1e-6 change of the start kick is chaotic: its means are one draw of a random
-      variable, not a function of the parameters, and it is excluded from the fit.
+      1e-6 change of the start kick, and by no less than a third of that under a
+      1e-7 change, is chaotic: its means are one draw of a random variable, not a
+      function of the parameters, and it is excluded from the fit. (A smooth but
+      sensitive response moves ten times less under the ten times smaller kick.)
     """
 
     max_iterations: int = 40

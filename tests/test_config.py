@@ -535,6 +535,10 @@ def test_write_toml(tmp_path):
     path = cfg.write_toml(tmp_path / "sub" / "fitted.toml")
     assert load_config(path) == cfg
     assert [p.name for p in path.parent.iterdir()] == ["fitted.toml"]  # no temporary left behind
+    # Readable like a file open() writes, not private like the temporary (it once stayed 0600).
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    assert path.stat().st_mode & 0o777 == plain.stat().st_mode & 0o777
 
 
 def test_get_and_properties():
