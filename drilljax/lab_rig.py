@@ -120,3 +120,18 @@ def extra_outputs(params, state: LabRigState) -> dict:
         "tool_compression": state.tool_compression,
         "head_position": state.u + state.tool_compression,
     }
+
+
+def friction_band_dt_limit_s(params, rigid_coupling: bool) -> float:
+    """Largest explicit-Euler step [s] that is stable inside the friction contact band.
+
+    The friction force a l σ Hv Hd switches on over |V| ~ 1/|c1| (eq. 3.8-3.10): its
+    slope there, a l σ |c1|/4 at the band's centre, is a damping of ~1e7-1e8 N s/m on
+    the lab rig. Explicit Euler on M V' = -c V is stable only for dt c / M < 2, so
+    with dt above 8 M / (a l σ |c1|) every passage of V through zero (a vibrating or
+    bouncing bit) is integrated unstably: the run turns chaotic and its averages
+    depend on dt. M is the bottom mass (the whole string for tool "none").
+    """
+    p = params
+    mass = p.mass_bottom_kg + (p.mass_top_kg if rigid_coupling else 0.0)
+    return float(8.0 * mass / (p.radius_m * p.wearflat_length_m * p.sigma_pa * abs(p.c1)))

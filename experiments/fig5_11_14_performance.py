@@ -219,7 +219,11 @@ def main(argv=None) -> int:
 
     # ---- sensitivity of the Table 5.7 rows to dt and the parasitic elements (rigid, steady, surface)
     sens_rows = []
-    variants = [("reference", {}, {}), ("dt = 5e-6 s", {"numerics.dt_s": 5e-6}, {})]
+    # dt below 3.9e-7 s resolves the friction contact band (drilljax.lab_rig.
+    # friction_band_dt_limit_s): the rigid tool's 300 Hz chatter passes V = 0 every cycle.
+    variants = [("reference", {}, {}), ("dt = 5e-6 s", {"numerics.dt_s": 5e-6}, {}),
+                ("dt = 1e-6 s", {"numerics.dt_s": 1e-6, "numerics.save_every": 1000}, {}),
+                ("dt = 2.5e-7 s", {"numerics.dt_s": 2.5e-7, "numerics.save_every": 4000}, {})]
     for name, field, scale in (("k_p", "parasitic_stiffness_nm_rad", 0.5), ("k_p", "parasitic_stiffness_nm_rad", 2.0),
                                ("r_p", "parasitic_damping_nms_rad", 0.5), ("r_p", "parasitic_damping_nms_rad", 2.0),
                                ("l (Appendix A's l_n n = 0.00976 m)", "wearflat_length_m", 2.0)):

@@ -31,10 +31,11 @@ ROCK = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu")
 TOOLS = {  # name: (nominal config overrides, true stiffness, weights)
     # The rigid tool chatters at ~300 Hz and its bit vibrates through V = 0 every cycle. At the
     # thesis's dt = 1e-5 s explicit Euler is unstable inside the friction contact band there
-    # (identification.fitting.friction_band_dt_limit_s: 3.9e-7 s) and the runs are chaotic, so
-    # the rigid tool is simulated below that limit. Above ~2000 N it bounces chaotically even
+    # (drilljax.lab_rig.friction_band_dt_limit_s: 3.9e-7 s) and the runs are chaotic, so
+    # the rigid tool is simulated at 5e-7 s, where its runs are regular (twin-run spreads
+    # shrink with the kick; tests/test_fitting.py). Above ~2000 N it bounces chaotically even
     # then (results/README.md), so its tests stop below.
-    "rigid": ({"rig.tool": "rigid", "numerics.dt_s": 2.5e-7}, 1.08 * 3.0e7, (1200.0, 1900.0)),
+    "rigid": ({"rig.tool": "rigid", "numerics.dt_s": 5e-7}, 1.08 * 3.0e7, (1200.0, 1900.0)),
     "double-strong": ({"rig.tool": "double-strong"}, 1.08 * 662_428.95, (1300.0, 2300.0)),
     "soft-150kN/m": ({"rig.tool": "custom", "rig.tool_stiffness_n_m": 150e3, "rig.tool_damping_ns_m": 2500.0},
                      1.08 * 150e3, (1300.0, 2300.0)),
@@ -45,7 +46,7 @@ TRUE_RIG = {"rig.tool_damping_ns_m": 2200.0, "rig.rack_pinion_ns_m": 190.0, "rig
             "operation.applied_weight_n": 362.47 + 84.06}
 
 
-def study_tool(name, nominal_over, k_true, weights, *, n_tests, duration_s, seed):
+def study_tool(name, nominal_over, k_true, weights, *, n_tests, duration_s, seed, progress=False):
     nominal = drilljax.load_config({"preset": "lab-double-strong"},
                                    overrides={**nominal_over, "operation.applied_weight_n": 362.47 + 84.06})
     true = nominal.replace({**TRUE_ROCK, **TRUE_RIG, "rig.tool": "custom", "rig.tool_stiffness_n_m": k_true})
@@ -60,7 +61,7 @@ def study_tool(name, nominal_over, k_true, weights, *, n_tests, duration_s, seed
         start = {k: reg.parameters[k].value for k in ROCK}
         t0 = time.perf_counter()
         try:
-            result = fit(nominal, dataset, drops, start=start, options=FitOptions(), progress=False)
+            result = fit(nominal, dataset, drops, start=start, options=FitOptions(), progress=progress)
         except FitError as err:  # refused: e.g. every test chaotic
             print(f"  fit refused: {err}")
             result = None
@@ -94,6 +95,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sizes for CI (numbers not meaningful)")
     ap.add_argument("--out", default="results")
+    ap.add_argument("--progress", action="store_true", help="print every fit iteration")
     ap.add_argument("--tools", default=",".join(TOOLS), help=f"comma-separated subset of {', '.join(TOOLS)}")
     args = ap.parse_args(argv)
     n_tests, duration = (4, 1.0) if args.quick else (8, 4.0)
@@ -101,7 +103,8 @@ def main(argv=None):
     for name in args.tools.split(","):
         over, k, weights = TOOLS[name]
         print(f"== {name}", flush=True)
-        rows += study_tool(name, over, k, weights, n_tests=n_tests, duration_s=duration, seed=11)
+        rows += study_tool(name, over, k, weights, n_tests=n_tests, duration_s=duration, seed=11,
+                           progress=args.progress)
     frame = pd.DataFrame(rows)
     out = Path(args.out)
     drilljax.io.write_csv(out / "identification_study.csv", frame)

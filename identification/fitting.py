@@ -56,6 +56,7 @@ import optax
 
 from drilljax.batch import map_over_devices
 from drilljax.drop_test import simulate_drop
+from drilljax.lab_rig import friction_band_dt_limit_s
 from drilljax.simulation import _simulate_pure
 from identification import estimators
 from identification.data import SteadyDetection
@@ -85,6 +86,9 @@ class FitOptions:
       derivatives are meaningless (0.02: +-2 % in the parameter).
     jacobian_limit: a forward-mode relative sensitivity d ln f/d z of a window mean
       (WOB, TOB, ROP) above this marks the test's derivative as meaningless.
+    rough_tolerance: at the first Jacobian every test's forward-mode derivative is
+      compared with its secant; a relative mismatch above this marks the response as
+      rough (fine wiggles on the trend) and the test uses the secant from then on.
     drop_points: samples of each drop curve used as residuals.
     chaos_limit: a test whose window means move by more than this (relative) under a
       1e-6 change of the start kick, and by no less than a third of that under a
@@ -97,6 +101,7 @@ class FitOptions:
     tolerance: float = 1e-7
     secant_step: float = 0.02
     jacobian_limit: float = 1e3
+    rough_tolerance: float = 0.3
     drop_points: int = 100
     initial_damping: float = 1e-3
     chaos_limit: float = 3e-4
@@ -270,24 +275,33 @@ class _Problem:
             self.measured, self.mask = self._measured_features()
             self.value_fn, self.jac_fn = _drilloff_functions(self.settings, self.harmonics, calibration, self.free)
         self.drop_data = [self._drop_target(d) for d in self.drops]
+        self.secant_reason = {}  # test index -> why its Jacobian is a secant (kept for the whole fit)
+        self.rough_checked = False
         self.chaos = np.zeros_like(self.measured) if self.tests else None
         self.sigma = self._initial_sigma()
 
     # -- targets
     def _measured_features(self):
         """The data's features by the estimators the simulated side uses (:func:`_features`)."""
-        rows, masks = [], []
+        rows, masks, floors = [], [], []
         for t in self.tests:
             window = t.steady_slice
             time = t.time_s[window] - t.time_s[0]
             weight = np.ones_like(time)
             theta = estimators.rotation_angle(time, t.omega_rad_s[window])
             rop = float(estimators.rop_slope(time, theta, t.bit_position_m[window], weight, self.harmonics))
-            defl = np.nan
+            defl, floor = np.nan, 0.0
             if t.tool_deflection_m is not None and not self.config.settings.rigid_coupling:
-                defl = float(estimators.vibration_std(time, t.tool_deflection_m[window], weight))
+                x = t.tool_deflection_m[window]
+                defl = float(estimators.vibration_std(time, x, weight))
+                # Standard error of that estimate, var(std) ~ sqrt(2/N)(s^2 + noise^2) for
+                # s -> 0: where the vibration hides in the laser noise a 5 % sigma would be ~0.
+                noise_var = float(np.var(np.diff(x)) / 2)
+                floor = math.sqrt(math.sqrt(2.0 / x.size) * (defl**2 + noise_var))
             rows.append([t.averages.wob_n, t.averages.tob_nm, rop, defl])
             masks.append([True, True, True, np.isfinite(defl)])
+            floors.append(floor)
+        self.deflection_floor = np.asarray(floors)
         return np.asarray(rows), np.asarray(masks)
 
     def _drop_target(self, drop):
@@ -306,6 +320,7 @@ class _Problem:
             scale = np.abs(np.where(self.mask, self.measured, 1.0))
             rel = np.asarray([_INITIAL_RELATIVE_SIGMA[f] for f in FEATURES])
             sig["drilloff"] = np.maximum(scale * rel, 1e-12)
+            sig["drilloff"][:, 3] = np.maximum(sig["drilloff"][:, 3], self.deflection_floor)
         for kind in ("head", "string"):
             sig[kind] = _INITIAL_DROP_SIGMA_M
         return sig
@@ -320,20 +335,48 @@ class _Problem:
             members = (self.base, self.sensors, jnp.broadcast_to(z, (n, z.size)))
             value, fault = map_over_devices(self.value_fn, members, self.reference)
             return np.asarray(value), None, np.asarray(fault), None
+        n = len(self.tests)
+        secant_name = f"secant (+-{self.options.secant_step:g} in log p)"
+        if len(self.secant_reason) == n:
+            # Every test needs the secant: skip the forward-mode pass (the costlier
+            # half of an iteration) and difference directly.
+            value, _, fault, _ = self.drilloff(z, jacobian=False)
+            return value, self._secant(z, list(range(n))), fault, self._methods(secant_name)
         value, jac, fault = map_over_devices(self.jac_fn, (self.base, self.sensors), shared)
         value, jac, fault = np.asarray(value), np.array(jac), np.asarray(fault)
-        methods = ["forward-mode"] * len(self.tests)
         # Relative sensitivities d ln f/d z of the window means: order 1 for a smooth
         # response (d ln ROP/d ln eps is about -1); through a contact switch they blow up.
-        relative = jac[:, :3] / np.maximum(np.abs(value[:, :3, None]), 1e-300)
-        bad = [i for i in range(len(self.tests))
-               if not np.all(np.isfinite(jac[i][self.mask[i]]))
-               or np.max(np.abs(relative[i])) > self.options.jacobian_limit]
-        if bad:
-            jac[bad] = self._secant(z, bad)
-            for i in bad:
-                methods[i] = f"secant (+-{self.options.secant_step:g} in log p)"
-        return value, jac, fault, methods
+        scale = np.maximum(np.abs(value[:, :3, None]), 1e-300)
+        relative = jac[:, :3] / scale
+        for i in range(n):
+            if i not in self.secant_reason and (not np.all(np.isfinite(jac[i][self.mask[i]]))
+                                                or np.max(np.abs(relative[i])) > self.options.jacobian_limit):
+                self.secant_reason[i] = "forward-mode derivative non-finite or beyond jacobian_limit"
+        if not self.rough_checked:
+            # Once, at the start: compare every test's pathwise derivative with the secant.
+            # Where they differ the response is rough (e.g. the chatter's phase against the
+            # previous blade's cut shifts with the parameters): exact derivatives of fine
+            # wiggles, not of the trend a fit must follow.
+            self.rough_checked = True
+            secant = self._secant(z, list(range(n)))
+            for i in range(n):
+                if i in self.secant_reason:
+                    continue
+                fw, sc = relative[i][self.mask[i, :3]], (secant[i, :3] / scale[i])[self.mask[i, :3]]
+                mismatch = np.linalg.norm(fw - sc) / max(np.linalg.norm(sc), 1e-12)
+                if mismatch > self.options.rough_tolerance:
+                    self.secant_reason[i] = (f"rough response: the forward-mode derivative differs from the secant "
+                                             f"by {mismatch:.0%}")
+            if self.secant_reason:
+                jac[list(self.secant_reason)] = secant[list(self.secant_reason)]
+            return value, jac, fault, self._methods(secant_name)
+        if self.secant_reason:
+            jac[list(self.secant_reason)] = self._secant(z, list(self.secant_reason))
+        return value, jac, fault, self._methods(secant_name)
+
+    def _methods(self, secant_name):
+        return [f"{secant_name}: {self.secant_reason[i]}" if i in self.secant_reason else "forward-mode"
+                for i in range(len(self.tests))]
 
     def _secant(self, z, tests):
         h = self.options.secant_step
@@ -497,27 +540,12 @@ def _chaotic(spread, shrink, options: FitOptions):
     return (spread > options.chaos_limit) & (shrink > 0.3)
 
 
-def friction_band_dt_limit_s(params, rigid_coupling: bool) -> float:
-    """Largest explicit-Euler step [s] that is stable inside the friction contact band.
-
-    The friction force a l σ Hv Hd switches on over |V| ~ 1/|c1| (eq. 3.8-3.10): its
-    slope there, a l σ |c1|/4 at the band's centre, is a damping of ~1e7-1e8 N s/m on
-    the lab rig. Explicit Euler on M V' = -c V is stable only for dt c / M < 2, so
-    with dt above 8 M / (a l σ |c1|) every passage of V through zero (a vibrating or
-    bouncing bit) is integrated unstably: the run turns chaotic and its averages
-    depend on dt. M is the bottom mass (the whole string for tool "none").
-    """
-    p = params
-    mass = p.mass_bottom_kg + (p.mass_top_kg if rigid_coupling else 0.0)
-    return float(8.0 * mass / (p.radius_m * p.wearflat_length_m * p.sigma_pa * abs(p.c1)))
-
-
 def _friction_band_advice(config) -> str:
     limit = friction_band_dt_limit_s(config.params, config.settings.rigid_coupling)
     if config.dt_s <= limit:
         return ""
     return (f" Note: numerics.dt_s = {config.dt_s:g} s is above {limit:.2g} s, the explicit-Euler stability limit "
-            "inside the friction contact band (identification.fitting.friction_band_dt_limit_s); where the bit "
+            "inside the friction contact band (drilljax.lab_rig.friction_band_dt_limit_s); where the bit "
             "vibrates through V = 0 this chaos may be an integration artifact (on the rigid tool it is: regular at "
             f"dt_s <= 1e-6 s); try a dt_s below {limit:.2g} s that divides the sampling step.")
 
@@ -575,6 +603,21 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
 
     z = jnp.zeros(len(free), jnp.float64)
     history: list = []
+    configured = {name: float(getattr(config.params, name)) for name in free}
+    if any(configured[name] != values[name] for name in free):
+        # Two candidate starts: the given one (e.g. the regression, which assumes full
+        # contact and can be far off where the bit vibrates) and the config's values.
+        # Start from whichever fits the data better.
+        z_config = jnp.asarray([math.log(configured[n] / values[n]) for n in free], jnp.float64)
+        losses = []
+        for candidate in (z, z_config):
+            r0, _, _ = problem.residuals(candidate, jacobian=False)
+            losses.append(0.5 * float(r0 @ r0) if np.all(np.isfinite(r0)) else math.inf)
+        if losses[1] < losses[0]:
+            z = z_config
+            warnings.append(f"started from the config's values (loss {losses[1]:.4g}), which fit the data better "
+                            f"than the given start (loss {losses[0]:.4g})")
+    z_start = np.asarray(z)
     chaos = problem.measure_chaos(z)
     excluded = []
     if chaos is not None:
@@ -636,7 +679,8 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
         corr = cov / np.outer(sd, sd)
     fitted = {name: float(problem.reference[i] * np.exp(float(z[i]))) for i, name in enumerate(free)}
     parameters = {
-        name: {"value": fitted[name], "stderr": fitted[name] * math.sqrt(cov[i, i]), "start": values[name]}
+        name: {"value": fitted[name], "stderr": fitted[name] * math.sqrt(cov[i, i]),
+               "start": values[name] * math.exp(float(z_start[i]))}
         for i, name in enumerate(free)
     }
     fixed = {name: values[name] for name in FIT_PARAMETERS if name not in free}
@@ -657,9 +701,9 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
             tests.append(row)
         secant = [t["test_id"] for t in tests if t["jacobian"] != "forward-mode"]
         if secant:
-            warnings.append(f"tests {', '.join(secant)}: forward-mode derivatives are meaningless (the bit "
-                            "loses contact: V passes through zero, where explicit Euler steps through the "
-                            "c1 sigmoid band); their Jacobians are central secants over "
+            warnings.append(f"tests {', '.join(secant)}: forward-mode derivatives are not the trend a fit needs "
+                            "(non-finite where explicit Euler steps through the friction band as V passes zero, "
+                            "or rough: see each test's 'jacobian'); their Jacobians are central secants over "
                             f"+-{options.secant_step:g} in log p")
     drop_rows, drop_curves = [], []
     for sim, target in zip(info["drops"], problem.drop_data, strict=True):

@@ -10,7 +10,8 @@ from helpers import preset_config
 
 from drilljax.drop_test import simulate_drop
 from identification.data import load_drilloff_series, load_drop_tests
-from identification.fitting import FitError, FitOptions, _Problem, fit, friction_band_dt_limit_s
+from drilljax.lab_rig import friction_band_dt_limit_s
+from identification.fitting import FitError, FitOptions, _Problem, fit
 from identification.synthetic import SensorNoise, make_lab_dataset
 
 TRUE = {"rig.rack_pinion_ns_m": 190.0, "rig.seal_ns_m": 700.0, "operation.applied_weight_n": 446.53,
@@ -117,6 +118,25 @@ def test_fit_compiles_once_per_dataset_shape(small_dataset):
                  progress=False)
     assert compiles == []
     assert result.parameters["epsilon_pa"]["value"] > 0
+
+
+def test_a_start_worse_than_the_config_yields_to_the_config(small_dataset):
+    # The regression can be far off where the bit vibrates (the rigid tool: eps -42 %); the
+    # fit then starts from the config's values if those fit the data better.
+    out, true, _ = small_dataset
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(out / "drilloff.csv")
+    eps = true.params.epsilon_pa
+    result = fit(true, ds, None, free=("epsilon_pa", "sigma_pa"), start={"epsilon_pa": 0.6 * eps}, progress=False)
+    assert any("started from the config's values" in w for w in result.warnings)
+    assert result.parameters["epsilon_pa"]["start"] == pytest.approx(eps, rel=1e-12)
+    assert result.parameters["epsilon_pa"]["value"] == pytest.approx(eps, rel=0.02)
+    # A start that fits better than the config is kept.
+    kept = fit(true.replace({"rock.epsilon_pa": 0.6 * eps}), ds, None, free=("epsilon_pa", "sigma_pa"),
+               start={"epsilon_pa": eps}, progress=False)
+    assert not any("started from the config's values" in w for w in kept.warnings)
+    assert kept.parameters["epsilon_pa"]["start"] == pytest.approx(eps, rel=1e-12)
 
 
 def test_fit_refuses_what_the_data_cannot_inform(small_dataset):
