@@ -35,7 +35,9 @@ TOOLS = {  # name: (nominal config overrides, true stiffness, weights)
     # the rigid tool is simulated at 5e-7 s, where its runs are regular (twin-run spreads
     # shrink with the kick; tests/test_fitting.py). Above ~2000 N it bounces chaotically even
     # then (results/README.md), so its tests stop below.
-    "rigid": ({"rig.tool": "rigid", "numerics.dt_s": 5e-7}, 1.08 * 3.0e7, (1200.0, 1900.0)),
+    # Its constants (3e7 N/m, 2500 N s/m) stand in for a stiff connection: they are the truth and
+    # are not fitted (identification.fitting.default_free).
+    "rigid": ({"rig.tool": "rigid", "numerics.dt_s": 5e-7}, None, (1200.0, 1900.0)),
     "double-strong": ({"rig.tool": "double-strong"}, 1.08 * 662_428.95, (1300.0, 2300.0)),
     "soft-150kN/m": ({"rig.tool": "custom", "rig.tool_stiffness_n_m": 150e3, "rig.tool_damping_ns_m": 2500.0},
                      1.08 * 150e3, (1300.0, 2300.0)),
@@ -49,7 +51,10 @@ TRUE_RIG = {"rig.tool_damping_ns_m": 2200.0, "rig.rack_pinion_ns_m": 190.0, "rig
 def study_tool(name, nominal_over, k_true, weights, *, n_tests, duration_s, seed, progress=False):
     nominal = drilljax.load_config({"preset": "lab-double-strong"},
                                    overrides={**nominal_over, "operation.applied_weight_n": 362.47 + 84.06})
-    true = nominal.replace({**TRUE_ROCK, **TRUE_RIG, "rig.tool": "custom", "rig.tool_stiffness_n_m": k_true})
+    if k_true is None:  # the rigid tool: Table 5.2's stand-in constants are the truth, and stay fixed
+        true = nominal.replace({**TRUE_ROCK, **{k: v for k, v in TRUE_RIG.items() if "tool" not in k}})
+    else:
+        true = nominal.replace({**TRUE_ROCK, **TRUE_RIG, "rig.tool": "custom", "rig.tool_stiffness_n_m": k_true})
     with tempfile.TemporaryDirectory() as tmp:
         make_lab_dataset(true, tmp, applied_weights_n=np.linspace(*weights, n_tests), duration_s=duration_s,
                          seed=seed, tool_label=nominal.tool)

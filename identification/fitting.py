@@ -82,6 +82,9 @@ class FitOptions:
       after re-estimating each residual group's sigma).
     tolerance: converged when the relative loss decrease and the largest step in z
       fall below it.
+    loss_resolution: converged when a step changes 1/2 chi^2 (residuals in units of
+      their sigmas) by less than this, up or down: the parameters then move by ~0.1
+      standard errors, statistically nothing.
     secant_step: half-width in z of the central secant used where forward-mode
       derivatives are meaningless (0.02: +-2 % in the parameter).
     jacobian_limit: a forward-mode relative sensitivity d ln f/d z of a window mean
@@ -99,6 +102,7 @@ class FitOptions:
 
     max_iterations: int = 40
     tolerance: float = 1e-7
+    loss_resolution: float = 0.01
     secant_step: float = 0.02
     jacobian_limit: float = 1e3
     rough_tolerance: float = 0.3
@@ -276,6 +280,8 @@ class _Problem:
             self.value_fn, self.jac_fn = _drilloff_functions(self.settings, self.harmonics, calibration, self.free)
         self.drop_data = [self._drop_target(d) for d in self.drops]
         self.secant_reason = {}  # test index -> why its Jacobian is a secant (kept for the whole fit)
+        self._secant_cache = (np.zeros((len(self.tests), len(FEATURES), len(self.free)))
+                              if self.tests else None)  # raw (unscaled) secant Jacobians, last computed
         self.rough_checked = False
         self.chaos = np.zeros_like(self.measured) if self.tests else None
         self.sigma = self._initial_sigma()
@@ -378,25 +384,30 @@ class _Problem:
         return [f"{secant_name}: {self.secant_reason[i]}" if i in self.secant_reason else "forward-mode"
                 for i in range(len(self.tests))]
 
-    def _secant(self, z, tests):
-        h = self.options.secant_step
-        p = z.size
+    def _shifted(self, z, tests, deltas):
+        """Features of each test in ``tests`` at z + each row of ``deltas``, shape (len(tests), len(deltas), 4)."""
         members_z, index = [], []
         for i in tests:
-            for k in range(p):
-                for sign in (1.0, -1.0):
-                    members_z.append(np.asarray(z) + sign * h * np.eye(p)[k])
-                    index.append(i)
-        # Pad to the size for all tests, so that one compiled batch serves every iteration.
-        full = len(self.tests) * 2 * p
+            for d in deltas:
+                members_z.append(np.asarray(z) + d)
+                index.append(i)
+        # Pad to the size for all tests, so that one compiled batch serves every call.
+        full = len(self.tests) * len(deltas)
         used = len(index)
         members_z += [members_z[-1]] * (full - used)
         index += [index[-1]] * (full - used)
         base, sensors = jax.tree_util.tree_map(lambda x: x[np.asarray(index)], (self.base, self.sensors))
         value, _ = map_over_devices(self.value_fn, (base, sensors, jnp.asarray(np.stack(members_z))),
                                     self.reference)
-        value = np.asarray(value)[:used].reshape(len(tests), p, 2, len(FEATURES))
-        return np.transpose((value[:, :, 0] - value[:, :, 1]) / (2 * h), (0, 2, 1))
+        return np.asarray(value)[:used].reshape(len(tests), len(deltas), len(FEATURES))
+
+    def _secant(self, z, tests):
+        h = self.options.secant_step
+        p = z.size
+        value = self._shifted(z, tests, np.concatenate([np.eye(p), -np.eye(p)]) * h)
+        jac = np.transpose((value[:, :p] - value[:, p:]) / (2 * h), (0, 2, 1))
+        self._secant_cache[list(tests)] = jac
+        return jac
 
     def drop(self, target, z, *, jacobian: bool):
         drop = target["drop"]
@@ -434,6 +445,29 @@ class _Problem:
                 jparts.append(jac / sigma)
         r = np.concatenate(parts)
         return r, (np.concatenate(jparts) if jacobian else None), info
+
+    def roughness(self, z, jac, step: float = 1e-3):
+        """RMS departure of every secant test's features from the secant's straight line under +-``step``
+        changes of each log-parameter, shape (n_tests, 4); zero for forward-mode tests.
+
+        A smooth response follows its Jacobian at that scale to O(step^2); a rough one
+        (wiggles finer than the secant's +-2 %) departs by the wiggles' amplitude: model
+        noise that no amount of data removes, so it belongs in the residual sigma.
+        """
+        out = np.zeros_like(self.measured)
+        secant = sorted(self.secant_reason)
+        if not secant:
+            return out
+        p = z.size
+        value, _, _, _ = self.drilloff(z, jacobian=False)
+        deltas = np.concatenate([np.eye(p), -np.eye(p)]) * step
+        shifted = self._shifted(z, secant, deltas)  # (len(secant), 2p, 4)
+        # jac is sigma-scaled and masked; use the raw Jacobian of the secant tests instead.
+        raw = self._secant_cache
+        for j, i in enumerate(secant):
+            predicted = value[i][None, :] + deltas @ raw[i].T
+            out[i] = np.sqrt(np.mean((shifted[j] - predicted) ** 2, axis=0))
+        return np.where(self.mask, out, 0.0)
 
     def measure_chaos(self, z, kick: float = 1e-6):
         """Twin runs: features at the start kick p and at p (1 + kick) + kick, per test, and once more at a
@@ -520,13 +554,27 @@ def _levenberg_marquardt(problem: _Problem, z, options: FitOptions, history: lis
         improved = bool(np.isfinite(loss_try) and loss_try < loss)
         if improved:
             decrease = (loss - loss_try) / max(loss, 1e-300)
+            significant = loss - loss_try >= options.loss_resolution
             z = z_try
+            if not significant:
+                # A statistically insignificant gain (on a rough response the Gauss-Newton
+                # model keeps promising more than the wiggles let it take): stop here
+                # rather than creep, which costs a Jacobian per step.
+                r, jac, info = problem.residuals(z, jacobian=True)
+                history.append(0.5 * float(r @ r))
+                converged = True
+                break
             r, jac, info = problem.residuals(z, jacobian=True)
             loss = 0.5 * float(r @ r)
             history.append(loss)
             if decrease < options.tolerance and float(jnp.max(jnp.abs(step))) < 1e3 * options.tolerance:
                 converged = True
                 break
+        elif abs(loss_try - loss) < options.loss_resolution:
+            # The step changes 1/2 chi^2 by a statistically insignificant amount either
+            # way: the loss is flat (or rough) at this scale, the minimum is reached.
+            converged = True
+            break
         elif float(state.damping) > 1e6:
             # No direction lowers the loss any more: the minimum within round-off.
             converged = True
@@ -552,11 +600,18 @@ def _friction_band_advice(config) -> str:
 
 def default_free(dataset, drops, config) -> tuple:
     """What the data can inform: the rock with drill-off tests; R_rp/R_seal with head/string drops; the tool
-    constants where the files carry the tool deflection (and the tool is not "none")."""
+    constants where the files carry the tool deflection and the tool is compliant.
+
+    Not for tool "none" (no spring) nor "rigid": Table 5.2's 3e7 N/m is a stand-in for a
+    stiff connection, not a property to identify. Its deflection is the 300 Hz chatter, which
+    informs those constants barely (on the identification study's rigid data they came out
+    -10 % and +180 % at 0.6-1.5 standard errors) while their freedom widens every rock
+    parameter's error; give ``free`` explicitly to fit them anyway.
+    """
     free = list(ROCK_PARAMETERS) if dataset else []
     kinds = {d.kind for d in (drops or [])}
-    if dataset is not None and not config.settings.rigid_coupling and any(
-            t.tool_deflection_m is not None for t in dataset):
+    compliant = not config.settings.rigid_coupling and config.tool != "rigid"
+    if dataset is not None and compliant and any(t.tool_deflection_m is not None for t in dataset):
         free += ["tool_stiffness_n_m", "tool_damping_ns_m"]
     if "head" in kinds:
         free.append("rack_pinion_ns_m")
@@ -664,9 +719,30 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                 "is not a reliable estimate. Use longer records, other weights or tool, or the regression."
                 + _friction_band_advice(config))
 
+    rough = problem.roughness(z, jac) if problem.tests else None
+    s2_floor = 0.0
+    if rough is not None and np.any(rough > 0):
+        # Model roughness is part of each residual's sigma: rescale the residuals and the
+        # Jacobian rows of the drill-off block to the widened sigmas.
+        old = problem.sigma["drilloff"]
+        new = np.sqrt(old**2 + rough**2)
+        factor = (old / new)[problem.mask]
+        r, jac = r.copy(), jac.copy()
+        r[:factor.size] *= factor
+        jac[:factor.size] *= factor[:, None]
+        problem.sigma["drilloff"] = new
+        s2_floor = 1.0  # the sigmas now model the roughness: the residuals may not shrink them
+        relative = rough[:, :3] / np.maximum(np.abs(problem.measured[:, :3]), 1e-300)
+        worst = [(problem.tests[i].test_id, float(relative[i].max())) for i in range(len(problem.tests))
+                 if problem.mask[i, 0] and relative[i].max() > 1e-4]
+        if worst:
+            warnings.append("rough response (window means wiggle under 0.1 % parameter changes by "
+                            + ", ".join(f"{tid}: {v:.1e}" for tid, v in worst)
+                            + "); the wiggles are added to those tests' sigmas and so to the standard errors: "
+                            "the optimum is one of many local minima within them")
     jtj = jac.T @ jac
     dof = max(r.size - len(free), 1)
-    s2 = float(r @ r) / dof
+    s2 = max(float(r @ r) / dof, s2_floor)
     rank = np.linalg.matrix_rank(jtj)
     if rank < len(free):
         warnings.append(f"J^T J has rank {rank} < {len(free)} free parameters: some combination is not "
@@ -690,6 +766,8 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
         methods = info.get("methods") or ["forward-mode"] * len(problem.tests)
         for i, t in enumerate(problem.tests):
             row = {"test_id": t.test_id, "applied_weight_n": t.applied_weight_n, "jacobian": methods[i],
+                   "roughness_relative": (float(np.max(rough[i, :3] / np.maximum(np.abs(problem.measured[i, :3]),
+                                                                               1e-300))) if rough is not None else 0.0),
                    "chaos_relative_spread": float(np.max(problem.chaos[i, :3] /
                                                          np.maximum(np.abs(problem.measured[i, :3]), 1e-300)))}
             for j, feat in enumerate(FEATURES):

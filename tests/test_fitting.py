@@ -184,3 +184,30 @@ def test_rigid_tool_chaos_at_dt_1e5_is_refused_and_gone_below_the_friction_band_
     spread, shrink = problem.measure_chaos(jax.numpy.zeros(1))
     assert np.all(spread[:, :3] < 1e-3)
     assert np.all(shrink < 0.2)  # moves in proportion to the kick: smooth, not chaotic
+
+
+def test_a_forward_derivative_that_disagrees_with_the_secant_marks_the_test_rough(small_dataset):
+    out, true, _ = small_dataset
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(out / "drilloff.csv")
+    problem = _Problem(true, ds, None, ("sigma_pa",), FitOptions(), {"sigma_pa": true.params.sigma_pa})
+    z = jax.numpy.zeros(1)
+    value, jac, _, methods = problem.drilloff(z, jacobian=True)
+    smooth = [i for i, m in enumerate(methods) if m == "forward-mode"]
+    assert smooth, methods  # sigma: the friction line, smooth wherever the bit keeps contact
+    np.testing.assert_allclose(jac[smooth, :3, 0], problem._secant(z, smooth)[:, :3, 0], rtol=0.05, atol=1e-9)
+
+    # A secant three times the forward-mode derivative: the response is "rough".
+    fresh = _Problem(true, ds, None, ("sigma_pa",), FitOptions(), {"sigma_pa": true.params.sigma_pa})
+    real = fresh._secant
+    fresh._secant = lambda zz, tests: 3.0 * real(zz, tests)
+    _, jac, _, methods = fresh.drilloff(z, jacobian=True)
+    for i in smooth:
+        assert methods[i].startswith("secant") and "rough response" in methods[i]
+    assert len(fresh.secant_reason) == len(ds)
+    # From then on every test is differenced directly (no forward-mode pass).
+    fresh.jac_fn = None  # would fail if called
+    _, jac2, _, methods2 = fresh.drilloff(z, jacobian=True)
+    assert methods2 == methods
+    np.testing.assert_allclose(jac2, jac)

@@ -1,0 +1,122 @@
+"""Rigid tool: explicit Euler through the friction contact band, and the roughness of its means.
+
+The rigid tool (Table 5.2, 3e7 N/m) chatters at ~300 Hz and its bit passes V = 0 every
+cycle. Inside the friction band (|V| ~ 1/|c1|) explicit Euler is stable only for
+dt < ``drilljax.lab_rig.friction_band_dt_limit_s`` (3.9e-7 s on the lab rig). This script
+measures, on the ``lab-rigid`` preset (Table 5.1):
+
+1. the window means over a range of dt, each twice with the start kick changed by 1e-5
+   (relative): the spread says whether the run is chaotic, the trend how ROP converges;
+2. at dt below the limit, d ln(mean ROP)/d ln ε by forward mode (``jax.jacfwd``) against
+   central differences of half-width h = 2e-2, 2e-3, 2e-4: the pathwise derivative follows
+   fine wiggles, the wide secant the trend (why the fit checks each test for roughness).
+
+Writes results/rigid_tool_dt.csv, results/rigid_tool_roughness.csv, results/rigid_tool_dt.png.
+
+    python experiments/rigid_tool_dt.py [--quick] [--out results]
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+import drilljax  # noqa: E402
+from drilljax.lab_rig import friction_band_dt_limit_s  # noqa: E402
+from drilljax.simulation import _simulate_pure  # noqa: E402
+from experiments import common  # noqa: E402
+
+KICK = 0.01
+
+
+def means(cfg, kick):
+    c = cfg.replace({"numerics.perturbation": kick})
+    tr = drilljax.simulate(c.params, c.settings, check=False)
+    s = tr.summary
+    half = len(tr.v) // 2
+    return {"rop_m_s": float(s.rop_m_s), "wob_n": float(s.wob_n), "tob_nm": float(s.tob_nm),
+            "bit_bounce_fraction": float(s.bit_bounce_fraction), "v_std_m_s": float(np.std(np.asarray(tr.v)[half:]))}
+
+
+def dt_table(weight, duration, dts):
+    rows = []
+    for dt in dts:
+        cfg = common.config("lab-rigid", {"numerics.duration_s": duration, "operation.applied_weight_n": weight,
+                                          "numerics.dt_s": dt, "numerics.save_every": max(1, round(1e-3 / dt))})
+        a, b = means(cfg, KICK), means(cfg, KICK * (1 + 1e-5))
+        spread = max(abs(a[k] - b[k]) / abs(a[k]) for k in ("rop_m_s", "wob_n", "tob_nm"))
+        rows.append({"applied_weight_n": weight, "duration_s": duration, "dt_s": dt, **a,
+                     "twin_relative_spread": spread,
+                     "euler_band_factor": 2 * dt / friction_band_dt_limit_s(cfg.params, False)})
+    return pd.DataFrame(rows)
+
+
+def roughness(weights, duration, dt, steps):
+    rows = []
+    for w in weights:
+        cfg = common.config("lab-rigid", {"numerics.duration_s": duration, "operation.applied_weight_n": w,
+                                          "numerics.dt_s": dt, "numerics.save_every": round(1e-3 / dt)})
+        p, settings = cfg.params, cfg.settings
+
+        def log_rop(z, p=p, settings=settings):
+            return jnp.log(_simulate_pure(p._replace(epsilon_pa=p.epsilon_pa * jnp.exp(z)), settings).summary.rop_m_s)
+
+        f = jax.jit(log_rop)
+        rows.append({"applied_weight_n": w, "method": "forward mode", "h": 0.0,
+                     "dlnrop_dlneps": float(jax.jit(jax.jacfwd(log_rop))(0.0))})  # forward mode: memory O(1) in steps
+        for h in steps:
+            rows.append({"applied_weight_n": w, "method": "central difference", "h": h,
+                         "dlnrop_dlneps": float((f(h) - f(-h)) / (2 * h))})
+    return pd.DataFrame(rows)
+
+
+def main(argv=None) -> int:
+    args = common.parser(__doc__.splitlines()[0]).parse_args(argv)
+    run = common.Run("rigid_tool_dt", args)
+    if run.quick:
+        table = dt_table(1500.0, 0.5, (1e-5, 1e-6))
+        rough = roughness((1600.0,), 0.5, 1e-6, (2e-2, 2e-4))
+    else:
+        table = dt_table(1500.0, 2.0, (1e-5, 4e-6, 1e-6, 4e-7, 2e-7, 1e-7))
+        rough = roughness((1300.0, 1600.0, 1900.0), 4.0, 2.5e-7, (2e-2, 2e-3, 2e-4))
+    run.csv("rigid_tool_dt.csv", table)
+    run.csv("rigid_tool_roughness.csv", rough)
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    ax1.semilogx(table.dt_s, table.rop_m_s * 1e3, "o-", color="C0")
+    limit = friction_band_dt_limit_s(common.config("lab-rigid").params, False)
+    ax1.axvline(limit, color="k", ls="--", lw=1, label=f"friction-band limit {limit:.2g} s")
+    ax1.set_xlabel("Euler step dt [s]")
+    ax1.set_ylabel("mean ROP [mm/s]")
+    ax1.set_title("lab-rigid, 1500 N: mean ROP against dt")
+    ax1.legend(loc="lower left")
+    ax1b = ax1.twinx()
+    ax1b.loglog(table.dt_s, table.twin_relative_spread, "s:", color="C3")
+    ax1b.set_ylabel("twin-run spread (kick × (1+1e-5)) [-]", color="C3")
+    for w, g in rough.groupby("applied_weight_n"):
+        fd = g[g.method == "central difference"]
+        fm = g[g.method == "forward mode"].dlnrop_dlneps.iloc[0]
+        ax2.semilogx(fd.h, fd.dlnrop_dlneps, "o-", label=f"{w:.0f} N (forward mode {fm:.3g})")
+    ax2.axhline(-1.0, color="k", lw=0.8, ls=":")
+    ax2.set_xlabel("central-difference half-width h in ln ε [-]")
+    ax2.set_ylabel("d ln ROP / d ln ε [-]")
+    ax2.set_title("roughness below the limit")
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    run.png("rigid_tool_dt.png", fig)
+    print(table.to_string(index=False, float_format="%.6g"))
+    print(rough.to_string(index=False, float_format="%.4g"))
+    run.finish()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
