@@ -79,7 +79,8 @@ def study_tool(name, nominal_over, k_true, weights, *, n_tests, duration_s, seed
             rows.append({"tool": name, "parameter": pname, "true": truth[pname], "regression": reg_value,
                          "regression_error_pct": 100 * (reg_value / truth[pname] - 1), "fit": np.nan,
                          "fit_error_pct": np.nan, "fit_stderr": np.nan, "fit_error_in_stderr": np.nan,
-                         "converged": "refused (chaotic)", "fit_seconds": seconds, "secant_tests": 0,
+                         "converged": "refused (chaotic)", "reliable": False, "rough_tests": 0,
+                         "fit_seconds": seconds, "secant_tests": 0,
                          "dt_s": nominal.dt_s})
         return rows
     for pname, est in result.parameters.items():
@@ -89,7 +90,8 @@ def study_tool(name, nominal_over, k_true, weights, *, n_tests, duration_s, seed
             "regression": reg_value, "regression_error_pct": 100 * (reg_value / truth[pname] - 1),
             "fit": est["value"], "fit_error_pct": 100 * (est["value"] / truth[pname] - 1),
             "fit_stderr": est["stderr"], "fit_error_in_stderr": (est["value"] - truth[pname]) / est["stderr"],
-            "converged": result.converged, "fit_seconds": seconds,
+            "converged": result.converged, "reliable": result.reliable,
+            "rough_tests": len(result.rough_tests), "fit_seconds": seconds,
             "secant_tests": sum(t["jacobian"] != "forward-mode" for t in result.tests),
             "excluded_tests": len(result.excluded), "dt_s": nominal.dt_s,
         })
@@ -115,7 +117,7 @@ def main(argv=None):
     drilljax.io.write_csv(out / "identification_study.csv", frame)
     with pd.option_context("display.width", 200, "display.max_columns", 20):
         print(frame[["tool", "parameter", "true", "regression_error_pct", "fit_error_pct", "fit_error_in_stderr",
-                     "converged", "secant_tests", "fit_seconds"]].to_string(index=False, float_format="%.4g"))
+                     "converged", "reliable", "secant_tests", "fit_seconds"]].to_string(index=False, float_format="%.4g"))
     print(f"wrote {out / 'identification_study.csv'}")
 
 

@@ -66,15 +66,17 @@ def roughness(weights, duration, dt, steps):
                                           "numerics.dt_s": dt, "numerics.save_every": round(1e-3 / dt)})
         p, settings = cfg.params, cfg.settings
 
-        def log_rop(z, p=p, settings=settings):
-            return jnp.log(_simulate_pure(p._replace(epsilon_pa=p.epsilon_pa * jnp.exp(z)), settings).summary.rop_m_s)
+        def rop(z, p=p, settings=settings):
+            return _simulate_pure(p._replace(epsilon_pa=p.epsilon_pa * jnp.exp(z)), settings).summary.rop_m_s
 
-        f = jax.jit(log_rop)
-        rows.append({"applied_weight_n": w, "method": "forward mode", "h": 0.0,
-                     "dlnrop_dlneps": float(jax.jit(jax.jacfwd(log_rop))(0.0))})  # forward mode: memory O(1) in steps
+        f = jax.jit(rop)
+        r0 = float(f(0.0))
+        # (dROP/d ln eps) / ROP: ROP itself may be near zero or negative on a bouncing bit.
+        rows.append({"applied_weight_n": w, "method": "forward mode", "h": 0.0, "rop_m_s": r0,
+                     "dlnrop_dlneps": float(jax.jit(jax.jacfwd(rop))(0.0)) / r0})  # forward mode: O(1) memory
         for h in steps:
-            rows.append({"applied_weight_n": w, "method": "central difference", "h": h,
-                         "dlnrop_dlneps": float((f(h) - f(-h)) / (2 * h))})
+            rows.append({"applied_weight_n": w, "method": "central difference", "h": h, "rop_m_s": r0,
+                         "dlnrop_dlneps": float((f(h) - f(-h)) / (2 * h)) / r0})
     return pd.DataFrame(rows)
 
 

@@ -182,6 +182,8 @@ def plot_fit(result):
     ax.axis("off")
     lines = [f"{k}: {v['value']:.5g} ± {v['stderr']:.2g}" for k, v in result.parameters.items()]
     lines.append("converged" if result.converged else "NOT converged")
+    if result.rough_tests:
+        lines.append(f"NOT RELIABLE: rough tests {', '.join(result.rough_tests)}")
     ax.text(0.0, 1.0, "\n".join(lines), va="top", family="monospace", fontsize=9)
     fig.tight_layout()
     return fig
@@ -235,6 +237,8 @@ def _cmd_fit(args) -> int:
     for name, est in result.parameters.items():
         print(f"  {name:<22} {est['value']:.6g} ± {est['stderr']:.3g}   (start {est['start']:.6g})")
     print("  converged" if result.converged else "  NOT converged")
+    if result.rough_tests:
+        print(f"  NOT RELIABLE: tests {', '.join(result.rough_tests)} are rough in the parameters (see warnings)")
     for note in result.warnings:
         print(f"  warning: {note}")
     return 0

@@ -211,6 +211,14 @@ class FitResult:
     fitted_config: object
     drop_curves: list = dataclasses.field(default_factory=list)
     excluded: list = dataclasses.field(default_factory=list)
+    # Tests whose window means are rough in the parameters (finite forward-mode derivatives that
+    # disagree with the secant). With any, the optimum is one local minimum among many and the standard
+    # errors, although widened by the measured wiggles, can be too small: reliable is False.
+    rough_tests: list = dataclasses.field(default_factory=list)
+
+    @property
+    def reliable(self) -> bool:
+        return self.converged and not self.rough_tests
 
     def to_json_dict(self) -> dict:
         return {
@@ -226,6 +234,8 @@ class FitResult:
             "drops": self.drops,
             "warnings": self.warnings,
             "excluded_tests": self.excluded,
+            "rough_tests": self.rough_tests,
+            "reliable": self.reliable,
         }
 
 
@@ -448,7 +458,8 @@ class _Problem:
 
     def roughness(self, z, jac, step: float = 1e-3):
         """RMS departure of every secant test's features from the secant's straight line under +-``step``
-        changes of each log-parameter, shape (n_tests, 4); zero for forward-mode tests.
+        changes of each log-parameter, shape (n_tests, 4); zero for forward-mode tests. (The
+        secant's own curvature error, O(step^2) relative, is included: tiny for smooth tests.)
 
         A smooth response follows its Jacobian at that scale to O(step^2); a rough one
         (wiggles finer than the secant's +-2 %) departs by the wiggles' amplitude: model
@@ -719,8 +730,10 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                 "is not a reliable estimate. Use longer records, other weights or tool, or the regression."
                 + _friction_band_advice(config))
 
-    rough = problem.roughness(z, jac) if problem.tests else None
+    # Wiggles at two scales, 0.1 % and 1 % in the parameters (the secant spans 2 %).
+    rough = np.maximum(problem.roughness(z, jac, 1e-3), problem.roughness(z, jac, 1e-2)) if problem.tests else None
     s2_floor = 0.0
+    rough_tests = []
     if rough is not None and np.any(rough > 0):
         # Model roughness is part of each residual's sigma: rescale the residuals and the
         # Jacobian rows of the drill-off block to the widened sigmas.
@@ -732,14 +745,23 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
         jac[:factor.size] *= factor[:, None]
         problem.sigma["drilloff"] = new
         s2_floor = 1.0  # the sigmas now model the roughness: the residuals may not shrink them
-        relative = rough[:, :3] / np.maximum(np.abs(problem.measured[:, :3]), 1e-300)
-        worst = [(problem.tests[i].test_id, float(relative[i].max())) for i in range(len(problem.tests))
-                 if problem.mask[i, 0] and relative[i].max() > 1e-4]
+        # Rough: a finite pathwise derivative that disagrees with the secant (the first
+        # Jacobian's check). Then wiggles, not the data, decide where the optimum lands.
+        # (Tests on the secant because their tangents overflowed in the friction band can
+        # still have smooth means: the double-strong and soft tools' fits are accurate.)
+        ratio = rough[:, :3] / old[:, :3]
+        worst = [(problem.tests[i].test_id, float(ratio[i].max())) for i in range(len(problem.tests))
+                 if problem.mask[i, 0] and problem.secant_reason.get(i, "").startswith("rough")]
+        rough_tests = [tid for tid, _ in worst]
         if worst:
-            warnings.append("rough response (window means wiggle under 0.1 % parameter changes by "
-                            + ", ".join(f"{tid}: {v:.1e}" for tid, v in worst)
-                            + "); the wiggles are added to those tests' sigmas and so to the standard errors: "
-                            "the optimum is one of many local minima within them")
+            warnings.append("NOT RELIABLE: rough response (the forward-mode derivative disagrees with the secant; "
+                            "under 0.1-1 % parameter changes the window means wiggle by "
+                            + ", ".join(f"{tid}: {v:.1f}" for tid, v in worst)
+                            + " residual sigmas); the optimum is one of many local minima and its errors can exceed "
+                            "the standard "
+                            "errors, although the measured wiggles are added to those tests' sigmas (on the rigid "
+                            "tool of experiments/identification_study.py: eps +5 % at 8 standard errors). Use "
+                            "a compliant tool, or the regression where contact is kept")
     jtj = jac.T @ jac
     dof = max(r.size - len(free), 1)
     s2 = max(float(r @ r) / dof, s2_floor)
@@ -796,4 +818,4 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     return FitResult(parameters=parameters, fixed=fixed, correlation=corr, free=free, loss_history=history,
                      converged=converged, iterations=it1 + it2, tests=tests, drops=drop_rows,
                      warnings=warnings, fitted_config=config.with_params(fitted_params),
-                     drop_curves=drop_curves, excluded=excluded)
+                     drop_curves=drop_curves, excluded=excluded, rough_tests=rough_tests)
