@@ -116,8 +116,9 @@ def main(argv=None):
     out = Path(args.out)
     drilljax.io.write_csv(out / "identification_study.csv", frame)
     with pd.option_context("display.width", 200, "display.max_columns", 20):
-        print(frame[["tool", "parameter", "true", "regression_error_pct", "fit_error_pct", "fit_error_in_stderr",
-                     "converged", "reliable", "secant_tests", "fit_seconds"]].to_string(index=False, float_format="%.4g"))
+        columns = ["tool", "parameter", "true", "regression_error_pct", "fit_error_pct", "fit_error_in_stderr",
+                   "converged", "reliable", "secant_tests", "fit_seconds"]
+        print(frame[columns].to_string(index=False, float_format="%.4g"))
     print(f"wrote {out / 'identification_study.csv'}")
 
 

@@ -284,7 +284,7 @@ class _Problem:
             from_current = np.asarray([float(t.averages.torque_source == "motor_current_a") for t in self.tests])
             self.sensors = (jnp.asarray(weight), jnp.asarray(from_current))
             calibration = self.tests[0].calibration
-            bases = [config.replace(t.operation()).params for t in self.tests]
+            bases = [config.replace(_operation(t, config)).params for t in self.tests]
             self.base = jax.tree_util.tree_map(lambda *xs: jnp.asarray(xs, jnp.float64), *bases)
             self.measured, self.mask = self._measured_features()
             self.value_fn, self.jac_fn = _drilloff_functions(self.settings, self.harmonics, calibration, self.free)
@@ -591,6 +591,16 @@ def _levenberg_marquardt(problem: _Problem, z, options: FitOptions, history: lis
             converged = True
             break
     return z, r, jac, info, converged, iterations
+
+
+def _operation(test, config) -> dict:
+    """The test's operating point as config overrides. A config with its own tool constants
+    ("custom", e.g. a previous fitted.toml) keeps them: the manifest's tool label (Table 5.2)
+    would conflict with them."""
+    ops = test.operation()
+    if config.tool == "custom":
+        ops.pop("rig.tool", None)
+    return ops
 
 
 def _chaotic(spread, shrink, options: FitOptions):

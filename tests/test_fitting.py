@@ -9,8 +9,8 @@ import pytest
 from helpers import preset_config
 
 from drilljax.drop_test import simulate_drop
-from identification.data import load_drilloff_series, load_drop_tests
 from drilljax.lab_rig import friction_band_dt_limit_s
+from identification.data import load_drilloff_series, load_drop_tests
 from identification.fitting import FitError, FitOptions, _Problem, fit
 from identification.synthetic import SensorNoise, make_lab_dataset
 
@@ -137,6 +137,19 @@ def test_a_start_worse_than_the_config_yields_to_the_config(small_dataset):
                start={"epsilon_pa": eps}, progress=False)
     assert not any("started from the config's values" in w for w in kept.warnings)
     assert kept.parameters["epsilon_pa"]["start"] == pytest.approx(eps, rel=1e-12)
+
+
+def test_a_fitted_config_with_custom_tool_constants_fits_again(small_dataset):
+    # fitted.toml has tool = "custom"; the manifest names "double-strong". That once raised a
+    # ConfigError (the manifest's Table 5.2 label against the custom constants).
+    out, true, _ = small_dataset
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(out / "drilloff.csv")
+    custom = true.replace({"rig.tool": "custom", "rig.tool_stiffness_n_m": 700e3, "rig.tool_damping_ns_m": 2300.0})
+    result = fit(custom, ds, None, free=("epsilon_pa",), options=FitOptions(max_iterations=2), progress=False)
+    assert result.fixed["tool_stiffness_n_m"] == 700e3
+    assert result.fitted_config.params.tool_stiffness_n_m == 700e3
 
 
 def test_fit_refuses_what_the_data_cannot_inform(small_dataset):
