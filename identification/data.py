@@ -1000,9 +1000,10 @@ def _averages(series: dict, index: int, calibration: TorqueCalibration,
     else:
         source = "motor_current_a"
     if "motor_current_a" in series:
-        current_rms = float(np.sqrt(np.mean(series["motor_current_a"][index:] ** 2)))
-        if source == "motor_current_a":
-            tob = float(calibration.torque(omega, current_rms))
+        current = series["motor_current_a"][index:]
+        current_rms = float(np.sqrt(np.mean(current**2)))
+        if source == "motor_current_a":  # the same estimator the fit applies to simulated current
+            tob = float(estimators.tob_from_current(omega_series, current, weight, calibration))
     return SteadyAverages(rop, omega, depth, wob, tob, current_rms, source)
 
 

@@ -456,14 +456,16 @@ class _Problem:
         r = np.concatenate(parts)
         return r, (np.concatenate(jparts) if jacobian else None), info
 
-    def roughness(self, z, jac, step: float = 1e-3):
+    def roughness(self, z, steps=(1e-3, 1e-2)):
         """RMS departure of every secant test's features from the secant's straight line under +-``step``
-        changes of each log-parameter, shape (n_tests, 4); zero for forward-mode tests. (The
-        secant's own curvature error, O(step^2) relative, is included: tiny for smooth tests.)
+        changes of each log-parameter, the largest over ``steps``, shape (n_tests, 4); zero for
+        forward-mode tests. (The secant's own curvature error, O(step^2) relative, is included:
+        tiny for smooth tests.)
 
         A smooth response follows its Jacobian at that scale to O(step^2); a rough one
         (wiggles finer than the secant's +-2 %) departs by the wiggles' amplitude: model
         noise that no amount of data removes, so it belongs in the residual sigma.
+        Uses the last secant Jacobians computed (at z, by the final Jacobian of the fit).
         """
         out = np.zeros_like(self.measured)
         secant = sorted(self.secant_reason)
@@ -471,13 +473,13 @@ class _Problem:
             return out
         p = z.size
         value, _, _, _ = self.drilloff(z, jacobian=False)
-        deltas = np.concatenate([np.eye(p), -np.eye(p)]) * step
-        shifted = self._shifted(z, secant, deltas)  # (len(secant), 2p, 4)
-        # jac is sigma-scaled and masked; use the raw Jacobian of the secant tests instead.
-        raw = self._secant_cache
-        for j, i in enumerate(secant):
-            predicted = value[i][None, :] + deltas @ raw[i].T
-            out[i] = np.sqrt(np.mean((shifted[j] - predicted) ** 2, axis=0))
+        raw = self._secant_cache  # unscaled, unmasked secant Jacobians
+        for step in steps:
+            deltas = np.concatenate([np.eye(p), -np.eye(p)]) * step
+            shifted = self._shifted(z, secant, deltas)  # (len(secant), 2p, 4)
+            for j, i in enumerate(secant):
+                predicted = value[i][None, :] + deltas @ raw[i].T
+                out[i] = np.maximum(out[i], np.sqrt(np.mean((shifted[j] - predicted) ** 2, axis=0)))
         return np.where(self.mask, out, 0.0)
 
     def measure_chaos(self, z, kick: float = 1e-6):
@@ -741,7 +743,7 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                 + _friction_band_advice(config))
 
     # Wiggles at two scales, 0.1 % and 1 % in the parameters (the secant spans 2 %).
-    rough = np.maximum(problem.roughness(z, jac, 1e-3), problem.roughness(z, jac, 1e-2)) if problem.tests else None
+    rough = problem.roughness(z) if problem.tests else None
     s2_floor = 0.0
     rough_tests = []
     if rough is not None and np.any(rough > 0):
@@ -769,9 +771,9 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                             + ", ".join(f"{tid}: {v:.1f}" for tid, v in worst)
                             + " residual sigmas); the optimum is one of many local minima and its errors can exceed "
                             "the standard "
-                            "errors, although the measured wiggles are added to those tests' sigmas (on the rigid "
-                            "tool of experiments/identification_study.py: eps +5 % at 8 standard errors). Use "
-                            "a compliant tool, or the regression where contact is kept")
+                            "errors, although the measured wiggles are added to those tests' sigmas (see the rigid tool "
+                            "in experiments/identification_study.py). Use a compliant tool, or the regression "
+                            "where contact is kept")
     jtj = jac.T @ jac
     dof = max(r.size - len(free), 1)
     s2 = max(float(r @ r) / dof, s2_floor)
