@@ -770,10 +770,9 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                             "under 0.1-1 % parameter changes the window means wiggle by "
                             + ", ".join(f"{tid}: {v:.1f}" for tid, v in worst)
                             + " residual sigmas); the optimum is one of many local minima and its errors can exceed "
-                            "the standard "
-                            "errors, although the measured wiggles are added to those tests' sigmas (see the rigid tool "
-                            "in experiments/identification_study.py). Use a compliant tool, or the regression "
-                            "where contact is kept")
+                            "the standard errors, although the measured wiggles are added to those tests' "
+                            "sigmas (see the rigid tool in experiments/identification_study.py). Use a compliant "
+                            "tool, or the regression where contact is kept")
     jtj = jac.T @ jac
     dof = max(r.size - len(free), 1)
     s2 = max(float(r @ r) / dof, s2_floor)
