@@ -42,6 +42,17 @@ def harmonics_resolved(theta_window, n_samples: int, harmonics: int) -> int:
     return harmonics
 
 
+def first_half(weight, xp=np):
+    """The window's first half: ``weight`` where the cumulative weight is at most half its sum, else 0.
+
+    For a 0/1 window this keeps its first ⌊n/2⌋ samples. The spread of a vibration over the
+    first half beside that over the whole window says how it grows or decays (a growing
+    axial mode and a steady one of the same final spread differ there).
+    """
+    cumulative = xp.cumsum(weight)
+    return xp.where(cumulative <= 0.5 * xp.sum(weight), weight, 0.0)
+
+
 def rop_slope(time_s, theta, position_m, weight, harmonics: int, xp=np):
     """ROP [m/s]: the weighted least-squares slope c1 of
 

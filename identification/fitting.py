@@ -12,8 +12,9 @@ p = p_start exp(z), by Levenberg-Marquardt steps written as an optax gradient
 transformation (``scale_by_levenberg_marquardt``).
 
 Residuals: per drill-off test its WOB, TOB and ROP and, where the files carry the
-tool deflection, that deflection's detrended standard deviation (the axial-motion
-feature; offsets cancel); per drop test the position curve. The simulated features
+tool deflection, that deflection's detrended standard deviation over the window and
+over the window's first half (the axial-motion features: the spread, and how it grows
+or decays, which separates the tool's stiffness from its damping; offsets cancel); per drop test the position curve. The simulated features
 come from the simulated series sampled like the data (the same sampling step, WOB
 and current averaged over each sample interval as a DAQ does, each test's own
 steady window) and reduced by the loaders' own estimators
@@ -64,9 +65,11 @@ from identification.data import SteadyDetection
 FIT_PARAMETERS = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu", "tool_stiffness_n_m", "tool_damping_ns_m",
                   "rack_pinion_ns_m", "seal_ns_m")
 ROCK_PARAMETERS = FIT_PARAMETERS[:4]
-FEATURES = ("wob_n", "tob_nm", "rop_m_s", "deflection_std_m")
+FEATURES = ("wob_n", "tob_nm", "rop_m_s", "deflection_std_m", "deflection_std_early_m")
+_DEFLECTION = slice(3, 5)  # the features measured only where the files carry the tool deflection
 # Initial residual scales (re-estimated from the residuals after a first convergence).
-_INITIAL_RELATIVE_SIGMA = {"wob_n": 0.01, "tob_nm": 0.01, "rop_m_s": 0.01, "deflection_std_m": 0.05}
+_INITIAL_RELATIVE_SIGMA = {"wob_n": 0.01, "tob_nm": 0.01, "rop_m_s": 0.01, "deflection_std_m": 0.05,
+                          "deflection_std_early_m": 0.05}
 _INITIAL_DROP_SIGMA_M = 1e-3
 
 
@@ -92,6 +95,11 @@ class FitOptions:
     rough_tolerance: at the first Jacobian every test's forward-mode derivative is
       compared with its secant; a relative mismatch above this marks the response as
       rough (fine wiggles on the trend) and the test uses the secant from then on.
+    max_step: trust region: the largest change of any z in one iteration (0.1: ~10 %
+      in its parameter). A full Gauss-Newton step from a start far off the optimum can
+      leap across a ridge of the loss into another valley (the axial features have
+      several: a stiffer, more damped tool grows its vibration alike); walking
+      downhill in bounded steps keeps to the start's valley.
     drop_points: samples of each drop curve used as residuals.
     chaos_limit: a test whose window means move by more than this (relative) under a
       1e-6 change of the start kick, and by no less than a third of that under a
@@ -106,6 +114,7 @@ class FitOptions:
     secant_step: float = 0.02
     jacobian_limit: float = 1e3
     rough_tolerance: float = 0.3
+    max_step: float = 0.1
     drop_points: int = 100
     initial_damping: float = 1e-3
     chaos_limit: float = 3e-4
@@ -115,12 +124,14 @@ class LMState(NamedTuple):
     damping: jax.Array
 
 
-def scale_by_levenberg_marquardt(initial_damping: float = 1e-3) -> optax.GradientTransformationExtraArgs:
+def scale_by_levenberg_marquardt(initial_damping: float = 1e-3,
+                                 max_step: float = math.inf) -> optax.GradientTransformationExtraArgs:
     """Levenberg-Marquardt as an optax transformation.
 
     ``update(grads, state, params, *, hessian, improved)`` turns the loss gradient
-    g = J^T r into the step -(J^T J + lambda diag(J^T J))^-1 g. ``improved`` (did
-    the last step lower the loss?) adapts lambda: /3 on success, x4 on failure.
+    g = J^T r into the step -(J^T J + lambda diag(J^T J))^-1 g, scaled down as a whole
+    (its direction kept) where its largest component exceeds ``max_step``. ``improved``
+    (did the last step lower the loss?) adapts lambda: /3 on success, x4 on failure.
     """
 
     def init(params):
@@ -133,6 +144,8 @@ def scale_by_levenberg_marquardt(initial_damping: float = 1e-3) -> optax.Gradien
         diag = jnp.diag(hessian)
         system = hessian + damping * jnp.diag(jnp.where(diag > 0, diag, 1.0))
         step = -jnp.linalg.solve(system, grads)
+        largest = jnp.max(jnp.abs(step))
+        step = step * jnp.minimum(1.0, max_step / jnp.maximum(largest, 1e-300))
         return step, LMState(damping)
 
     return optax.GradientTransformationExtraArgs(init, update)
@@ -152,7 +165,8 @@ def _features(params, settings, sensors, harmonics: int, calibration):
     (n_samples,), and 1.0 where the test's TOB comes from motor current. The
     estimators are the loaders' own (:mod:`identification.estimators`): mean WOB, TOB
     (mean, or eq. B.4 from mean speed and RMS current), ROP (slope with angle
-    harmonics) and the detrended standard deviation of the tool deflection.
+    harmonics) and the detrended standard deviation of the tool deflection over the
+    window and over its first half (:func:`estimators.first_half`).
     """
     weight, from_current = sensors
     tr = _simulate_pure(params, settings)
@@ -163,7 +177,8 @@ def _features(params, settings, sensors, harmonics: int, calibration):
                     estimators.weighted_mean(tr.tob, weight, jnp))
     rop = estimators.rop_slope(t, theta, tr.u, weight, harmonics, jnp)
     deflection = estimators.vibration_std(t, tr.tool_compression, weight, jnp)
-    return jnp.stack([wob, tob, rop, deflection]), tr.fault.step
+    early = estimators.vibration_std(t, tr.tool_compression, estimators.first_half(weight, jnp), jnp)
+    return jnp.stack([wob, tob, rop, deflection, early]), tr.fault.step
 
 
 def _drilloff_value(member, shared, *, settings, harmonics, calibration, free):
@@ -306,16 +321,17 @@ class _Problem:
             weight = np.ones_like(time)
             theta = estimators.rotation_angle(time, t.omega_rad_s[window])
             rop = float(estimators.rop_slope(time, theta, t.bit_position_m[window], weight, self.harmonics))
-            defl, floor = np.nan, 0.0
+            spreads, floor = [np.nan, np.nan], [0.0, 0.0]
             if t.tool_deflection_m is not None and not self.config.settings.rigid_coupling:
                 x = t.tool_deflection_m[window]
-                defl = float(estimators.vibration_std(time, x, weight))
-                # Standard error of that estimate, var(std) ~ sqrt(2/N)(s^2 + noise^2) for
-                # s -> 0: where the vibration hides in the laser noise a 5 % sigma would be ~0.
                 noise_var = float(np.var(np.diff(x)) / 2)
-                floor = math.sqrt(math.sqrt(2.0 / x.size) * (defl**2 + noise_var))
-            rows.append([t.averages.wob_n, t.averages.tob_nm, rop, defl])
-            masks.append([True, True, True, np.isfinite(defl)])
+                for j, w in enumerate((weight, estimators.first_half(weight))):
+                    spreads[j] = float(estimators.vibration_std(time, x, w))
+                    # Standard error of that estimate, var(std) ~ sqrt(2/N)(s^2 + noise^2) for
+                    # s -> 0: where the vibration hides in the laser noise a 5 % sigma would be ~0.
+                    floor[j] = math.sqrt(math.sqrt(2.0 / np.sum(w)) * (spreads[j]**2 + noise_var))
+            rows.append([t.averages.wob_n, t.averages.tob_nm, rop, *spreads])
+            masks.append([True, True, True, *np.isfinite(spreads)])
             floors.append(floor)
         self.deflection_floor = np.asarray(floors)
         return np.asarray(rows), np.asarray(masks)
@@ -336,7 +352,7 @@ class _Problem:
             scale = np.abs(np.where(self.mask, self.measured, 1.0))
             rel = np.asarray([_INITIAL_RELATIVE_SIGMA[f] for f in FEATURES])
             sig["drilloff"] = np.maximum(scale * rel, 1e-12)
-            sig["drilloff"][:, 3] = np.maximum(sig["drilloff"][:, 3], self.deflection_floor)
+            sig["drilloff"][:, _DEFLECTION] = np.maximum(sig["drilloff"][:, _DEFLECTION], self.deflection_floor)
         for kind in ("head", "string"):
             sig[kind] = _INITIAL_DROP_SIGMA_M
         return sig
@@ -537,7 +553,7 @@ class _Problem:
 
 
 def _levenberg_marquardt(problem: _Problem, z, options: FitOptions, history: list, progress: bool):
-    opt = scale_by_levenberg_marquardt(options.initial_damping)
+    opt = scale_by_levenberg_marquardt(options.initial_damping, options.max_step)
     state = opt.init(z)
     r, jac, info = problem.residuals(z, jacobian=True)
     loss = 0.5 * float(r @ r)

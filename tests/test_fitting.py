@@ -85,9 +85,9 @@ def test_simulated_sensors_reproduce_noise_free_data_at_the_truth(tmp_path, pres
     assert problem.harmonics == 3
     np.testing.assert_allclose(value[:, :3], measured[:, :3], rtol=1e-5)
     if preset == "lab-double-strong":
-        np.testing.assert_allclose(value[:, 3], measured[:, 3], rtol=1e-4)
+        np.testing.assert_allclose(value[:, 3:], measured[:, 3:], rtol=1e-4)
     else:
-        assert np.isnan(measured[:, 3]).all()  # no tool: no deflection feature
+        assert np.isnan(measured[:, 3:]).all()  # no tool: no deflection features
 
 
 def test_drop_tests_alone_recover_rack_pinion_and_seal(small_dataset):
@@ -224,3 +224,25 @@ def test_a_forward_derivative_that_disagrees_with_the_secant_marks_the_test_roug
     _, jac2, _, methods2 = fresh.drilloff(z, jacobian=True)
     assert methods2 == methods
     np.testing.assert_allclose(jac2, jac)
+
+
+def test_the_shipped_example_fit_recovers_the_truth():
+    # data/examples is what `drilljax demo` fits. Its axial vibration grows from the start kick,
+    # and the deflection's spread alone left k_s and R_d on a valley: with the seed-2017 noise
+    # the fit landed at k_s -28 %, R_d +12 % (at ~20 standard errors). The spread over the
+    # window's first half (how it grows) separates them.
+    from pathlib import Path
+
+    from drilljax.config import load_config
+
+    root = Path(__file__).resolve().parents[1] / "data" / "examples"
+    truth = json.loads((root / "truth.json").read_text())["parameters"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(root / "drilloff.csv")
+    result = fit(load_config(root / "rig.toml"), ds, load_drop_tests(root / "drops.csv"), progress=False)
+    assert result.converged and result.reliable
+    tolerance = {"tool_stiffness_n_m": 0.05, "tool_damping_ns_m": 0.05}  # the 5 %; the rest 2 %
+    for name, est in result.parameters.items():
+        assert est["value"] == pytest.approx(truth[name], rel=tolerance.get(name, 0.02)), name
+        assert abs(est["value"] - truth[name]) < 4 * est["stderr"], name
