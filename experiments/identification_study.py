@@ -28,7 +28,7 @@ from identification.regression import regress
 from identification.synthetic import make_lab_dataset
 
 ROCK = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu")
-TOOLS = {  # name: (nominal config overrides, true stiffness, weights)
+TOOLS = {  # name: (nominal config overrides, true stiffness, weights, record length [s])
     # The rigid tool chatters at ~300 Hz and its bit vibrates through V = 0 every cycle. At the
     # thesis's dt = 1e-5 s explicit Euler is unstable inside the friction contact band there
     # (drilljax.lab_rig.friction_band_dt_limit_s: 3.9e-7 s) and the runs are chaotic, so
@@ -37,10 +37,13 @@ TOOLS = {  # name: (nominal config overrides, true stiffness, weights)
     # then (results/README.md), so its tests stop below.
     # Its constants (3e7 N/m, 2500 N s/m) stand in for a stiff connection: they are the truth and
     # are not fitted (identification.fitting.default_free).
-    "rigid": ({"rig.tool": "rigid", "numerics.dt_s": 5e-7}, None, (1200.0, 1900.0)),
-    "double-strong": ({"rig.tool": "double-strong"}, 1.08 * 662_428.95, (1300.0, 2300.0)),
-    "soft-150kN/m": ({"rig.tool": "custom", "rig.tool_stiffness_n_m": 150e3, "rig.tool_damping_ns_m": 2500.0},
-                     1.08 * 150e3, (1300.0, 2300.0)),
+    "rigid": ({"rig.tool": "rigid", "numerics.dt_s": 5e-7}, None, (1200.0, 1900.0), 4.0),
+    "double-strong": ({"rig.tool": "double-strong"}, 1.08 * 662_428.95, (1300.0, 2300.0), 4.0),
+    # The soft tool's axial vibration grows from the start kick until the bit starts to bounce
+    # at ~2.8 s (which biases the regression); there, at dt = 1e-5 s, the runs turn chaotic (the
+    # friction band again), so it too is simulated at 5e-7 s.
+    "soft-150kN/m": ({"rig.tool": "custom", "rig.tool_stiffness_n_m": 150e3, "rig.tool_damping_ns_m": 2500.0,
+                      "numerics.dt_s": 5e-7}, 1.08 * 150e3, (1300.0, 2300.0), 4.0),
 }
 TRUE_ROCK = {"rock.epsilon_pa": 1.10 * 116.729e6, "rock.zeta": 0.95 * 0.8269, "rock.sigma_pa": 1.05 * 11.682e6,
              "rock.gamma_mu": 1.10 * 7.4473 * 0.25}
@@ -105,10 +108,11 @@ def main(argv=None):
     ap.add_argument("--progress", action="store_true", help="print every fit iteration")
     ap.add_argument("--tools", default=",".join(TOOLS), help=f"comma-separated subset of {', '.join(TOOLS)}")
     args = ap.parse_args(argv)
-    n_tests, duration = (4, 1.0) if args.quick else (8, 4.0)
+    n_tests = 4 if args.quick else 8
     rows = []
     for name in args.tools.split(","):
-        over, k, weights = TOOLS[name]
+        over, k, weights, duration = TOOLS[name]
+        duration = 1.0 if args.quick else duration
         print(f"== {name}", flush=True)
         rows += study_tool(name, over, k, weights, n_tests=n_tests, duration_s=duration, seed=11,
                            progress=args.progress)

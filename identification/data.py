@@ -494,25 +494,34 @@ class SteadyDetection:
       noise_factor: width of the noise band in standard errors / robust spreads.
       final_fraction: the last part of the record taken as the steady reference.
       target_blocks: about how many blocks the record is cut into.
-      harmonics: orders of the rotation angle fitted out of every block (1x, 2x, 3x
-        rotor unbalance); 0 disables.
+      harmonics: orders of the rotation angle fitted out of every block and of the
+        averages' ROP: 1x-3x for the rotor unbalance (thesis Fig. 5.18-5.19), up to 6x
+        for the two-blade bit's blade-locked axial motion at 2x, 4x, 6x (a plain slope
+        over a window of non-whole turns picks up a few percent of a stick-slip
+        staircase); 0 disables.
       outlier_fraction: after the start, this fraction of blocks may fail (spikes).
       confirm_blocks: the start block and the next ``confirm_blocks - 1`` must pass.
+      vibration_tol: a block is steady only if its WOB fluctuation (RMS about the
+        block's fit) is within this fraction of the final window's (or within the
+        noise band of the final blocks' spread, if wider). A vibration growing to a
+        limit cycle changes the block means little against their own scatter, but
+        its level plainly.
     """
 
     rel_tol: float = 0.03
     noise_factor: float = 4.0
     final_fraction: float = 0.25
     target_blocks: int = 32
-    harmonics: int = 3
+    harmonics: int = 6
     outlier_fraction: float = 0.1
     confirm_blocks: int = 3
+    vibration_tol: float = 0.5
 
 
 def _block_fit(t, theta, y_list, harmonics):
     """Least squares y = c0 + c1 (t - t_mean) + Σ_h (a_h cos hθ + b_h sin hθ).
 
-    Returns for every y: (level c0, its stderr, slope c1, its stderr).
+    Returns for every y: (level c0, its stderr, slope c1, its stderr, RMS of the residuals).
     """
     tc = t - t.mean()
     cols = [np.ones_like(t), tc]
@@ -532,7 +541,8 @@ def _block_fit(t, theta, y_list, harmonics):
     resid = y - x @ coef
     s2 = (resid**2).sum(axis=0) / dof
     se0, se1 = np.sqrt(s2 * xtx_inv[0, 0]), np.sqrt(s2 * xtx_inv[1, 1])
-    return [(coef[0, k], se0[k], coef[1, k], se1[k]) for k in range(y.shape[1])]
+    rms = np.sqrt((resid**2).mean(axis=0))
+    return [(coef[0, k], se0[k], coef[1, k], se1[k], rms[k]) for k in range(y.shape[1])]
 
 
 def detect_steady_start(time_s, bit_position_m, wob_n, omega_rad_s,
@@ -551,14 +561,19 @@ def steady_state_check(time_s, bit_position_m, wob_n, omega_rad_s,
        integer number of revolutions of the rotation angle θ = ∫Ω dt (time blocks
        if the bit turns too little or too slowly).
     2. In every block, and once over the final window (last ``final_fraction`` of
-       the record), a least-squares fit ``y = c0 + c1 (t - t̄) + Σ_{h≤3} (a_h cos hθ +
+       the record), a least-squares fit ``y = c0 + c1 (t - t̄) + Σ_{h≤6} (a_h cos hθ +
        b_h sin hθ)`` gives the ROP (c1 for the bit position) and the mean levels of
        WOB and Ω (c0). The angle harmonics take out the 1x/2x/3x rotor-unbalance
-       vibration, which is locked to the rotation, so it biases neither the block
+       vibration and the blades' 2x/4x/6x axial motion, which are locked to the rotation, so it biases neither the block
        ROP nor the block means; white sensor noise only widens their standard errors.
+       The RMS of the WOB residuals measures the block's vibration level.
     3. A block is steady when each of ROP, WOB and Ω lies within
        ``max(rel_tol·|ref|, noise_factor·√(se_block² + se_ref²), noise_factor·MAD-σ of the
-       final-window blocks)`` of the final-window value.
+       final-window blocks)`` of the final-window value, and its WOB vibration level
+       likewise with ``vibration_tol`` in place of ``rel_tol``. (On the rigid tool the
+       axial vibration grows from the start kick to a limit cycle of blade-locked axial
+       stick-slip; its block ROPs scatter by ~30 % and hide the change of mean ROP, but
+       the vibration level jumps from the load cell's noise to ~100 N.)
     4. The start is the first sample of the earliest block that passes together with
        the next ``confirm_blocks - 1``, after which at most ``outlier_fraction`` of the
        blocks fail (isolated spikes do not push the start to the end). It is never
@@ -576,7 +591,7 @@ def steady_state_check(time_s, bit_position_m, wob_n, omega_rad_s,
 
     Returns:
       (start time [s], one of ``time_s``; relative ROP spread of the final window
-      [-], NaN if it has fewer than 4 blocks, inf if its ROP is not positive).
+      [-], NaN if it has fewer than 3 blocks, inf if its ROP is not positive).
     """
     det = detection or SteadyDetection()
     t = np.asarray(time_s, dtype=np.float64)
@@ -600,11 +615,15 @@ def steady_state_check(time_s, bit_position_m, wob_n, omega_rad_s,
     else:
         edges = np.linspace(0, n, det.target_blocks + 1).round().astype(int)
     edges = np.unique(np.concatenate([edges, [n]]))
-    # Merge a short tail into the last full block.
+    # Merge a short tail into the last full block: with angle blocks a tail shorter than
+    # the others is a fraction of a revolution, where the slope and the 1x harmonic are
+    # nearly collinear and a vibration locked to the blades (axial stick-slip) puts the
+    # block ROP anywhere.
     blocks = [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+    typical = float(np.median([b - a for a, b in blocks])) if blocks else 0.0
     merged = []
     for a, b in blocks:
-        if merged and (b - a < min_block):
+        if merged and (b - a < min_block or (b == n and b - a < typical)):
             merged[-1] = (merged[-1][0], b)
         else:
             merged.append((a, b))
@@ -616,9 +635,10 @@ def steady_state_check(time_s, bit_position_m, wob_n, omega_rad_s,
         return float(t[0]), math.nan
 
     def fit(a, b):
-        (_, _, rop, se_rop), (wob, se_wob, _, _), (omg, se_omg, _, _) = _block_fit(
+        (_, _, rop, se_rop, _), (wob, se_wob, _, _, vib), (omg, se_omg, _, _, _) = _block_fit(
             t[a:b], theta[a:b], [u[a:b], w[a:b], om[a:b]], harmonics)
-        return np.array([rop, wob, omg]), np.array([se_rop, se_wob, se_omg])
+        # The WOB fluctuation's RMS: its standard error for white noise is RMS/sqrt(2 n).
+        return np.array([rop, wob, omg, vib]), np.array([se_rop, se_wob, se_omg, vib / math.sqrt(2 * (b - a))])
 
     values, errors = zip(*(fit(a, b) for a, b in blocks), strict=True)
     values, errors = np.array(values), np.array(errors)
@@ -628,16 +648,17 @@ def steady_state_check(time_s, bit_position_m, wob_n, omega_rad_s,
     final_first = min(final_first, len(blocks) - 2)  # at least two blocks in the reference
     ref, se_ref = fit(blocks[final_first][0], n)
     final_vals = values[final_first:]
-    if len(final_vals) >= 4:
+    if len(final_vals) >= 3:
         spread = 1.4826 * np.median(np.abs(final_vals - np.median(final_vals, axis=0)), axis=0)
         # Only the spread beyond what the blocks' own white-noise errors explain.
         excess = math.sqrt(max(spread[0] ** 2 - np.median(errors[final_first:, 0]) ** 2, 0.0))
         rop_spread = float(excess / ref[0]) if ref[0] > 0 else math.inf
     else:
-        spread = np.zeros(3)
+        spread = np.zeros(4)
         rop_spread = math.nan
+    rel_tol = np.array([det.rel_tol] * 3 + [det.vibration_tol])
     tol = np.maximum.reduce([
-        np.broadcast_to(det.rel_tol * np.abs(ref), values.shape),
+        np.broadcast_to(rel_tol * np.abs(ref), values.shape),
         det.noise_factor * np.sqrt(errors**2 + se_ref**2),
         np.broadcast_to(det.noise_factor * spread, values.shape),
     ])
@@ -674,7 +695,7 @@ class SteadyAverages:
     """Averages of one test over its steady window (SPEC §6 summary definitions).
 
     Attributes:
-      rop_m_s: least-squares slope of the bit position [m/s], with the 1x-3x angle harmonics
+      rop_m_s: least-squares slope of the bit position [m/s], with the 1x-6x angle harmonics
         (rotor unbalance, blade passing) fitted out beside it where the window spans at
         least two revolutions (:func:`identification.estimators.rop_slope`).
       omega_rad_s: mean measured Ω [rad/s].

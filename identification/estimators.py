@@ -42,6 +42,30 @@ def harmonics_resolved(theta_window, n_samples: int, harmonics: int) -> int:
     return harmonics
 
 
+TAPERS = ("hann", "none")
+
+
+def window_taper(n_samples: int, taper: str = "hann") -> np.ndarray:
+    """Weights over a window of ``n_samples``, shape (n_samples,): Hann, sin²(π (k + ½)/n), or flat.
+
+    A flat window's mean or slope moves by ~ amplitude/(f T) as the phase at its edges
+    of a vibration of frequency f moves, and the phase of a limit cycle (the rigid tool's
+    blade-locked axial stick-slip) shifts with the parameters: the fit's features then
+    wiggle by ~0.2 % over 0.1 % changes of ε. Hann weights go smoothly to zero at both
+    edges, and the leakage falls as (f T)^-3: the wiggles drop ~40x (results/README.md).
+    """
+    if taper not in TAPERS:
+        raise ValueError(f"window taper {taper!r}: expected one of {', '.join(TAPERS)}")
+    if taper == "none":
+        return np.ones(n_samples)
+    return np.sin(np.pi * (np.arange(n_samples) + 0.5) / n_samples) ** 2
+
+
+def effective_samples(weight, xp=np):
+    """(Σ w)² / Σ w²: the number of equally weighted samples with the same white-noise variance of the mean."""
+    return xp.sum(weight) ** 2 / xp.sum(weight**2)
+
+
 def first_half(weight, xp=np):
     """The window's first half: ``weight`` where the cumulative weight is at most half its sum, else 0.
 
@@ -51,6 +75,19 @@ def first_half(weight, xp=np):
     """
     cumulative = xp.cumsum(weight)
     return xp.where(cumulative <= 0.5 * xp.sum(weight), weight, 0.0)
+
+
+def _trend_fit(time_s, theta, y, weight, harmonics: int, xp):
+    """Weighted least squares of y on [1, t - t̄, cos hθ, sin hθ (h ≤ harmonics)]: (coefficients, residuals)."""
+    tc = time_s - weighted_mean(time_s, weight, xp)
+    cols = [xp.ones_like(tc), tc]
+    for h in range(1, harmonics + 1):
+        cols += [xp.cos(h * theta), xp.sin(h * theta)]
+    x = xp.stack(cols, axis=1)
+    yc = y - weighted_mean(y, weight, xp)
+    xw = x * weight[:, None]
+    coef = xp.linalg.solve(xw.T @ x, xw.T @ yc)
+    return coef, yc - x @ coef
 
 
 def rop_slope(time_s, theta, position_m, weight, harmonics: int, xp=np):
@@ -63,15 +100,7 @@ def rop_slope(time_s, theta, position_m, weight, harmonics: int, xp=np):
     which would otherwise bias a plain slope over a window of non-whole turns.
     ``harmonics`` = 0 gives the plain slope of SPEC §6.
     """
-    tc = time_s - weighted_mean(time_s, weight, xp)
-    cols = [xp.ones_like(tc), tc]
-    for h in range(1, harmonics + 1):
-        cols += [xp.cos(h * theta), xp.sin(h * theta)]
-    x = xp.stack(cols, axis=1)
-    y = position_m - weighted_mean(position_m, weight, xp)
-    xw = x * weight[:, None]
-    coef = xp.linalg.solve(xw.T @ x, xw.T @ y)
-    return coef[1]
+    return _trend_fit(time_s, theta, position_m, weight, harmonics, xp)[0][1]
 
 
 def tob_from_current(omega_rad_s, current_a, weight, calibration, xp=np):
@@ -80,17 +109,18 @@ def tob_from_current(omega_rad_s, current_a, weight, calibration, xp=np):
     return calibration.torque(weighted_mean(omega_rad_s, weight, xp), current_rms)
 
 
-def vibration_std(time_s, x, weight, xp=np):
-    """Standard deviation [m] of a series about its weighted linear trend, less white sensor noise.
+def vibration_std(time_s, x, weight, xp=np, theta=None, harmonics: int = 0):
+    """Standard deviation [m] of a series about its weighted trend, less white sensor noise.
 
-    White noise of variance s² adds s² to var(x) and 2 s² to var(Δx), while a vibration
-    far below the sampling rate barely changes between samples; so var(x) - var(Δx)/2
-    estimates the vibration's own variance. Floored at zero.
+    The trend is linear in t, plus the angle harmonics h ≤ ``harmonics`` of ``theta``
+    where given (the head position carries the rotor unbalance at 1x-3x Ω, which is
+    not the axial vibration). White noise of variance s² adds s² to var(x) and 2 s² to
+    var(Δx), while a vibration far below the sampling rate barely changes between
+    samples; so var(x) - var(Δx)/2 estimates the vibration's own variance. Floored at zero.
     """
-    tc = time_s - weighted_mean(time_s, weight, xp)
-    xm = x - weighted_mean(x, weight, xp)
-    slope = xp.sum(weight * tc * xm) / xp.sum(weight * tc * tc)
-    r = xm - slope * tc
+    if theta is None:
+        theta, harmonics = time_s, 0
+    r = _trend_fit(time_s, theta, x, weight, harmonics, xp)[1]
     var = weighted_mean(r * r, weight, xp)
     pair = weight[1:] * weight[:-1]
     dr = r[1:] - r[:-1]

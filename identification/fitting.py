@@ -14,11 +14,17 @@ transformation (``scale_by_levenberg_marquardt``).
 Residuals: per drill-off test its WOB, TOB and ROP and, where the files carry the
 tool deflection, that deflection's detrended standard deviation over the window and
 over the window's first half (the axial-motion features: the spread, and how it grows
-or decays, which separates the tool's stiffness from its damping; offsets cancel); per drop test the position curve. The simulated features
-come from the simulated series sampled like the data (the same sampling step, WOB
+or decays) and, where they carry the head position, the head's vibration about its
+trend and 1x-3x unbalance harmonics (the top mass moves by ~ k_s/(M_top w^2) times the
+deflection, which the spreads alone leave on a valley of k_s against R_d; offsets cancel);
+per drop test the position curve. The simulated features come from the simulated
+series sampled like the data (the same sampling step, WOB
 and current averaged over each sample interval as a DAQ does, each test's own
-steady window) and reduced by the loaders' own estimators
-(``identification.estimators``: ROP with the 1x-3x angle harmonics fitted out, TOB by
+steady window, Hann-weighted on both sides so that the phase of a limit cycle at the
+window's edges does not leak into the features: ``FitOptions.window_taper``; the
+"measured" values in the report are therefore these weighted averages, not the
+loader's flat ones) and reduced by the loaders' own estimators
+(``identification.estimators``: ROP with the 1x-6x angle harmonics fitted out, TOB by
 eq. B.4 from the RMS current where the data give current), so every estimator bias
 is the same on both sides and cancels.
 
@@ -65,11 +71,14 @@ from identification.data import SteadyDetection
 FIT_PARAMETERS = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu", "tool_stiffness_n_m", "tool_damping_ns_m",
                   "rack_pinion_ns_m", "seal_ns_m")
 ROCK_PARAMETERS = FIT_PARAMETERS[:4]
-FEATURES = ("wob_n", "tob_nm", "rop_m_s", "deflection_std_m", "deflection_std_early_m")
-_DEFLECTION = slice(3, 5)  # the features measured only where the files carry the tool deflection
+FEATURES = ("wob_n", "tob_nm", "rop_m_s", "deflection_std_m", "deflection_std_early_m", "head_vibration_std_m")
+_AXIAL = slice(3, 6)  # the features measured only where the files carry the tool deflection / head position
+# The head position's trend carries the rotor unbalance at 1x-3x Omega (thesis Fig. 5.18-5.19), fitted
+# out beside it; higher orders would take the axial vibration itself (it is near 4x on the lab rig).
+HEAD_HARMONICS = 3
 # Initial residual scales (re-estimated from the residuals after a first convergence).
 _INITIAL_RELATIVE_SIGMA = {"wob_n": 0.01, "tob_nm": 0.01, "rop_m_s": 0.01, "deflection_std_m": 0.05,
-                          "deflection_std_early_m": 0.05}
+                          "deflection_std_early_m": 0.05, "head_vibration_std_m": 0.05}
 _INITIAL_DROP_SIGMA_M = 1e-3
 
 
@@ -100,6 +109,9 @@ class FitOptions:
       leap across a ridge of the loss into another valley (the axial features have
       several: a stiffer, more damped tool grows its vibration alike); walking
       downhill in bounded steps keeps to the start's valley.
+    window_taper: weights of every test's window in the drill-off features, the same
+      on the data and the simulated side: "hann" (default) or "none" (flat). See
+      :func:`identification.estimators.window_taper`.
     drop_points: samples of each drop curve used as residuals.
     chaos_limit: a test whose window means move by more than this (relative) under a
       1e-6 change of the start kick, and by no less than a third of that under a
@@ -115,9 +127,17 @@ class FitOptions:
     jacobian_limit: float = 1e3
     rough_tolerance: float = 0.3
     max_step: float = 0.1
+    window_taper: str = "hann"
     drop_points: int = 100
     initial_damping: float = 1e-3
     chaos_limit: float = 3e-4
+
+    def __post_init__(self):
+        if self.window_taper not in estimators.TAPERS:
+            raise ValueError(f"FitOptions.window_taper = {self.window_taper!r}: expected one of "
+                             f"{', '.join(estimators.TAPERS)}")
+        if not self.max_step > 0:
+            raise ValueError(f"FitOptions.max_step = {self.max_step!r}: must be positive")
 
 
 class LMState(NamedTuple):
@@ -165,8 +185,9 @@ def _features(params, settings, sensors, harmonics: int, calibration):
     (n_samples,), and 1.0 where the test's TOB comes from motor current. The
     estimators are the loaders' own (:mod:`identification.estimators`): mean WOB, TOB
     (mean, or eq. B.4 from mean speed and RMS current), ROP (slope with angle
-    harmonics) and the detrended standard deviation of the tool deflection over the
-    window and over its first half (:func:`estimators.first_half`).
+    harmonics), the detrended standard deviation of the tool deflection over the
+    window and over its first half (:func:`estimators.first_half`), and that of the
+    head position about its trend and 1x-3x angle harmonics (the unbalance).
     """
     weight, from_current = sensors
     tr = _simulate_pure(params, settings)
@@ -178,7 +199,8 @@ def _features(params, settings, sensors, harmonics: int, calibration):
     rop = estimators.rop_slope(t, theta, tr.u, weight, harmonics, jnp)
     deflection = estimators.vibration_std(t, tr.tool_compression, weight, jnp)
     early = estimators.vibration_std(t, tr.tool_compression, estimators.first_half(weight, jnp), jnp)
-    return jnp.stack([wob, tob, rop, deflection, early]), tr.fault.step
+    head = estimators.vibration_std(t, tr.head_position, weight, jnp, theta, min(HEAD_HARMONICS, harmonics))
+    return jnp.stack([wob, tob, rop, deflection, early, head]), tr.fault.step
 
 
 def _drilloff_value(member, shared, *, settings, harmonics, calibration, free):
@@ -295,7 +317,7 @@ class _Problem:
                 for t in self.tests)
             weight = np.zeros((len(self.tests), self.settings.n_samples))
             for i, t in enumerate(self.tests):
-                weight[i, t.steady.start_index:len(t.time_s)] = 1.0
+                weight[i, t.steady.start_index:len(t.time_s)] = self._taper(t)
             from_current = np.asarray([float(t.averages.torque_source == "motor_current_a") for t in self.tests])
             self.sensors = (jnp.asarray(weight), jnp.asarray(from_current))
             calibration = self.tests[0].calibration
@@ -312,28 +334,40 @@ class _Problem:
         self.sigma = self._initial_sigma()
 
     # -- targets
+    def _taper(self, test):
+        return estimators.window_taper(len(test.time_s) - test.steady.start_index, self.options.window_taper)
+
     def _measured_features(self):
         """The data's features by the estimators the simulated side uses (:func:`_features`)."""
         rows, masks, floors = [], [], []
         for t in self.tests:
             window = t.steady_slice
             time = t.time_s[window] - t.time_s[0]
-            weight = np.ones_like(time)
+            weight = self._taper(t)
             theta = estimators.rotation_angle(time, t.omega_rad_s[window])
             rop = float(estimators.rop_slope(time, theta, t.bit_position_m[window], weight, self.harmonics))
-            spreads, floor = [np.nan, np.nan], [0.0, 0.0]
-            if t.tool_deflection_m is not None and not self.config.settings.rigid_coupling:
+            wob = float(estimators.weighted_mean(t.wob_n[window], weight))
+            if t.averages.torque_source == "motor_current_a":
+                tob = float(estimators.tob_from_current(t.omega_rad_s[window], t.motor_current_a[window], weight,
+                                                        t.calibration))
+            else:
+                tob = float(estimators.weighted_mean(t.tob_nm[window], weight))
+            spreads, floor = [np.nan] * 3, [0.0] * 3
+            compliant = not self.config.settings.rigid_coupling
+            series = []
+            if t.tool_deflection_m is not None and compliant:
                 x = t.tool_deflection_m[window]
-                noise_var = float(np.var(np.diff(x)) / 2)
-                for j, w in enumerate((weight, estimators.first_half(weight))):
-                    spreads[j] = float(estimators.vibration_std(time, x, w))
-                    # Standard error of that estimate, var(std) ~ sqrt(2/N)(s^2 + noise^2) for
-                    # s -> 0: where the vibration hides in the laser noise a 5 % sigma would be ~0.
-                    floor[j] = math.sqrt(math.sqrt(2.0 / np.sum(w)) * (spreads[j]**2 + noise_var))
-            rows.append([t.averages.wob_n, t.averages.tob_nm, rop, *spreads])
+                series += [(0, x, weight, None, 0), (1, x, estimators.first_half(weight), None, 0)]
+            if t.head_position_m is not None and compliant:
+                series.append((2, t.head_position_m[window], weight, theta, min(HEAD_HARMONICS, self.harmonics)))
+            for j, x, w, angle, orders in series:
+                spreads[j] = float(estimators.vibration_std(time, x, w, np, angle, orders))
+                floor[j] = _spread_standard_error(spreads[j], float(np.var(np.diff(x)) / 2),
+                                                  float(estimators.effective_samples(w)))
+            rows.append([wob, tob, rop, *spreads])
             masks.append([True, True, True, *np.isfinite(spreads)])
             floors.append(floor)
-        self.deflection_floor = np.asarray(floors)
+        self.axial_floor = np.asarray(floors)
         return np.asarray(rows), np.asarray(masks)
 
     def _drop_target(self, drop):
@@ -352,7 +386,7 @@ class _Problem:
             scale = np.abs(np.where(self.mask, self.measured, 1.0))
             rel = np.asarray([_INITIAL_RELATIVE_SIGMA[f] for f in FEATURES])
             sig["drilloff"] = np.maximum(scale * rel, 1e-12)
-            sig["drilloff"][:, _DEFLECTION] = np.maximum(sig["drilloff"][:, _DEFLECTION], self.deflection_floor)
+            sig["drilloff"][:, _AXIAL] = np.maximum(sig["drilloff"][:, _AXIAL], self.axial_floor)
         for kind in ("head", "string"):
             sig[kind] = _INITIAL_DROP_SIGMA_M
         return sig
@@ -611,6 +645,18 @@ def _levenberg_marquardt(problem: _Problem, z, options: FitOptions, history: lis
     return z, r, jac, info, converged, iterations
 
 
+def _spread_standard_error(spread, noise_var, n_effective):
+    """Standard error [m] of a noise-corrected spread s (:func:`estimators.vibration_std`) from white noise.
+
+    var(s) is estimated as var(x) - var(Δx)/2: its error from noise of variance n² is
+    SE(var) ≈ sqrt((4 s² n² + 2 n⁴)/N), so SE(s) ≈ SE(var)/(2s) (n/sqrt(N) for s >> n), and
+    sqrt(SE(var)) where the vibration hides in the noise (s -> 0; a relative sigma would be
+    ~0 there and swamp the loss). A floor for the feature's sigma.
+    """
+    se_var = math.sqrt((4.0 * spread**2 * noise_var + 2.0 * noise_var**2) / n_effective)
+    return se_var / (2.0 * spread + math.sqrt(se_var))
+
+
 def _operation(test, config) -> dict:
     """The test's operating point as config overrides. A config with its own tool constants
     ("custom", e.g. a previous fitted.toml) keeps them: the manifest's tool label (Table 5.2)
@@ -639,7 +685,7 @@ def _friction_band_advice(config) -> str:
 
 def default_free(dataset, drops, config) -> tuple:
     """What the data can inform: the rock with drill-off tests; R_rp/R_seal with head/string drops; the tool
-    constants where the files carry the tool deflection and the tool is compliant.
+    constants where the files carry the tool deflection or the head position and the tool is compliant.
 
     Not for tool "none" (no spring) nor "rigid": Table 5.2's 3e7 N/m is a stand-in for a
     stiff connection, not a property to identify. Its deflection is the 300 Hz chatter, which
@@ -650,7 +696,8 @@ def default_free(dataset, drops, config) -> tuple:
     free = list(ROCK_PARAMETERS) if dataset else []
     kinds = {d.kind for d in (drops or [])}
     compliant = not config.settings.rigid_coupling and config.tool != "rigid"
-    if dataset is not None and compliant and any(t.tool_deflection_m is not None for t in dataset):
+    axial = any(t.tool_deflection_m is not None or t.head_position_m is not None for t in dataset or [])
+    if dataset is not None and compliant and axial:
         free += ["tool_stiffness_n_m", "tool_damping_ns_m"]
     if "head" in kinds:
         free.append("rack_pinion_ns_m")
@@ -742,21 +789,35 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     problem.reestimate_sigma(z, len(free))
     z, r, jac, info, converged, it2 = _levenberg_marquardt(problem, z, options, history, progress)
     converged = converged and converged1
-    if problem.tests:
-        # The optimum may sit where the response is chaotic although the start did not.
+    for attempt in range(2 if problem.tests else 0):
+        # The optimum may sit where the response of some tests is chaotic although the start
+        # did not. Exclude those and fit again from there, once; refuse if that recurs or
+        # leaves too few tests.
         kept = problem.mask[:, 0].copy()
         sigma_before = problem.sigma["drilloff"].copy()
         chaos, shrink = problem.measure_chaos(z)
         spread = chaos[:, :3].max(axis=1)
-        chaotic = _chaotic(spread, shrink, options)
+        chaotic = _chaotic(spread, shrink, options) & kept
         problem.sigma["drilloff"] = sigma_before
-        late = [t.test_id for i, t in enumerate(problem.tests) if kept[i] and chaotic[i]]
-        if late:
+        late = [t.test_id for i, t in enumerate(problem.tests) if chaotic[i]]
+        if not late:
+            break
+        remaining = int(kept.sum()) - len(late)
+        if attempt == 1 or (any(f in ROCK_PARAMETERS for f in free) and remaining < 3):
             raise FitError(
                 f"the fit moved into a chaotic regime: at its optimum tests {', '.join(late)} have window means "
-                f"that move by up to {spread.max():.1e} under a 1e-6 change of the start kick, so that optimum "
-                "is not a reliable estimate. Use longer records, other weights or tool, or the regression."
+                f"that move by up to {spread[chaotic].max():.1e} under a 1e-6 change of the start kick, so that "
+                "optimum is not a reliable estimate. Use longer records, other weights or tool, or the regression."
                 + _friction_band_advice(config))
+        problem.mask[chaotic] = False
+        excluded += late
+        warnings.append(f"tests {', '.join(late)} excluded at the optimum and the fit repeated without them: "
+                        f"chaotic there (window means move by up to {spread[chaotic].max():.1e} under a 1e-6 "
+                        "change of the start kick)" + _friction_band_advice(config))
+        problem.reestimate_sigma(z, len(free))
+        z, r, jac, info, converged_again, it3 = _levenberg_marquardt(problem, z, options, history, progress)
+        converged = converged and converged_again
+        it2 += it3
 
     # Wiggles at two scales, 0.1 % and 1 % in the parameters (the secant spans 2 %).
     rough = problem.roughness(z) if problem.tests else None

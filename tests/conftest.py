@@ -3,10 +3,16 @@
 import jax
 import pytest
 from helpers import preset_config
+from hypothesis import settings
 
 import drilljax  # noqa: F401
 
 assert jax.config.jax_enable_x64
+
+# No per-example deadline: the first example of a JAX property test includes its compile
+# (0.35 s for the contact sigmoid on a busy 2-core machine), which made the suite flaky.
+settings.register_profile("drilljax", deadline=None)
+settings.load_profile("drilljax")
 
 
 @pytest.fixture

@@ -24,6 +24,7 @@ from identification.data import (
     load_drilloff_series,
     load_drilloff_summary,
     load_drop_tests,
+    steady_state_check,
 )
 
 TWO_PI = 2 * math.pi
@@ -437,8 +438,9 @@ def test_series_round_trip_and_averages(tests):
         theta = np.concatenate([[0.0], np.cumsum(0.5 * (om[1:] + om[:-1]) * np.diff(t))])
         revs = (theta.max() - theta.min()) / TWO_PI
         design = [np.ones_like(t), t - t.mean()]
-        if revs >= 2 and len(t) / revs >= 12:  # the 1x-3x angle harmonics are fitted out beside the slope
-            design += [f(h * theta) for h in (1, 2, 3) for f in (np.cos, np.sin)]
+        harmonics = SteadyDetection.harmonics
+        if revs >= 2 and len(t) / revs >= 4 * harmonics:  # the angle harmonics are fitted out beside the slope
+            design += [f(h * theta) for h in range(1, harmonics + 1) for f in (np.cos, np.sin)]
         rop = np.linalg.lstsq(np.stack(design, axis=1), u, rcond=None)[0][1]
         omega = om.mean()
         avg = test.averages
@@ -840,3 +842,79 @@ def test_first_half_keeps_the_first_half_of_the_window_in_numpy_and_jax(n, lead,
     assert half.sum() == n // 2
     assert np.all(half[lead:lead + n // 2] == 1) and np.all(half[:lead] == 0)
     np.testing.assert_array_equal(np.asarray(first_half(jnp.asarray(weight), jnp)), half)
+
+
+def blade_locked_stick_slip(duration=4.0, fs=1000.0, omega=24.874, rop=1.3e-3, onset_s=None, seed=0):
+    """The rigid tool's limit cycle: per blade pass (2 blades) the bit cuts for 40 % of the period and
+    stands still for the rest, with ~100 N of WOB chatter; before ``onset_s`` (if given) it drills
+    smoothly at 0.6 rop with only the load cell's 5 N noise."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, duration, 1 / fs)
+    om = omega + rng.normal(0, 0.05, t.size)
+    theta = np.concatenate([[0.0], np.cumsum(0.5 * (om[1:] + om[:-1]) / fs)])
+    phase = theta / np.pi  # blade passes
+    step = rop * np.pi / omega
+    u = step * (np.floor(phase) + np.minimum(1.0, (phase % 1.0) / 0.4))
+    w = 1440.0 + 100.0 * np.sqrt(2) * np.sin(TWO_PI * 300.0 * t) + rng.normal(0, 5.0, t.size)
+    if onset_s is not None:
+        before = t < onset_s
+        k = np.searchsorted(t, onset_s)
+        u = np.where(before, rop * t, u - u[k] + rop * t[k])
+        w = np.where(before, 1440.0 + rng.normal(0, 5.0, t.size), w)
+    return t, u + 0.1 + rng.normal(0, 2e-6, t.size), w, om
+
+
+def test_a_partial_revolution_at_the_end_does_not_fake_an_unsteady_record():
+    # Bug: the record's last 0.8 revolution was a block of its own. Its slope and 1x harmonic are
+    # nearly collinear, so a blade-locked stick-slip put its ROP anywhere (4e-5 against 2e-3 m/s on
+    # the rigid tool) and every shipped example warned "does not look steady" (block spread 14 %).
+    t, u, w, om = blade_locked_stick_slip()
+    revolutions = np.sum(0.5 * (om[1:] + om[:-1]) * np.diff(t)) / TWO_PI
+    assert 0.5 < revolutions % 1 < 0.95  # the record ends inside a revolution
+    start, spread = steady_state_check(t, u, w, om)
+    assert start == t[0] and spread < 0.05
+
+
+def test_detection_waits_for_a_vibration_limit_cycle():
+    # The onset of a limit cycle that leaves the mean ROP, WOB and speed alone: only the jump of
+    # the WOB vibration level (5 N of noise to 100 N of chatter) marks the transient.
+    t, u, w, om = blade_locked_stick_slip(onset_s=2.0)
+    start = detect_steady_start(t, u, w, om)
+    assert 2.0 <= start <= 2.6
+    assert detect_steady_start(t, u, w, om, SteadyDetection(vibration_tol=np.inf)) == t[0]
+
+
+def test_head_vibration_spread_ignores_the_rotor_unbalance():
+    # The head position carries the 1x-3x unbalance (30/12/6 um) beside the axial vibration; fitted
+    # out as angle harmonics, the spread is the vibration's own, less the transducer's white noise.
+    from identification.estimators import rotation_angle, vibration_std, window_taper
+
+    rng = np.random.default_rng(7)
+    t = np.arange(0.0, 2.0, 1e-3)
+    omega = np.full(t.size, 24.874)
+    theta = rotation_angle(t, omega)
+    vibration = 10e-6 * np.sin(TWO_PI * 15.5 * t + 0.3)
+    unbalance = sum(a * np.sin((k + 1) * theta + 1.1 * k) for k, a in enumerate((30e-6, 12e-6, 6e-6)))
+    x = 0.05 + 2e-3 * t + vibration + unbalance + rng.normal(0, 2e-6, t.size)
+    w = window_taper(t.size)
+    truth = math.sqrt(np.sum(w * vibration**2) / np.sum(w))
+    assert vibration_std(t, x, w, np, theta, 3) == pytest.approx(truth, rel=0.02)
+    assert vibration_std(t, x, w) > 2 * truth  # without the harmonics the unbalance dominates
+
+
+def test_spread_standard_error_matches_monte_carlo():
+    # The fit's floor on the sigma of a spread feature (its white-noise standard error) against the
+    # scatter of the estimate over noise draws, for a vibration well above and one lost in the noise.
+    from identification.estimators import effective_samples, vibration_std, window_taper
+    from identification.fitting import _spread_standard_error
+
+    rng = np.random.default_rng(11)
+    t = np.arange(0.0, 1.0, 1e-3)
+    w = window_taper(t.size)
+    noise = 0.5e-6
+    for amplitude in (10e-6, 0.0):
+        signal = amplitude * np.sin(TWO_PI * 15.5 * t)
+        draws = [vibration_std(t, signal + rng.normal(0, noise, t.size), w) for _ in range(400)]
+        s = float(np.mean(draws))
+        predicted = _spread_standard_error(s, noise**2, float(effective_samples(w)))
+        assert 0.5 < predicted / np.std(draws) < 2.0, amplitude

@@ -1,4 +1,5 @@
-"""Every thesis-reproduction script (experiments/fig4_*, fig5_*, table4_3, rigid_tool_dt) runs with --quick.
+"""Every thesis-reproduction script (experiments/fig4_*, fig5_*, table4_3, rigid_tool_dt, fit_window_roughness) runs
+with --quick.
 
 Each is imported and its ``main(["--quick", "--out", tmp])`` called in-process (the compiled
 simulators are shared between scripts of one worker). A script passes if it returns 0, writes
@@ -42,6 +43,7 @@ SCRIPTS = {
                              "fig5_15_16_axial_displacement.png", "fig5_17_fft_simulated.png",
                              "fig5_18_20_unbalance.png"],
     "rigid_tool_dt": ["rigid_tool_dt.csv", "rigid_tool_roughness.csv", "rigid_tool_dt.png"],
+    "fit_window_roughness": ["fit_window_roughness.csv", "fit_window_roughness.png"],
 }
 
 
@@ -67,8 +69,8 @@ EXTRA_CHECKS = {"fig5_11_14_performance": _check_table_5_7, "fig5_15_20_frequenc
 
 
 def test_every_script_is_listed():
-    found = {p.stem for pattern in ("fig4_*.py", "fig5_*.py", "table4_3.py", "rigid_tool_dt.py")
-             for p in (ROOT / "experiments").glob(pattern)}
+    patterns = ("fig4_*.py", "fig5_*.py", "table4_3.py", "rigid_tool_dt.py", "fit_window_roughness.py")
+    found = {p.stem for pattern in patterns for p in (ROOT / "experiments").glob(pattern)}
     assert found == set(SCRIPTS)
 
 

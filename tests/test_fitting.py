@@ -10,7 +10,7 @@ from helpers import preset_config
 
 from drilljax.drop_test import simulate_drop
 from drilljax.lab_rig import friction_band_dt_limit_s
-from identification.data import load_drilloff_series, load_drop_tests
+from identification.data import SteadyDetection, load_drilloff_series, load_drop_tests
 from identification.fitting import FitError, FitOptions, _Problem, fit
 from identification.synthetic import SensorNoise, make_lab_dataset
 
@@ -82,7 +82,7 @@ def test_simulated_sensors_reproduce_noise_free_data_at_the_truth(tmp_path, pres
     problem = _Problem(cfg, ds, None, free, FitOptions(), {n: float(getattr(cfg.params, n)) for n in free})
     value, _, _, _ = problem.drilloff(jax.numpy.zeros(2), jacobian=False)
     measured = problem.measured
-    assert problem.harmonics == 3
+    assert problem.harmonics == SteadyDetection.harmonics == 6
     np.testing.assert_allclose(value[:, :3], measured[:, :3], rtol=1e-5)
     if preset == "lab-double-strong":
         np.testing.assert_allclose(value[:, 3:], measured[:, 3:], rtol=1e-4)
@@ -229,8 +229,8 @@ def test_a_forward_derivative_that_disagrees_with_the_secant_marks_the_test_roug
 def test_the_shipped_example_fit_recovers_the_truth():
     # data/examples is what `drilljax demo` fits. Its axial vibration grows from the start kick,
     # and the deflection's spread alone left k_s and R_d on a valley: with the seed-2017 noise
-    # the fit landed at k_s -28 %, R_d +12 % (at ~20 standard errors). The spread over the
-    # window's first half (how it grows) separates them.
+    # the fit landed at k_s -28 %, R_d +12 % (at ~20 standard errors), its sigma floor 20x too
+    # wide. The head's vibration (~k_s/(M_top w^2) times the deflection's) separates them.
     from pathlib import Path
 
     from drilljax.config import load_config
