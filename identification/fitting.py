@@ -445,7 +445,10 @@ class _Problem:
                 for i in range(len(self.tests))]
 
     def _shifted(self, z, tests, deltas):
-        """Features of each test in ``tests`` at z + each row of ``deltas``, shape (len(tests), len(deltas), 4)."""
+        """Features of each test in ``tests`` at z + each row of ``deltas``.
+
+        Shape (len(tests), len(deltas), len(FEATURES)).
+        """
         members_z, index = [], []
         for i in tests:
             for d in deltas:
@@ -508,7 +511,7 @@ class _Problem:
 
     def roughness(self, z, steps=(1e-3, 1e-2)):
         """RMS departure of every secant test's features from the secant's straight line under +-``step``
-        changes of each log-parameter, the largest over ``steps``, shape (n_tests, 4); zero for
+        changes of each log-parameter, the largest over ``steps``, shape (n_tests, len(FEATURES)); zero for
         forward-mode tests. (The secant's own curvature error, O(step^2) relative, is included:
         tiny for smooth tests.)
 
@@ -526,7 +529,7 @@ class _Problem:
         raw = self._secant_cache  # unscaled, unmasked secant Jacobians
         for step in steps:
             deltas = np.concatenate([np.eye(p), -np.eye(p)]) * step
-            shifted = self._shifted(z, secant, deltas)  # (len(secant), 2p, 4)
+            shifted = self._shifted(z, secant, deltas)  # (len(secant), 2p, len(FEATURES))
             for j, i in enumerate(secant):
                 predicted = value[i][None, :] + deltas @ raw[i].T
                 out[i] = np.maximum(out[i], np.sqrt(np.mean((shifted[j] - predicted) ** 2, axis=0)))
@@ -542,7 +545,7 @@ class _Problem:
         added to each residual's sigma, so sensitive tests weigh what they are worth and
         the standard errors include it.
 
-        Returns (relative spread of the window means at ``kick``, shape (n_tests, 4);
+        Returns (relative spread of the window means at ``kick``, shape (n_tests, len(FEATURES));
         ratio of the spreads at kick/10 and at kick of the WOB, TOB and ROP means,
         shape (n_tests,): about 0.1 for a smooth response, about 1 for a chaotic one).
         """
