@@ -50,9 +50,10 @@ def window_taper(n_samples: int, taper: str = "hann") -> np.ndarray:
 
     A flat window's mean or slope moves by ~ amplitude/(f T) as the phase at its edges
     of a vibration of frequency f moves, and the phase of a limit cycle (the rigid tool's
-    blade-locked axial stick-slip) shifts with the parameters: the fit's features then
-    wiggle by ~0.2 % over 0.1 % changes of ε. Hann weights go smoothly to zero at both
-    edges, and the leakage falls as (f T)^-3: the wiggles drop ~40x (results/README.md).
+    blade-locked axial stick-slip) shifts with the parameters: the fit's ROP feature then
+    wiggles by 0.23 % (RMS about its trend over +-3 % in ε). Hann weights go smoothly to
+    zero at both edges and the leakage falls much faster with f T: 0.010 %
+    (experiments/fit_window_roughness.py, results/fit_window_roughness.csv).
     """
     if taper not in TAPERS:
         raise ValueError(f"window taper {taper!r}: expected one of {', '.join(TAPERS)}")
