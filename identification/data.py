@@ -623,7 +623,7 @@ def steady_state_check(time_s, bit_position_m, wob_n, omega_rad_s,
     typical = float(np.median([b - a for a, b in blocks])) if blocks else 0.0
     merged = []
     for a, b in blocks:
-        if merged and (b - a < min_block or (b == n and b - a < typical)):
+        if merged and (b - a < min_block or (use_angle and b == n and b - a < typical)):
             merged[-1] = (merged[-1][0], b)
         else:
             merged.append((a, b))
