@@ -4,9 +4,10 @@ For each tool (rigid 3e7 N/m, double strong 662 kN/m, soft 150 kN/m) a synthetic
 is made with known parameters (``identification.synthetic``), reduced and regressed
 (thesis eq. 5.1-5.4), then fitted through the simulator starting from the regression.
 Writes results/identification_study.csv (one row per tool and parameter: truth, regression,
-fit, errors in percent, fit stderr) and prints the table.
+fit, errors in percent, fit stderr) and prints the table; with several ``--seeds`` (one
+noise draw each) results/identification_study_seeds.csv instead.
 
-    python experiments/identification_study.py [--quick] [--out results]
+    python experiments/identification_study.py [--quick] [--tools T1,T2] [--seeds 11,12] [--out results]
 """
 
 from __future__ import annotations
@@ -107,23 +108,29 @@ def main(argv=None):
     ap.add_argument("--out", default="results")
     ap.add_argument("--progress", action="store_true", help="print every fit iteration")
     ap.add_argument("--tools", default=",".join(TOOLS), help=f"comma-separated subset of {', '.join(TOOLS)}")
+    ap.add_argument("--seeds", default="11", help="comma-separated noise seeds, one dataset per tool and seed "
+                    "(default 11); with several, the CSV is identification_study_seeds.csv")
     args = ap.parse_args(argv)
+    seeds = [int(x) for x in args.seeds.split(",")]
     n_tests = 4 if args.quick else 8
     rows = []
     for name in args.tools.split(","):
         over, k, weights, duration = TOOLS[name]
         duration = 1.0 if args.quick else duration
-        print(f"== {name}", flush=True)
-        rows += study_tool(name, over, k, weights, n_tests=n_tests, duration_s=duration, seed=11,
-                           progress=args.progress)
+        for seed in seeds:
+            print(f"== {name}, seed {seed}", flush=True)
+            rows += [{"seed": seed, **row} for row in
+                     study_tool(name, over, k, weights, n_tests=n_tests, duration_s=duration, seed=seed,
+                                progress=args.progress)]
     frame = pd.DataFrame(rows)
     out = Path(args.out)
-    drilljax.io.write_csv(out / "identification_study.csv", frame)
+    name = "identification_study.csv" if len(seeds) == 1 else "identification_study_seeds.csv"
+    drilljax.io.write_csv(out / name, frame if len(seeds) > 1 else frame.drop(columns="seed"))
     with pd.option_context("display.width", 200, "display.max_columns", 20):
         columns = ["tool", "parameter", "true", "regression_error_pct", "fit_error_pct", "fit_error_in_stderr",
                    "converged", "reliable", "secant_tests", "fit_seconds"]
-        print(frame[columns].to_string(index=False, float_format="%.4g"))
-    print(f"wrote {out / 'identification_study.csv'}")
+        print(frame[(["seed"] if len(seeds) > 1 else []) + columns].to_string(index=False, float_format="%.4g"))
+    print(f"wrote {out / name}")
 
 
 if __name__ == "__main__":

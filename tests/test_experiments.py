@@ -92,3 +92,15 @@ def test_script_runs_quick(script, tmp_path):
         EXTRA_CHECKS[script](tmp_path)
 
 
+
+
+def test_identification_study_runs_quick(tmp_path):
+    # The study behind the README's identification table, at CI size (numbers not meaningful):
+    # one compliant tool, two noise seeds, the per-seed CSV with a row per free parameter.
+    from experiments import identification_study
+
+    identification_study.main(["--quick", "--tools", "double-strong", "--seeds", "1,2", "--out", str(tmp_path)])
+    frame = pd.read_csv(tmp_path / "identification_study_seeds.csv")
+    assert set(frame.seed) == {1, 2}
+    assert {"epsilon_pa", "zeta", "sigma_pa", "gamma_mu"} <= set(frame.parameter)
+    assert frame.fit.notna().all() and (frame.fit_stderr > 0).all()
