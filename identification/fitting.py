@@ -40,9 +40,10 @@ reported; nothing is silent.
 Chaos: twin runs with the start kick changed by 1e-6 and by 1e-7 measure how much
 each test's features depend on the start. That spread is added to the residual
 sigmas; a test whose spread exceeds ``chaos_limit`` and does not shrink with the
-kick is chaotic and excluded (the fit refuses if too few remain, or if its optimum
-turns chaotic). Where that happens above ``friction_band_dt_limit_s`` the message
-says the chaos may be an integration artifact (it is on the rigid tool).
+kick is chaotic and excluded, at the start or at the optimum (then the fit is repeated
+once without it); the fit refuses if too few remain or if that recurs. Where that
+happens above ``friction_band_dt_limit_s`` the message says the chaos may be an
+integration artifact (it is on the rigid tool).
 
 Standard errors come from the Gauss-Newton J^T J at the optimum, with each
 residual group's sigma re-estimated from its own residuals, so
@@ -692,9 +693,10 @@ def default_free(dataset, drops, config) -> tuple:
 
     Not for tool "none" (no spring) nor "rigid": Table 5.2's 3e7 N/m is a stand-in for a
     stiff connection, not a property to identify. Its deflection is the 300 Hz chatter, which
-    informs those constants barely (on the identification study's rigid data they came out
-    -10 % and +180 % at 0.6-1.5 standard errors) while their freedom widens every rock
-    parameter's error; give ``free`` explicitly to fit them anyway.
+    informs those constants barely (on the identification study's rigid data, with the flat
+    windows from 0 s of an earlier version, they came out -10 % and +180 % at 0.6-1.5 standard
+    errors) while their freedom widens every rock parameter's error; give ``free`` explicitly to
+    fit them anyway.
     """
     free = list(ROCK_PARAMETERS) if dataset else []
     kinds = {d.kind for d in (drops or [])}
@@ -851,8 +853,9 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                             + ", ".join(f"{tid}: {v:.1f}" for tid, v in worst)
                             + " residual sigmas); the optimum is one of many local minima and its errors can exceed "
                             "the standard errors, although the measured wiggles are added to those tests' "
-                            "sigmas (see the rigid tool in experiments/identification_study.py). Use a compliant "
-                            "tool, or the regression where contact is kept")
+                            "sigmas. Check the steady windows (a transient to a limit cycle inside them makes the "
+                            "means rough: experiments/fit_window_roughness.py), or use the regression where "
+                            "contact is kept")
     jtj = jac.T @ jac
     dof = max(r.size - len(free), 1)
     s2 = max(float(r @ r) / dof, s2_floor)
