@@ -1,4 +1,4 @@
-"""Command line: ``drilljax simulate | regress | fit | map | synth | demo`` (SPEC §6).
+"""Command line: ``drilljax simulate | regress | fit | map | synth | cuttings | demo`` (SPEC §6, §7).
 
 Every argument and config is checked before any compute; errors name the key,
 file or argument and exit with status 2. A run that faults exits with status 1
@@ -167,6 +167,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_regress_command(sub)
     add_fit_command(sub)
     add_synth_command(sub)
+    from identification.cuttings_command import add_cuttings_command  # SPEC §7; heavy imports stay in its handler
+
+    add_cuttings_command(sub)
     try:
         from drilljax.cli_map import add_map_command
     except ImportError:  # pragma: no cover - the maps module is optional while it is built

@@ -1,0 +1,169 @@
+"""``drilljax cuttings`` (SPEC §7): sieve data to PSD, coarseness index and Rosin–Rammler.
+
+    drilljax cuttings SIEVES.csv [--samples SAMPLES.csv] [--out DIR] [--quiet]
+
+Writes ``cuttings.csv`` (one row per sample), ``cuttings.json`` and ``psd.png``,
+``rosin_rammler.png``, ``bar_psd.png``, ``trends.png`` to DIR (default ``out``). The
+files are written as a set: all of them into a temporary folder beside DIR, then renamed
+into DIR, under an advisory lock on DIR (a second writer is refused). A bad file: the
+message (file, line, column) on stderr, exit status 2, nothing written. Warnings are one
+line each, ``warning: …``.
+
+The main CLI registers it with ``add_cuttings_command(subparsers)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import errno
+import os
+import shutil
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+EXIT_USAGE = 2
+EXIT_FAILED = 1
+OUTPUTS = ("cuttings.csv", "cuttings.json", "psd.png", "rosin_rammler.png", "bar_psd.png", "trends.png")
+
+
+class OutputBusy(OSError):
+    """Another writer holds the output folder."""
+
+
+@contextlib.contextmanager
+def _locked(out_dir: Path):
+    """An exclusive advisory lock (``fcntl.flock``) on the output folder itself, released on exit or death."""
+    import fcntl
+
+    fd = os.open(out_dir, os.O_RDONLY)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as err:
+            if err.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
+                raise OutputBusy(f"{out_dir}: another drilljax command is writing this folder") from None
+            raise
+        yield
+    finally:
+        os.close(fd)
+
+
+def _write_set(out_dir: Path, write) -> None:
+    """Call ``write(tmp_dir)`` on a fresh folder beside ``out_dir``, then rename its files into ``out_dir``.
+
+    ``out_dir`` is created for the rename only (and removed again, if it was created here,
+    when anything before the rename fails).
+    """
+    out_dir = Path(out_dir)
+    parent = out_dir.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    created = not out_dir.exists()
+    out_dir.mkdir(exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.cuttings-", dir=parent))
+    try:
+        with _locked(out_dir):
+            write(tmp)
+            for name in sorted(os.listdir(tmp)):
+                os.replace(tmp / name, out_dir / name)
+    except BaseException:
+        if created:
+            with contextlib.suppress(OSError):
+                out_dir.rmdir()  # only if still empty
+        raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def run_cuttings(sieves_path, samples_path=None, out_dir="out", *, dpi: int = 120):
+    """Load, analyse, draw, and write the SPEC §7 output set under ``out_dir``.
+
+    Returns the :class:`identification.cuttings.CuttingsResult`. Raises DataError (bad
+    input) before anything is written; OutputBusy or OSError for the folder.
+    """
+    import matplotlib.pyplot as plt
+
+    from drilljax import io
+    from identification import cuttings_plots as plots
+    from identification.cuttings import analyse
+
+    result = analyse(sieves_path, samples_path)
+    table = result.table()
+    payload = result.to_json_dict()
+    figures = {"psd.png": plots.plot_psd(result), "rosin_rammler.png": plots.plot_rosin_rammler(result),
+               "bar_psd.png": plots.plot_bar_psd(result), "trends.png": plots.plot_trends(result)}
+
+    def write(tmp: Path) -> None:
+        io.write_csv(tmp / "cuttings.csv", table)
+        io.write_json(tmp / "cuttings.json", payload)
+        for name, fig in figures.items():
+            io.save_figure(tmp / name, fig, dpi=dpi)
+
+    try:
+        _write_set(Path(out_dir), write)
+    finally:
+        for fig in figures.values():
+            plt.close(fig)
+    return result
+
+
+def format_table(result) -> str:
+    """The per-sample results as a short text table."""
+    table = result.table()
+    lines = [f"{'sample':<12} {'CI':>8} {'d′ (µm)':>16} {'m':>14}" + (" ROP_n (m/h)" if "rop_n_m_h" in table else "")]
+    for _, row in table.iterrows():
+        line = (f"{row.sample_id!s:<12} {row.coarseness_index:>8.2f} "
+                f"{row.rr_dprime_um:>8.1f} ± {row.rr_dprime_um_stderr:<5.2g} "
+                f"{row.rr_m:>6.3f} ± {row.rr_m_stderr:<5.2g}")
+        if "rop_n_m_h" in table:
+            line += f" {row.rop_n_m_h:>11.3g}"
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def _cmd_cuttings(args) -> int:
+    from identification.cuttings import CuttingsWarning
+    from identification.data import DataError
+
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", CuttingsWarning)
+            result = run_cuttings(args.sieves, args.samples, args.out)
+    except (DataError, OutputBusy) as err:
+        print(f"drilljax cuttings: {err}\nNothing was written.", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as err:
+        print(f"drilljax cuttings: cannot write {args.out}: {err}\nNothing was written.", file=sys.stderr)
+        return EXIT_USAGE
+    seen = set()
+    for note in caught:
+        message = str(note.message)
+        if message not in seen:
+            seen.add(message)
+            print(f"drilljax cuttings: warning: {message}", file=sys.stderr)
+    if not args.quiet:
+        print(f"wrote {Path(args.out)}/" + ", ".join(OUTPUTS))
+        print(format_table(result))
+    return 0
+
+
+def add_cuttings_command(subparsers) -> argparse.ArgumentParser:
+    """Register ``cuttings`` on an argparse subparsers object; returns its parser."""
+    p = subparsers.add_parser(
+        "cuttings",
+        help="sieve analysis of cuttings: PSD, coarseness index, Rosin-Rammler (thesis Appendix D)",
+        description="Per sample: weight %% and cumulative %% retained and passing, the coarseness index, the "
+                    "Rosin-Rammler d' and m with standard errors, and ROP normalised to 100 rpm. Writes "
+                    "cuttings.csv, cuttings.json, psd.png, rosin_rammler.png, bar_psd.png and trends.png.",
+    )
+    p.add_argument("sieves", metavar="SIEVES.csv",
+                   help="sieve data in long form: sample_id, mesh_um, retained_g (pan: mesh_um = 0), SPEC §7")
+    p.add_argument("--samples", metavar="SAMPLES.csv", default=None,
+                   help="per-sample drilling data: sample_id and any of depth_m, wob_n, rop_m_h, rpm, bit, tool, "
+                        "formation")
+    p.add_argument("--out", default="out", help="output directory (default: out)")
+    p.add_argument("--quiet", action="store_true", help="print warnings only")
+    p.set_defaults(func=_cmd_cuttings)
+    return p
