@@ -8,6 +8,7 @@ Equations (thesis §3.1, Fig. 3.3, Appendix A.1; SPEC §3):
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import jax
@@ -64,3 +65,17 @@ def derivatives(params, state: FieldStringState, wob, tob) -> FieldStringState:
 def extra_outputs(params, state: FieldStringState) -> dict:
     """Variant-specific sampled quantities: none for the field string."""
     return {}
+
+
+@dataclasses.dataclass(frozen=True)
+class FieldString:
+    """Variant 1 as a rig model driven by ``drilljax.integrator`` (no static options)."""
+
+    def initial_state(self, params, start: str):
+        return initial_state(params, start)
+
+    def rates(self, params, state: FieldStringState, wob, tob) -> FieldStringState:
+        return derivatives(params, state, wob, tob)
+
+    def outputs(self, params, state: FieldStringState) -> dict:
+        return extra_outputs(params, state)

@@ -14,6 +14,7 @@ element (Table 5.6):  (M_top + M_bot) V' = W_top + W_bot - F_hyd - WOB - (R_rp +
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import jax
@@ -79,14 +80,16 @@ def initial_state(params, start: str, rigid_coupling: bool = False):
 
 
 def derivatives(params, state: LabRigState, wob, tob, rigid_coupling: bool = False,
-                hydraulic_force=None) -> LabRigState:
+                hydraulic_force=None, top_weight=None) -> LabRigState:
     """Right-hand side of the variant-2 equations (SPEC §3), same pytree as the state.
 
     ``hydraulic_force`` [N] overrides F_hyd(P, Q); drop tests run with the pump off (0).
+    ``top_weight`` [N] overrides W_top = applied_weight_n - weight_bottom_n; drop tests
+    fall under the rig's own weight, ``params.weight_top_n`` (SPEC §5).
     """
     p = params
     f_hyd = hydraulic_force_n(p.bhp_psi, p.flow_gpm) if hydraulic_force is None else hydraulic_force
-    w_top = top_weight_n(p)
+    w_top = top_weight_n(p) if top_weight is None else top_weight
     omega_rate = (
         p.parasitic_stiffness_nm_rad * state.twist
         + p.parasitic_damping_nms_rad * (p.omega_rad_s - state.omega)
@@ -135,3 +138,22 @@ def friction_band_dt_limit_s(params, rigid_coupling: bool) -> float:
     p = params
     mass = p.mass_bottom_kg + (p.mass_top_kg if rigid_coupling else 0.0)
     return float(8.0 * mass / (p.radius_m * p.wearflat_length_m * p.sigma_pa * abs(p.c1)))
+
+
+@dataclasses.dataclass(frozen=True)
+class LabRig:
+    """Variant 2 as a rig model driven by ``drilljax.integrator``.
+
+    ``rigid_coupling`` (static): tool "none", top and bottom move as one mass.
+    """
+
+    rigid_coupling: bool = False
+
+    def initial_state(self, params, start: str):
+        return initial_state(params, start, self.rigid_coupling)
+
+    def rates(self, params, state: LabRigState, wob, tob) -> LabRigState:
+        return derivatives(params, state, wob, tob, self.rigid_coupling)
+
+    def outputs(self, params, state: LabRigState) -> dict:
+        return extra_outputs(params, state)

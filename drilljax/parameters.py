@@ -68,13 +68,17 @@ class LabRigParams(NamedTuple):
     parasitic_stiffness_nm_rad: float
     parasitic_damping_nms_rad: float
     perturbation: float  # relative kick on V(0), SPEC §3
+    # Last, so positional construction above is unchanged. Drop tests only (SPEC §5):
+    # the weight W_top a drop falls under (Table 5.1's WOB_TOP); drilling's W_top is
+    # applied_weight_n - weight_bottom_n.
+    weight_top_n: float = 362.47
 
 
 Params = Union[FieldStringParams, LabRigParams]
 
 DEPTH_OF_CUT_SEMANTICS = ("surface", "delay")
 STARTS = ("steady", "rest")
-METHODS = ("euler",)
+METHODS = ("euler", "imex-euler")
 DTYPES = ("float64", "float32")
 
 

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from drilljax import field_string, lab_rig
+from drilljax import field_string, integrator, lab_rig
 from drilljax.bit_rock import bit_rock_forces
 from drilljax.history import History, advance, previous_position, resting_history, steady_history
 from drilljax.parameters import Settings
@@ -140,16 +140,16 @@ class Trajectory(NamedTuple):
     fault: Fault
 
 
-def _variant(settings: Settings):
+def rig_model(settings: Settings):
+    """The rig model of ``settings.variant`` that ``drilljax.integrator`` drives."""
     if settings.variant == 1:
-        return field_string, {}
-    return lab_rig, {"rigid_coupling": settings.rigid_coupling}
+        return field_string.FieldString()
+    return lab_rig.LabRig(rigid_coupling=settings.rigid_coupling)
 
 
 def initial_state(params, settings: Settings):
     """(State, d0, V0) at t = 0 for the configured start (SPEC §3)."""
-    module, kwargs = _variant(settings)
-    mech, d0, v0 = module.initial_state(params, settings.start, **kwargs)
+    mech, d0, v0 = rig_model(settings).initial_state(params, settings.start)
     if settings.start == "rest":
         history = resting_history(settings.history_cells)
     else:
@@ -158,21 +158,30 @@ def initial_state(params, settings: Settings):
 
 
 def step(params, state: State, *, settings: Settings, hold_depth_of_cut):
-    """One explicit Euler step, (params, state) -> (state, output).
+    """One step of ``settings.method`` (``drilljax.integrator``), (params, state) -> (state, output).
 
     d = n (U - U_prev) with U_prev from the angular history (eq. 3.5-3.7); a rest
-    start holds d = d0 while theta < 2 pi/n (Appendix A). Forces from eq. 3.3-3.11,
-    rates from the variant, then every state advances from the old one.
+    start holds d = d0 while theta < 2 pi/n (Appendix A). Forces from eq. 3.3-3.11
+    as a function of the mechanical state (the history is frozen within the
+    step), rates from the rig model; the history then records the move.
     """
-    module, kwargs = _variant(settings)
+    model = rig_model(settings)
     mech, history = state
-    u_prev = previous_position(history, mech.theta, settings.cell_width_rad)
-    depth = settings.blades * (mech.u - u_prev)
-    if settings.start == "rest":
-        depth = jnp.where(mech.theta < settings.sector_rad, hold_depth_of_cut, depth)
-    wob, tob = bit_rock_forces(params, depth, mech.omega, mech.v)
-    rates = module.derivatives(params, mech, wob, tob, **kwargs)
-    new_mech = jax.tree_util.tree_map(lambda x, r: x + settings.dt_s * r, mech, rates)
+
+    def depth_of_cut(m):
+        u_prev = previous_position(history, m.theta, settings.cell_width_rad)
+        depth = settings.blades * (m.u - u_prev)
+        if settings.start == "rest":
+            depth = jnp.where(m.theta < settings.sector_rad, hold_depth_of_cut, depth)
+        return depth
+
+    def forces(m):
+        return bit_rock_forces(params, depth_of_cut(m), m.omega, m.v)
+
+    def rates(m, f):
+        return model.rates(params, m, *f)
+
+    new_mech, (wob, tob) = integrator.step(settings.method, settings.dt_s, rates, forces, mech)
     history, crossings = advance(
         history,
         mech.theta,
@@ -182,7 +191,7 @@ def step(params, state: State, *, settings: Settings, hold_depth_of_cut):
         settings.cell_width_rad,
         surface=settings.depth_of_cut == "surface",
     )
-    return State(new_mech, history), StepOutput(depth, wob, tob, crossings)
+    return State(new_mech, history), StepOutput(depth_of_cut(mech), wob, tob, crossings)
 
 
 def _initial_monitor(mech) -> Monitor:
@@ -300,7 +309,7 @@ def _init(params, settings: Settings):
 def _run_blocks(params, carry, d0, settings: Settings, n_blocks: int):
     """Run ``n_blocks`` samples of ``save_every`` steps; return (carry, samples)."""
     one_step = functools.partial(step, settings=settings, hold_depth_of_cut=d0)
-    module, _ = _variant(settings)
+    model = rig_model(settings)
 
     def advance_one(carry):
         state, mon = carry
@@ -333,7 +342,7 @@ def _run_blocks(params, carry, d0, settings: Settings, n_blocks: int):
             "depth_of_cut": out.depth_of_cut,
             "wob": wob,
             "tob": tob,
-            **module.extra_outputs(params, mech),
+            **model.outputs(params, mech),
         }
         return carry, sample
 
