@@ -17,7 +17,7 @@ import math
 import matplotlib.pyplot as plt
 import numpy as np
 
-__all__ = ["plot_psd", "plot_rosin_rammler", "plot_bar_psd", "plot_trends", "fraction_labels"]
+__all__ = ["plot_psd", "plot_rosin_rammler", "plot_bar_psd", "plot_trends", "fraction_labels", "sieve_axis"]
 
 _MARKERS = "osD^vP*Xh<>p"
 
@@ -32,6 +32,19 @@ def _legend(ax, n: int):
         ax.legend(fontsize=7, ncol=2 if n > 6 else 1, title="sample", title_fontsize=7)
 
 
+def sieve_axis(ax, sizes_um) -> None:
+    """A log x axis ticked at the sieve sizes [µm] (plain numbers, no crowded minor labels)."""
+    from matplotlib.ticker import FixedLocator, NullFormatter, NullLocator
+
+    sizes = sorted({float(x) for x in sizes_um if x > 0})
+    ax.set_xscale("log")
+    ax.xaxis.set_major_locator(FixedLocator(sizes))
+    ax.xaxis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.xaxis.set_minor_locator(NullLocator())
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.tick_params(axis="x", labelsize=8)
+
+
 def plot_psd(result, title: str = ""):
     """Cumulative % passing against sieve mesh size (log axis), one curve per sample."""
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
@@ -40,7 +53,7 @@ def plot_psd(result, title: str = ""):
         sieve = s.mesh_um > 0
         ax.plot(s.mesh_um[sieve], s.cumulative_passing_pct[sieve], marker=_MARKERS[k % len(_MARKERS)], ms=4,
                 color=colors[k], lw=1.0, label=s.sample_id)
-    ax.set_xscale("log")
+    sieve_axis(ax, result.sieves_um)
     ax.set_xlabel("sieve mesh size x (µm, log scale)")
     ax.set_ylabel("cumulative passing (% by weight)")
     ax.set_ylim(0, 100)
@@ -70,7 +83,7 @@ def plot_rosin_rammler(result, title: str = ""):
         ax.plot(rr.x_um, y, _MARKERS[k % len(_MARKERS)], ms=4, color=colors[k], label=label)
     ax.axhline(0.0, color="k", lw=0.7, ls=":")
     ax.text(grid[0], 0.05, "R = 36.79 % (x = d′)", fontsize=7, va="bottom")
-    ax.set_xscale("log")
+    sieve_axis(ax, result.sieves_um)
     ax.set_xlabel("sieve mesh size x (µm, log scale)")
     ax.set_ylabel("ln(−ln R)   (R: cumulative fraction retained)")
     right = ax.secondary_yaxis("right", functions=(lambda y: y, lambda y: y))

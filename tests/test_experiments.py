@@ -1,5 +1,5 @@
-"""Every thesis-reproduction script (experiments/fig4_*, fig5_*, table4_3, rigid_tool_dt, fit_window_roughness) runs
-with --quick.
+"""Every thesis-reproduction script (experiments/fig4_*, fig5_*, table4_3, rigid_tool_dt, fit_window_roughness,
+appendix_d_cuttings) runs with --quick.
 
 Each is imported and its ``main(["--quick", "--out", tmp])`` called in-process (the compiled
 simulators are shared between scripts of one worker). A script passes if it returns 0, writes
@@ -44,6 +44,8 @@ SCRIPTS = {
                              "fig5_18_20_unbalance.png"],
     "rigid_tool_dt": ["rigid_tool_dt.csv", "rigid_tool_roughness.csv", "rigid_tool_dt.png"],
     "fit_window_roughness": ["fit_window_roughness.csv", "fit_window_roughness.png"],
+    "appendix_d_cuttings": ["appendix_d_table1.csv", "appendix_d_summary.csv", "appendix_d_section.csv",
+                            "appendix_d_table1.png", "appendix_d_bar_psd.png"],
 }
 
 
@@ -65,11 +67,20 @@ def _check_spectra(out: Path):
     assert ((sim.resolution_hz - 1 / sim.record_s).abs() < 1e-9).all()
 
 
-EXTRA_CHECKS = {"fig5_11_14_performance": _check_table_5_7, "fig5_15_20_frequency": _check_spectra}
+def _check_table_1(out: Path):
+    # Appendix D Table 1: sample #36's coarseness index as printed, every cumulative % to the digit.
+    summary = pd.read_csv(out / "appendix_d_summary.csv").set_index("quantity")
+    assert abs(summary.loc["coarseness_index", "ours"] - 335.15) < 5e-3
+    assert (pd.read_csv(out / "appendix_d_table1.csv").cumulative_diff_pct_points.abs() < 5e-3).all()
+
+
+EXTRA_CHECKS = {"fig5_11_14_performance": _check_table_5_7, "fig5_15_20_frequency": _check_spectra,
+                "appendix_d_cuttings": _check_table_1}
 
 
 def test_every_script_is_listed():
-    patterns = ("fig4_*.py", "fig5_*.py", "table4_3.py", "rigid_tool_dt.py", "fit_window_roughness.py")
+    patterns = ("fig4_*.py", "fig5_*.py", "table4_3.py", "rigid_tool_dt.py", "fit_window_roughness.py",
+                "appendix_d_cuttings.py")
     found = {p.stem for pattern in patterns for p in (ROOT / "experiments").glob(pattern)}
     assert found == set(SCRIPTS)
 
