@@ -11,7 +11,9 @@ d' and m that the paper does not print for this sample. The paper's bar-PSD data
 
 Writes results/appendix_d_table1.csv (per size fraction, thesis and ours),
 results/appendix_d_summary.csv (CI and the RR fit of #36), results/appendix_d_section.csv
-(the example section: per sample, ours and the truth) and results/appendix_d_table1.png,
+(the example section: per sample, ours and the truth), results/appendix_d_threshold.csv (the
+WOB where d' and CI turn over: the break of a continuous two-segment least-squares line,
+against the example's 72 kN and the paper's 70-75 kN) and results/appendix_d_table1.png,
 results/appendix_d_bar_psd.png.
 
     python experiments/appendix_d_cuttings.py [--quick] [--out results]
@@ -34,6 +36,18 @@ from identification.cuttings_plots import fraction_labels, sieve_axis  # noqa: E
 EXAMPLE = common.REPO / "data" / "examples" / "cuttings"
 THESIS_CI = 335.15
 THRESHOLD_KN = (70.0, 75.0)  # §4.3.1
+TRUE_BREAK_KN = 72.0  # experiments/make_cuttings_example.py
+
+
+def hinge_break(w, y, n_grid: int = 401) -> float:
+    """Break point w0 of the continuous two-segment least-squares line y = a + b w + c max(w - w0, 0)."""
+    grid = np.linspace(w[1], w[-2], n_grid)
+    ssr = []
+    for w0 in grid:
+        design = np.column_stack([np.ones_like(w), w, np.maximum(w - w0, 0.0)])
+        coef, *_ = np.linalg.lstsq(design, y, rcond=None)
+        ssr.append(float(np.sum((y - design @ coef) ** 2)))
+    return float(grid[int(np.argmin(ssr))])
 
 
 def table1(run):
@@ -98,6 +112,11 @@ def section(run):
     table["dprime_error_in_stderr"] = (table.rr_dprime_um - table.true_dprime_um) / table.rr_dprime_um_stderr
     table["m_error_in_stderr"] = (table.rr_m - table.true_m) / table.rr_m_stderr
     run.csv("appendix_d_section.csv", table)
+    wob = table.wob_n.to_numpy() / 1e3
+    run.csv("appendix_d_threshold.csv", pd.DataFrame([
+        {"size_measure": name, "break_wob_kn": hinge_break(wob, table[column].to_numpy()),
+         "true_break_wob_kn": TRUE_BREAK_KN, "thesis_lo_kn": THRESHOLD_KN[0], "thesis_hi_kn": THRESHOLD_KN[1]}
+        for name, column in (("rr_dprime_um", "rr_dprime_um"), ("coarseness_index", "coarseness_index"))]))
 
     import matplotlib.pyplot as plt
 
@@ -165,6 +184,7 @@ def main(argv=None) -> int:
     table = section(run)  # instant: --quick runs the same
     print(common.markdown_table(rows, ".4g"))
     print(common.markdown_table(summary, ".5g"))
+    print(common.markdown_table(pd.read_csv(run.out / "appendix_d_threshold.csv"), ".4g"))
     print(common.markdown_table(table[["sample_id", "wob_n", "rop_n_m_h", "coarseness_index", "rr_dprime_um",
                                        "rr_dprime_um_stderr", "true_dprime_um", "rr_m", "rr_m_stderr", "true_m"]]))
     run.finish()

@@ -45,7 +45,7 @@ SCRIPTS = {
     "rigid_tool_dt": ["rigid_tool_dt.csv", "rigid_tool_roughness.csv", "rigid_tool_dt.png"],
     "fit_window_roughness": ["fit_window_roughness.csv", "fit_window_roughness.png"],
     "appendix_d_cuttings": ["appendix_d_table1.csv", "appendix_d_summary.csv", "appendix_d_section.csv",
-                            "appendix_d_table1.png", "appendix_d_bar_psd.png"],
+                            "appendix_d_threshold.csv", "appendix_d_table1.png", "appendix_d_bar_psd.png"],
 }
 
 
