@@ -1,4 +1,4 @@
-"""Command line: ``drilljax simulate | regress | fit | map | synth | cuttings | demo`` (SPEC §6, §7).
+"""Command line: ``drilljax simulate | regress | fit | map | synth | cuttings | riser | demo`` (SPEC §6-§8).
 
 Every argument and config is checked before any compute; errors name the key,
 file or argument and exit with status 2. A run that faults exits with status 1
@@ -74,6 +74,28 @@ def _cmd_simulate(args) -> int:
     if not args.quiet:
         print(f"wrote {out_dir}/timeseries.csv, summary.json, plot.png")
     _print_summary(summary)
+    return 0
+
+
+def _cmd_riser(args) -> int:
+    """``drilljax riser``: the marine riser of Appendix C (SPEC §8)."""
+    from drilljax.config import ConfigError
+    from drilljax.io import OutputBusy
+    from drilljax.riser import RiserError, load_riser_config, run_riser
+
+    try:
+        config = load_riser_config(args.config, overrides=args.set)
+    except ConfigError as err:
+        print(f"drilljax riser: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        summary = run_riser(config, Path(args.out), quiet=args.quiet)
+    except (RiserError, OutputBusy) as err:
+        print(f"drilljax riser: {err}\nNothing was written.", file=sys.stderr)
+        return EXIT_FAILED
+    if not args.quiet:
+        print(f"wrote {args.out}/timeseries.csv, summary.json and the plots")
+    _print_summary({k: v for k, v in summary.items() if not isinstance(v, list)})
     return 0
 
 
@@ -170,6 +192,13 @@ def build_parser() -> argparse.ArgumentParser:
     from identification.cuttings_command import add_cuttings_command  # SPEC §7; heavy imports stay in its handler
 
     add_cuttings_command(sub)
+    p = sub.add_parser("riser", help="marine riser of Appendix C (SPEC §8)")
+    p.add_argument("config", help="riser TOML configuration (SPEC §8; kind = \"riser\")")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a config key (repeatable), e.g. --set riser.top_tension_factor=1.6")
+    p.add_argument("--out", default="out", help="output directory (default: out)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_riser)
     try:
         from drilljax.cli_map import add_map_command
     except ImportError:  # pragma: no cover - the maps module is optional while it is built

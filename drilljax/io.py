@@ -66,3 +66,52 @@ def save_figure(path, figure, dpi: int = 120) -> Path:
     with atomic_path(path) as tmp:
         figure.savefig(tmp, dpi=dpi, bbox_inches="tight", format=Path(path).suffix.lstrip(".") or "png")
     return Path(path)
+
+
+class OutputBusy(RuntimeError):
+    """Another writer holds the output folder."""
+
+
+@contextlib.contextmanager
+def output_set(out_dir):
+    """Write a command's outputs as a set (SPEC §5): one writer per folder, all or nothing.
+
+    Yields a temporary folder beside ``out_dir``; write every output there. On success
+    each file is renamed into ``out_dir`` (atomic per file); on any error nothing is, and
+    the temporary folder is removed. ``out_dir/.drilljax.lock`` (created exclusively,
+    holding the writer's pid) keeps a second writer out; a lock whose process is gone is
+    taken over.
+    """
+    import shutil
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    lock = out_dir / ".drilljax.lock"
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            break
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text().strip() or 0)
+                os.kill(pid, 0)
+            except (ValueError, ProcessLookupError, FileNotFoundError):
+                with contextlib.suppress(FileNotFoundError):
+                    lock.unlink()
+                continue
+            except PermissionError:
+                pass
+            raise OutputBusy(f"{out_dir}: another drilljax process (pid {pid}) is writing there") from None
+    else:
+        raise OutputBusy(f"{out_dir}: cannot take the lock {lock}")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(str(os.getpid()))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    try:
+        yield tmp
+        for item in sorted(tmp.iterdir()):
+            os.replace(item, out_dir / item.name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+        with contextlib.suppress(FileNotFoundError):
+            lock.unlink()
