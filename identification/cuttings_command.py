@@ -60,6 +60,8 @@ def _write_set(out_dir: Path, write) -> None:
     out_dir = Path(out_dir)
     parent = out_dir.parent
     parent.mkdir(parents=True, exist_ok=True)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise NotADirectoryError(f"{out_dir} exists and is not a folder")
     created = not out_dir.exists()
     out_dir.mkdir(exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.cuttings-", dir=parent))
@@ -135,7 +137,7 @@ def _cmd_cuttings(args) -> int:
         print(f"drilljax cuttings: {err}\nNothing was written.", file=sys.stderr)
         return EXIT_USAGE
     except OSError as err:
-        print(f"drilljax cuttings: cannot write {args.out}: {err}\nNothing was written.", file=sys.stderr)
+        print(f"drilljax cuttings: cannot write --out {args.out}: {err}\nNothing was written.", file=sys.stderr)
         return EXIT_USAGE
     seen = set()
     for note in caught:
@@ -154,7 +156,7 @@ def add_cuttings_command(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "cuttings",
         help="sieve analysis of cuttings: PSD, coarseness index, Rosin-Rammler (thesis Appendix D)",
-        description="Per sample: weight %% and cumulative %% retained and passing, the coarseness index, the "
+        description="Per sample: weight % and cumulative % retained and passing, the coarseness index, the "
                     "Rosin-Rammler d' and m with standard errors, and ROP normalised to 100 rpm. Writes "
                     "cuttings.csv, cuttings.json, psd.png, rosin_rammler.png, bar_psd.png and trends.png.",
     )

@@ -331,3 +331,30 @@ def test_cli_quiet_no_samples_warning_is_one_line(tmp_path, capsys):
     assert any("'flat'" in line for line in lines)  # and the two sieve sets differ
     table = pd.read_csv(tmp_path / "o" / "cuttings.csv")
     assert "rop_n_m_h" not in table and table.rr_dprime_um.isna().tolist() == [False, False, True]
+
+
+def test_output_set_one_writer_and_no_debris(tmp_path):
+    import fcntl
+    import os
+
+    from identification.cuttings_command import OutputBusy, _write_set
+
+    out = tmp_path / "out"
+    _write_set(out, lambda tmp: (tmp / "a.txt").write_text("1"))
+    assert [p.name for p in tmp_path.iterdir()] == ["out"] and (out / "a.txt").read_text() == "1"
+    fd = os.open(out, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # another writer holds the folder
+        with pytest.raises(OutputBusy):
+            _write_set(out, lambda tmp: (tmp / "a.txt").write_text("2"))
+    finally:
+        os.close(fd)
+    assert (out / "a.txt").read_text() == "1" and [p.name for p in tmp_path.iterdir()] == ["out"]
+
+    def fail(tmp):
+        (tmp / "a.txt").write_text("3")
+        raise RuntimeError("fault mid-set")
+
+    with pytest.raises(RuntimeError):
+        _write_set(tmp_path / "new", fail)
+    assert (out / "a.txt").read_text() == "1" and [p.name for p in tmp_path.iterdir()] == ["out"]
