@@ -4,8 +4,8 @@
 
 Writes ``cuttings.csv`` (one row per sample), ``cuttings.json`` and ``psd.png``,
 ``rosin_rammler.png``, ``bar_psd.png``, ``trends.png`` to DIR (default ``out``). The
-files are written as a set: all of them into a temporary folder beside DIR, then renamed
-into DIR, under an advisory lock on DIR (a second writer is refused). A bad file: the
+files are written as a set (``drilljax.io.output_set``): all of them into a temporary folder
+beside DIR, then renamed into DIR, one writer per folder (a second one is refused). A bad file: the
 message (file, line, column) on stderr, exit status 2, nothing written. Warnings are one
 line each, ``warning: …``.
 
@@ -15,12 +15,7 @@ The main CLI registers it with ``add_cuttings_command(subparsers)``.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import errno
-import os
-import shutil
 import sys
-import tempfile
 import warnings
 from pathlib import Path
 
@@ -29,61 +24,11 @@ EXIT_FAILED = 1
 OUTPUTS = ("cuttings.csv", "cuttings.json", "psd.png", "rosin_rammler.png", "bar_psd.png", "trends.png")
 
 
-class OutputBusy(OSError):
-    """Another writer holds the output folder."""
-
-
-@contextlib.contextmanager
-def _locked(out_dir: Path):
-    """An exclusive advisory lock (``fcntl.flock``) on the output folder itself, released on exit or death."""
-    import fcntl
-
-    fd = os.open(out_dir, os.O_RDONLY)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as err:
-            if err.errno in (errno.EWOULDBLOCK, errno.EAGAIN):
-                raise OutputBusy(f"{out_dir}: another drilljax command is writing this folder") from None
-            raise
-        yield
-    finally:
-        os.close(fd)
-
-
-def _write_set(out_dir: Path, write) -> None:
-    """Call ``write(tmp_dir)`` on a fresh folder beside ``out_dir``, then rename its files into ``out_dir``.
-
-    ``out_dir`` is created for the rename only (and removed again, if it was created here,
-    when anything before the rename fails).
-    """
-    out_dir = Path(out_dir)
-    parent = out_dir.parent
-    parent.mkdir(parents=True, exist_ok=True)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise NotADirectoryError(f"{out_dir} exists and is not a folder")
-    created = not out_dir.exists()
-    out_dir.mkdir(exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.cuttings-", dir=parent))
-    try:
-        with _locked(out_dir):
-            write(tmp)
-            for name in sorted(os.listdir(tmp)):
-                os.replace(tmp / name, out_dir / name)
-    except BaseException:
-        if created:
-            with contextlib.suppress(OSError):
-                out_dir.rmdir()  # only if still empty
-        raise
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-
-
 def run_cuttings(sieves_path, samples_path=None, out_dir="out", *, dpi: int = 120):
     """Load, analyse, draw, and write the SPEC §7 output set under ``out_dir``.
 
     Returns the :class:`identification.cuttings.CuttingsResult`. Raises DataError (bad
-    input) before anything is written; OutputBusy or OSError for the folder.
+    input) before anything is written; ``drilljax.io.OutputBusy`` or OSError for the folder.
     """
     import matplotlib.pyplot as plt
 
@@ -91,23 +36,22 @@ def run_cuttings(sieves_path, samples_path=None, out_dir="out", *, dpi: int = 12
     from identification import cuttings_plots as plots
     from identification.cuttings import analyse
 
-    result = analyse(sieves_path, samples_path)
+    result = analyse(sieves_path, samples_path)  # every input check, before any folder is touched
     table = result.table()
     payload = result.to_json_dict()
-    figures = {"psd.png": plots.plot_psd(result), "rosin_rammler.png": plots.plot_rosin_rammler(result),
-               "bar_psd.png": plots.plot_bar_psd(result), "trends.png": plots.plot_trends(result)}
-
-    def write(tmp: Path) -> None:
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise NotADirectoryError(f"{out_dir} exists and is not a folder")
+    with io.output_set(out_dir) as tmp:  # the lock is taken before the figures are drawn
         io.write_csv(tmp / "cuttings.csv", table)
         io.write_json(tmp / "cuttings.json", payload)
-        for name, fig in figures.items():
-            io.save_figure(tmp / name, fig, dpi=dpi)
-
-    try:
-        _write_set(Path(out_dir), write)
-    finally:
-        for fig in figures.values():
-            plt.close(fig)
+        for name, draw in (("psd.png", plots.plot_psd), ("rosin_rammler.png", plots.plot_rosin_rammler),
+                           ("bar_psd.png", plots.plot_bar_psd), ("trends.png", plots.plot_trends)):
+            fig = draw(result)
+            try:
+                io.save_figure(tmp / name, fig, dpi=dpi)
+            finally:
+                plt.close(fig)
     return result
 
 
@@ -126,6 +70,7 @@ def format_table(result) -> str:
 
 
 def _cmd_cuttings(args) -> int:
+    from drilljax.io import OutputBusy
     from identification.cuttings import CuttingsWarning
     from identification.data import DataError
 

@@ -333,28 +333,18 @@ def test_cli_quiet_no_samples_warning_is_one_line(tmp_path, capsys):
     assert "rop_n_m_h" not in table and table.rr_dprime_um.isna().tolist() == [False, False, True]
 
 
-def test_output_set_one_writer_and_no_debris(tmp_path):
-    import fcntl
+def test_output_folder_busy_or_a_file_exit_2(tmp_path, capsys):
+    # One writer per output folder (drilljax.io.output_set's lock): a second is refused, exit 2,
+    # nothing written; an --out that is a file is refused by name.
     import os
 
-    from identification.cuttings_command import OutputBusy, _write_set
-
+    sieves = write(tmp_path / "sieves.csv", sieve_text(GOOD))
     out = tmp_path / "out"
-    _write_set(out, lambda tmp: (tmp / "a.txt").write_text("1"))
-    assert [p.name for p in tmp_path.iterdir()] == ["out"] and (out / "a.txt").read_text() == "1"
-    fd = os.open(out, os.O_RDONLY)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # another writer holds the folder
-        with pytest.raises(OutputBusy):
-            _write_set(out, lambda tmp: (tmp / "a.txt").write_text("2"))
-    finally:
-        os.close(fd)
-    assert (out / "a.txt").read_text() == "1" and [p.name for p in tmp_path.iterdir()] == ["out"]
-
-    def fail(tmp):
-        (tmp / "a.txt").write_text("3")
-        raise RuntimeError("fault mid-set")
-
-    with pytest.raises(RuntimeError):
-        _write_set(tmp_path / "new", fail)
-    assert (out / "a.txt").read_text() == "1" and [p.name for p in tmp_path.iterdir()] == ["out"]
+    out.mkdir()
+    (out / ".drilljax.lock").write_text(str(os.getpid()))  # a live writer holds it
+    assert cli_main(["cuttings", str(sieves), "--out", str(out), "--quiet"]) == 2
+    assert "another drilljax process" in capsys.readouterr().err
+    assert [p.name for p in out.iterdir()] == [".drilljax.lock"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "sieves.csv"]
+    assert cli_main(["cuttings", str(sieves), "--out", str(sieves), "--quiet"]) == 2
+    assert "is not a folder" in capsys.readouterr().err
