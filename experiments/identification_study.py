@@ -1,137 +1,436 @@
-"""Regression against the gradient fit on synthetic lab data from three tools (issue 3).
+"""Identification on independent lab-like data: regression and the default ``drilljax fit`` (issue 11).
 
-For each tool (rigid 3e7 N/m, double strong 662 kN/m, soft 150 kN/m) a synthetic dataset
-is made with known parameters (``identification.synthetic``), reduced and regressed
-(thesis eq. 5.1-5.4), then fitted through the simulator starting from the regression.
-Writes results/identification_study.csv (one row per tool and parameter: truth, regression,
-fit, errors in percent, fit stderr) and prints the table; with several ``--seeds`` (one
-noise draw each) results/identification_study_seeds.csv instead.
+The data are made as a real rig would make them, by nothing the fit shares:
 
-    python experiments/identification_study.py [--quick] [--tools T1,T2] [--seeds 11,12] [--out results]
+* the lab rig integrated by ``experiments.lab_reference`` (an independent numba explicit
+  Euler, not drilljax's integrator) at a converged step, dt = 2.5e-7 s (the statistics
+  change by ~1e-5 relative between 1e-7 and 5e-8 s);
+* its ``"lab"`` start (d0 without the rig friction) with a seeded random kick of
+  0.5-3 % (random sign), so every record begins with a transient of a few seconds;
+* 6 drill-off tests of 12 s per draw at weights spanning the tool's usable range;
+  4 drop tests (2 head, 2 string) under the rig's own weight W_top = 362.47 N (SPEC §5),
+  written with the manifest column ``weight_n``;
+* SPEC §5 files sampled at 1 kHz with the sensor model of ``identification.synthetic``
+  (its ``SensorNoise`` levels and the Appendix B torque calibration, imported, not
+  copied): interval-averaged WOB and motor current, load-cell, current, speed,
+  position and laser noise, the rotor unbalance at 1x-3x Omega on the positions and
+  a random constant offset on the positions.
+
+Each draw (seed) has its own true parameters: the rock 5-10 % off Table 5.1 (random
+sign per parameter), R_rp and R_seal 5-10 % off the preset's; the tool constants are
+the tool's truth below. The rig config a lab user would give (``rig.toml`` in each
+draw's folder) is the preset with the tool constants the lab has on paper, never the
+truth:
+
+=============  ===========================  =================================================
+tool           truth (k_s, R_d)             the user's config
+=============  ===========================  =================================================
+rigid          3e7 N/m, 2500 N s/m          lab-rigid (the same stand-in; not fitted)
+double-strong  600 kN/m, 2200 N s/m         lab-double-strong (Table 5.2: 662 429 N/m, 2500)
+soft-150kN/m   150 kN/m, 1500 N s/m         custom 165 kN/m (a nominal 10 % off), 2500
+=============  ===========================  =================================================
+
+Each draw is then identified twice, as a lab user would:
+
+* the closed-form regression (``identification.regression.regress``) on the loaders'
+  steady summaries;
+* the default fit: what ``drilljax fit --drilloff drilloff.csv --drop drops.csv
+  --config rig.toml`` does (``identification.commands.run_fit``), every parameter the
+  default frees free, no numerics given.
+
+Writes, under ``--out`` (default results/):
+
+* ``identification_study.csv``: one row per tool x draw x fitted parameter: truth,
+  regression (rock only), fit, fit stderr, errors in %, error/SE, covered (|error| <= 2 SE),
+  refusal and its reason, fit wall time;
+* ``identification_study.md``: the summary (also printed): per tool the median and max
+  |error| of regression and fit, the coverage of the fit's standard errors, refusals, times;
+  and per tool and parameter;
+* ``identification_study_data/<tool>/seed_<n>/``: each draw's dataset (drilloff.csv,
+  drilloff/*.csv, drops.csv, drops/*.csv, truth.json, rig.toml) and the fit's outputs
+  (fit/fit.json, fitted.toml, fit.png) or fit/refused.txt. Regenerable, large: not committed.
+
+With several ``--seeds`` the table is also written as ``identification_study_seeds.csv``
+(the name the CI test of the previous version reads).
+
+    python experiments/identification_study.py [--quick] [--tools T1,T2] [--seeds 1,2,3,4,5] [--out results]
+
+``--quick``: one tool (double-strong), one draw, 3 tests of 4 s at dt 1e-6 s (numbers not
+meaningful; CI).
 """
 
-from __future__ import annotations
+from __future__ import annotations  # noqa: I001  (drilljax before jax: it sets the XLA flags)
 
 import argparse
-import tempfile
+import dataclasses
+import math
+import sys
 import time
+import traceback
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 import drilljax
-import drilljax.io
-from identification.data import load_drilloff_series, load_drop_tests
-from identification.fitting import FitError, FitOptions, fit
+import drilljax.io as dio
+from identification.data import TorqueCalibration, load_drilloff_series
 from identification.regression import regress
-from identification.synthetic import make_lab_dataset
+from identification.synthetic import SAMPLE_RATE_HZ, SensorNoise
+
+if __package__ in (None, ""):  # run as a script: make ``experiments`` importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from experiments.lab_reference import reference_drop, reference_run  # noqa: E402
 
 ROCK = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu")
-TOOLS = {  # name: (nominal config overrides, true stiffness, weights, record length [s])
-    # The rigid tool chatters at ~300 Hz and its bit vibrates through V = 0 every cycle. At the
-    # thesis's dt = 1e-5 s explicit Euler is unstable inside the friction contact band there
-    # (drilljax.lab_rig.friction_band_dt_limit_s: 3.9e-7 s) and the runs are chaotic, so
-    # the rigid tool is simulated at 5e-7 s, where its runs are regular (twin-run spreads
-    # shrink with the kick; tests/test_fitting.py). Above ~2000 N it bounces chaotically even
-    # then (results/README.md), so its tests stop below.
-    # Its constants (3e7 N/m, 2500 N s/m) stand in for a stiff connection: they are the truth and
-    # are not fitted (identification.fitting.default_free).
-    "rigid": ({"rig.tool": "rigid", "numerics.dt_s": 5e-7}, None, (1200.0, 1900.0), 4.0),
-    "double-strong": ({"rig.tool": "double-strong"}, 1.08 * 662_428.95, (1300.0, 2300.0), 4.0),
-    # The soft tool's axial vibration grows from the start kick until the bit starts to bounce
-    # at ~2.8 s (which biases the regression); there, at dt = 1e-5 s, the runs turn chaotic (the
-    # friction band again), so it too is simulated at 5e-7 s.
-    "soft-150kN/m": ({"rig.tool": "custom", "rig.tool_stiffness_n_m": 150e3, "rig.tool_damping_ns_m": 2500.0,
-                      "numerics.dt_s": 5e-7}, 1.08 * 150e3, (1300.0, 2300.0), 4.0),
+RIG_FRICTION = ("rack_pinion_ns_m", "seal_ns_m")
+DROP_KINDS = ("head", "head", "string", "string")
+DROP_DURATION_S = 0.5
+
+TOOLS = {
+    # The rigid tool's bit chatters at ~300 Hz; above ~1700 N it bounces chaotically, so its tests stop there.
+    "rigid": {"preset": "lab-rigid", "user": {}, "truth": {}, "weights": (1150.0, 1700.0)},
+    "double-strong": {"preset": "lab-double-strong", "user": {},
+                      "truth": {"rig.tool": "custom", "rig.tool_stiffness_n_m": 600e3,
+                                "rig.tool_damping_ns_m": 2200.0},
+                      "weights": (1300.0, 2300.0)},
+    "soft-150kN/m": {"preset": "lab-double-strong",
+                     "user": {"rig.tool": "custom", "rig.tool_stiffness_n_m": 165e3, "rig.tool_damping_ns_m": 2500.0},
+                     "truth": {"rig.tool": "custom", "rig.tool_stiffness_n_m": 150e3,
+                               "rig.tool_damping_ns_m": 1500.0},
+                     "weights": (1300.0, 2300.0)},
 }
-TRUE_ROCK = {"rock.epsilon_pa": 1.10 * 116.729e6, "rock.zeta": 0.95 * 0.8269, "rock.sigma_pa": 1.05 * 11.682e6,
-             "rock.gamma_mu": 1.10 * 7.4473 * 0.25}
-TRUE_RIG = {"rig.tool_damping_ns_m": 2200.0, "rig.rack_pinion_ns_m": 190.0, "rig.seal_ns_m": 700.0,
-            "operation.applied_weight_n": 362.47 + 84.06}
+
+FULL = {"n_tests": 6, "duration_s": 12.0, "dt_s": 2.5e-7, "seeds": (1, 2, 3, 4, 5), "fit_options": None}
+# --quick: the fit's Levenberg-Marquardt passes stop after one iteration each (an 8-parameter fit of
+# 4 s records takes ~35 iterations, minutes): CI checks the pipeline, not the numbers.
+QUICK = {"n_tests": 3, "duration_s": 2.0, "dt_s": 1e-6, "seeds": (1,), "fit_options": "quick"}
 
 
-def study_tool(name, nominal_over, k_true, weights, *, n_tests, duration_s, seed, progress=False):
-    nominal = drilljax.load_config({"preset": "lab-double-strong"},
-                                   overrides={**nominal_over, "operation.applied_weight_n": 362.47 + 84.06})
-    if k_true is None:  # the rigid tool: Table 5.2's stand-in constants are the truth, and stay fixed
-        true = nominal.replace({**TRUE_ROCK, **{k: v for k, v in TRUE_RIG.items() if "tool" not in k}})
-    else:
-        true = nominal.replace({**TRUE_ROCK, **TRUE_RIG, "rig.tool": "custom", "rig.tool_stiffness_n_m": k_true})
-    with tempfile.TemporaryDirectory() as tmp:
-        make_lab_dataset(true, tmp, applied_weights_n=np.linspace(*weights, n_tests), duration_s=duration_s,
-                         seed=seed, tool_label=nominal.tool)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            dataset = load_drilloff_series(Path(tmp) / "drilloff.csv")
-        drops = load_drop_tests(Path(tmp) / "drops.csv")
-        reg = regress(dataset.summary_frame(), nominal.params.radius_m, nominal.params.wearflat_length_m)
-        start = {k: reg.parameters[k].value for k in ROCK}
-        t0 = time.perf_counter()
-        try:
-            result = fit(nominal, dataset, drops, start=start, options=FitOptions(), progress=progress)
-        except FitError as err:  # refused: e.g. every test chaotic
-            print(f"  fit refused: {err}")
-            result = None
-        seconds = time.perf_counter() - t0
+# ---------------------------------------------------------------- the data
+
+def _off(rng, low=0.05, high=0.10) -> float:
+    """A factor 1 +- u, u uniform in [low, high], random sign."""
+    return 1.0 + float(rng.choice([-1.0, 1.0]) * rng.uniform(low, high))
+
+
+def true_config(tool: str, seed: int):
+    """The draw's true Config: the rock 5-10 % off Table 5.1, R_rp and R_seal 5-10 % off the preset's."""
+    spec = TOOLS[tool]
+    base = drilljax.load_config({"preset": spec["preset"]})
+    rng = np.random.default_rng([seed, 5101])  # the same rock for a seed on every tool
+    p = base.params
+    over = {f"rock.{k}": float(getattr(p, k)) * _off(rng) for k in ROCK}
+    over.update({f"rig.{k}": float(getattr(p, k)) * _off(rng) for k in RIG_FRICTION})
+    return base.replace({**over, **spec["truth"]})
+
+
+def user_config(tool: str):
+    """The rig config a lab user gives ``drilljax fit``: the preset, the tool constants on paper."""
+    spec = TOOLS[tool]
+    return drilljax.load_config({"preset": spec["preset"]}, overrides=dict(spec["user"]))
+
+
+def _reference_params(cfg, weight: float) -> dict:
+    p = dict(cfg.params._asdict())
+    p["applied_weight_n"] = float(weight)
+    p["blades"] = int(cfg.settings.blades)
+    return p
+
+
+def _sensors(raw: dict, omega0: float, rng, noise: SensorNoise, calibration: TorqueCalibration) -> pd.DataFrame:
+    """What the DAQ records of one reference run (identification.synthetic's sensor model)."""
+    t = raw["time_s"]
+    n = t.size
+    unbalance = sum(a * np.sin((k + 1) * omega0 * t + rng.uniform(0, 2 * np.pi))
+                    for k, a in enumerate(noise.unbalance_m))
+    offset = rng.uniform(0.02, 0.30)  # the position transducer's zero is anywhere
+    head = raw["head_position_m"] + offset + unbalance + rng.normal(0, noise.head_position_m, n)
+    deflection = raw["tool_deflection_m"] + rng.normal(0, noise.tool_deflection_m, n)
+    current = calibration.current_rms(raw["tob_nm"], raw["omega_rad_s"]) + rng.normal(0, noise.motor_current_a, n)
+    return pd.DataFrame({
+        "time_s": t,
+        "wob_n": raw["wob_n"] + rng.normal(0, noise.load_cell_n, n),
+        "omega_rad_s": raw["omega_rad_s"] + rng.normal(0, noise.speed_rad_s, n),
+        "bit_position_m": head - deflection,  # as the rig derives it
+        "motor_current_a": current,
+        "head_position_m": head,
+        "tool_deflection_m": deflection,
+    })
+
+
+def _seed_int(*parts) -> int:
+    return int(np.random.SeedSequence(list(parts)).generate_state(1)[0])
+
+
+def drilloff_job(tool: str, seed: int, i: int, weight: float, size: dict) -> dict:
+    """One drill-off test by the reference (numba, GIL released: runs in a thread)."""
+    truth = true_config(tool, seed)
+    p = _reference_params(truth, weight)
+    out = reference_run(p, dt_s=size["dt_s"], duration_s=size["duration_s"],
+                        window_start_s=0.5 * size["duration_s"], start="lab",
+                        seed=_seed_int(seed, 7, i, list(TOOLS).index(tool)), sample_every_s=1.0 / SAMPLE_RATE_HZ)
+    return out
+
+
+def make_dataset(tool: str, seed: int, folder: Path, size: dict, pool) -> dict:
+    """Generate and write one draw's dataset; returns its truth record."""
+    t0 = time.perf_counter()
+    truth = true_config(tool, seed)
+    user = user_config(tool)
+    weights = np.linspace(*TOOLS[tool]["weights"], size["n_tests"])
+    futures = [pool.submit(drilloff_job, tool, seed, i, float(w), size) for i, w in enumerate(weights)]
+    noise, calibration = SensorNoise(), TorqueCalibration()
+    rng = np.random.default_rng([seed, 11, list(TOOLS).index(tool)])
+    p = truth.params
+    omega0 = float(p.omega_rad_s)
+    manifest, files, runs = [], {}, []
+    for i, (w, fut) in enumerate(zip(weights, futures, strict=True)):
+        out = fut.result()
+        name = f"drilloff/test_{i + 1:02d}.csv"
+        files[name] = _sensors(out["samples"], omega0, rng, noise, calibration)
+        manifest.append({"test_id": f"T{i + 1:02d}", "file": name, "applied_weight_n": float(w),
+                         "omega_rad_s": omega0, "bhp_psi": float(p.bhp_psi), "flow_gpm": float(p.flow_gpm),
+                         "tool": user.tool})
+        runs.append({"test_id": f"T{i + 1:02d}", "applied_weight_n": float(w), "kick": out["kick"],
+                     "d0_m": out["d0_m"], "v0_m_s": out["v0_m_s"], "reference_wall_s": out["wall_s"],
+                     "late_half_rop_m_s": out["rop_m_s"], "late_half_wob_n": out["wob_n"],
+                     "late_half_tob_nm": out["tob_nm"], "v_min_m_s": out["v_min"]})
+    drops = []
+    w_top = float(p.weight_top_n)  # the rig's own weight (SPEC §5), never the applied weight
+    for j, kind in enumerate(DROP_KINDS):
+        t, pos = reference_drop(_reference_params(truth, p.applied_weight_n), kind, dt_s=size["dt_s"],
+                                duration_s=DROP_DURATION_S, weight_top_n=w_top,
+                                sample_every_s=1.0 / SAMPLE_RATE_HZ)
+        pos = pos + rng.normal(0, noise.drop_position_m, t.size)
+        pos[0] = 0.0  # "0 at release"
+        name = f"drops/drop_{j + 1:02d}.csv"
+        files[name] = pd.DataFrame({"time_s": t, "position_m": pos})
+        drops.append({"test_id": f"D{j + 1:02d}", "file": name, "kind": kind, "weight_n": w_top})
+    record = {
+        "source": "experiments/identification_study.py with experiments.lab_reference (numba explicit Euler)",
+        "tool": tool, "seed": seed, "dt_s": size["dt_s"], "start": "lab", "duration_s": size["duration_s"],
+        "sample_rate_hz": SAMPLE_RATE_HZ,
+        "parameters": {k: float(v) for k, v in p._asdict().items() if k != "perturbation"},
+        "user_config": {k: float(getattr(user.params, k)) for k in ("tool_stiffness_n_m", "tool_damping_ns_m",
+                                                                     "rack_pinion_ns_m", "seal_ns_m")},
+        "tests": runs, "drop_weights_n": [w_top] * len(DROP_KINDS),
+        "noise": dataclasses.asdict(noise),
+        "torque_calibration": dataclasses.asdict(calibration),
+        "generate_seconds": time.perf_counter() - t0,
+    }
+    for name, frame in files.items():
+        dio.write_csv(folder / name, frame)
+    dio.write_csv(folder / "drilloff.csv", pd.DataFrame(manifest))
+    dio.write_csv(folder / "drops.csv", pd.DataFrame(drops))
+    dio.write_json(folder / "truth.json", record)
+    user.write_toml(folder / "rig.toml")
+    return record
+
+
+# ---------------------------------------------------------------- identification
+
+def identify(tool: str, seed: int, folder: Path, truth: dict, options=None) -> list:
+    """Regression and the default fit on one draw; one row per parameter the default fit frees.
+
+    ``options`` None: ``identification.commands.run_fit`` (the CLI's path, default FitOptions);
+    else ``identification.fitting.fit`` with these options (--quick: one iteration per pass).
+    """
+    from drilljax.config import load_config
+    from identification.commands import run_fit
+    from identification.data import load_drop_tests
+    from identification.fitting import default_free, fit
+
+    cfg = load_config(folder / "rig.toml")
+    true = truth["parameters"]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        dataset = load_drilloff_series(folder / "drilloff.csv")
+    load_warnings = [str(w.message) for w in caught]
+    drops = load_drop_tests(folder / "drops.csv")
+    free = default_free(dataset, drops, cfg)
+    try:
+        reg = regress(dataset.summary_frame(), cfg.params.radius_m, cfg.params.wearflat_length_m)
+        reg_values = {k: (reg.parameters[k].value, reg.parameters[k].stderr) for k in ROCK}
+        reg_note = ""
+    except ValueError as err:
+        reg_values, reg_note = {}, str(err)
+    t0 = time.perf_counter()
+    result, refusal, fit_warnings = None, "", []
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            if options is None:  # exactly what ``drilljax fit`` does
+                result, _ = run_fit(folder / "rig.toml", folder / "drilloff.csv", folder / "drops.csv",
+                                    folder / "fit", progress=False)
+            else:  # --quick: the same fit, fewer iterations
+                start = {k: v for k, (v, _) in reg_values.items()}
+                result = fit(cfg, dataset, drops, start=start, options=options, progress=False)
+                dio.write_json(folder / "fit" / "fit.json", result.to_json_dict())
+        fit_warnings = [str(w.message) for w in caught] + list(result.warnings)
+    except ValueError as err:  # FitError, DataError: a refusal with its reason
+        refusal = f"{type(err).__name__}: {err}"
+    except Exception as err:  # noqa: BLE001  (a fault is a result of the study too)
+        refusal = f"FAULT {type(err).__name__}: {err}"
+        traceback.print_exc()
+    seconds = time.perf_counter() - t0
+    if refusal:
+        dio.write_text(folder / "fit" / "refused.txt", refusal + "\n")
     rows = []
-    truth = true.params._asdict()
-    if result is None:
-        for pname in ROCK:
-            reg_value = reg.parameters[pname].value
-            rows.append({"tool": name, "parameter": pname, "true": truth[pname], "regression": reg_value,
-                         "regression_error_pct": 100 * (reg_value / truth[pname] - 1), "fit": np.nan,
-                         "fit_error_pct": np.nan, "fit_stderr": np.nan, "fit_error_in_stderr": np.nan,
-                         "converged": "refused (chaotic)", "reliable": False, "rough_tests": 0,
-                         "fit_seconds": seconds, "secant_tests": 0,
-                         "dt_s": nominal.dt_s})
-        return rows
-    for pname, est in result.parameters.items():
-        reg_value = reg.parameters[pname].value if pname in ROCK else np.nan
+    for name in free:
+        value, stderr = ((result.parameters[name]["value"], result.parameters[name]["stderr"])
+                         if result is not None else (math.nan, math.nan))
+        start = result.parameters[name]["start"] if result is not None else math.nan
+        t = true[name]
+        r, r_se = reg_values.get(name, (math.nan, math.nan))
+        err = value - t
         rows.append({
-            "tool": name, "parameter": pname, "true": truth[pname],
-            "regression": reg_value, "regression_error_pct": 100 * (reg_value / truth[pname] - 1),
-            "fit": est["value"], "fit_error_pct": 100 * (est["value"] / truth[pname] - 1),
-            "fit_stderr": est["stderr"], "fit_error_in_stderr": (est["value"] - truth[pname]) / est["stderr"],
-            "converged": result.converged, "reliable": result.reliable,
-            "rough_tests": len(result.rough_tests), "fit_seconds": seconds,
-            "secant_tests": sum(t["jacobian"] != "forward-mode" for t in result.tests),
-            "excluded_tests": len(result.excluded), "dt_s": nominal.dt_s,
+            "tool": tool, "seed": seed, "parameter": name, "true": t,
+            "configured": float(getattr(cfg.params, name)), "start": start,
+            "regression": r, "regression_stderr": r_se, "regression_error_pct": 100 * (r / t - 1),
+            "fit": value, "fit_stderr": stderr, "fit_error_pct": 100 * (value / t - 1),
+            "fit_error_in_stderr": err / stderr if stderr and np.isfinite(stderr) else math.nan,
+            "covered": bool(abs(err) <= 2 * stderr) if np.isfinite(err) and np.isfinite(stderr) else False,
+            "refused": bool(refusal), "refusal": refusal,
+            "converged": bool(result.converged) if result is not None else False,
+            "reliable": bool(result.reliable) if result is not None else False,
+            "excluded_tests": " ".join(result.excluded) if result is not None else "",
+            "rough_tests": " ".join(result.rough_tests) if result is not None else "",
+            "fit_seconds": seconds, "generate_seconds": truth["generate_seconds"],
+            "regression_note": reg_note,
+            "n_warnings": len(fit_warnings) + len(load_warnings),
         })
+    notes = {"load_warnings": load_warnings, "fit_warnings": fit_warnings, "refusal": refusal,
+             "fit_seconds": seconds}
+    dio.write_json(folder / "fit" / "study_notes.json", notes)
     return rows
 
 
-def main(argv=None):
+# ---------------------------------------------------------------- summary
+
+def _fmt(v, f=".2f"):
+    return "—" if v is None or not np.isfinite(v) else format(float(v), f)
+
+
+def summary_markdown(frame: pd.DataFrame, size: dict, wall_s: float, partial: bool = False) -> str:
+    lines = ["# Identification study on independent lab-like data (issue 11)", "",
+             f"Data: experiments.lab_reference (numba explicit Euler), dt = {size['dt_s']:g} s, 'lab' start with a "
+             f"random 0.5-3 % kick, {size['n_tests']} drill-off tests of {size['duration_s']:g} s, 4 drops under "
+             "W_top = 362.47 N, SPEC §5 files with identification.synthetic's sensor noise. Fit: the default "
+             "`drilljax fit` (identification.commands.run_fit), default free parameters, the preset config. "
+             + ("QUICK (CI size; the fit stops after one iteration per pass; numbers not meaningful). "
+                if size["fit_options"] is not None else "")
+             + (f"PARTIAL (the study is still running): {wall_s / 60:.1f} min so far." if partial
+              else f"Whole study: {wall_s / 60:.1f} min."), "",
+             "| tool | draws | regression median / max abs error % (rock) | fit median / max abs error % (all free) "
+             "| coverage abs(err) <= 2 SE | refused | not converged | fit time median / max [s] |",
+             "|---|---|---|---|---|---|---|---|"]
+    for tool, g in frame.groupby("tool", sort=False):
+        draws = g.seed.nunique()
+        reg = g.regression_error_pct.abs().dropna()
+        fit_err = g.fit_error_pct.abs().dropna()
+        per_draw = g.groupby("seed").first()
+        refused = int(per_draw.refused.sum())
+        not_conv = int((~per_draw.refused & ~per_draw.converged).sum())
+        cov = g.covered.mean()
+        lines.append(f"| {tool} | {draws} | {_fmt(reg.median())} / {_fmt(reg.max())} | "
+                     f"{_fmt(fit_err.median())} / {_fmt(fit_err.max())} | {cov:.0%} ({int(g.covered.sum())}/{len(g)}) "
+                     f"| {refused}/{draws} | {not_conv}/{draws} | {_fmt(per_draw.fit_seconds.median(), '.0f')} / "
+                     f"{_fmt(per_draw.fit_seconds.max(), '.0f')} |")
+    lines += ["", "Per parameter (errors in %, signed median and max abs over the draws; "
+              "err/SE median of abs(error)/SE):", "",
+              "| tool | parameter | regression median / max abs | fit median (signed) | fit max abs "
+              "| median abs(err)/SE | coverage |",
+              "|---|---|---|---|---|---|---|"]
+    for (tool, name), g in frame.groupby(["tool", "parameter"], sort=False):
+        reg = g.regression_error_pct.dropna()
+        fe = g.fit_error_pct.dropna()
+        lines.append(f"| {tool} | {name} | {_fmt(reg.abs().median())} / {_fmt(reg.abs().max())} | "
+                     f"{_fmt(fe.median())} | {_fmt(fe.abs().max())} | {_fmt(g.fit_error_in_stderr.abs().median())} | "
+                     f"{g.covered.mean():.0%} |")
+    refusals = frame[frame.refused].groupby(["tool", "seed"]).refusal.first()
+    if len(refusals):
+        lines += ["", "Refusals:", ""]
+        lines += [f"- {tool}, seed {seed}: {reason}" for (tool, seed), reason in refusals.items()]
+    flags = frame[~frame.refused].groupby(["tool", "seed"]).agg(
+        converged=("converged", "first"), reliable=("reliable", "first"), excluded=("excluded_tests", "first"),
+        rough=("rough_tests", "first"), seconds=("fit_seconds", "first"))
+    if len(flags):
+        lines += ["", "Fits that ran:", ""]
+        for (tool, seed), f in flags.iterrows():
+            lines.append(f"- {tool}, seed {seed}: converged {f.converged}, reliable {f.reliable}, excluded tests "
+                         f"[{f.excluded}], rough tests [{f.rough}], {f.seconds:.0f} s")
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------- main
+
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny sizes for CI (numbers not meaningful)")
-    ap.add_argument("--out", default="results")
-    ap.add_argument("--progress", action="store_true", help="print every fit iteration")
-    ap.add_argument("--tools", default=",".join(TOOLS), help=f"comma-separated subset of {', '.join(TOOLS)}")
-    ap.add_argument("--seeds", default="11", help="comma-separated noise seeds, one dataset per tool and seed "
-                    "(default 11); with several, the CSV is identification_study_seeds.csv")
+    ap.add_argument("--out", default="results", help="output folder (default: results/)")
+    ap.add_argument("--tools", default=None, help=f"comma-separated subset of {', '.join(TOOLS)} "
+                    "(default: all; --quick: double-strong)")
+    ap.add_argument("--seeds", default=None, help="comma-separated draw seeds (default 1,2,3,4,5; --quick: 1)")
+    ap.add_argument("--jobs", type=int, default=2, help="threads generating the data (default 2)")
     args = ap.parse_args(argv)
-    seeds = [int(x) for x in args.seeds.split(",")]
-    n_tests = 4 if args.quick else 8
-    rows = []
-    for name in args.tools.split(","):
-        over, k, weights, duration = TOOLS[name]
-        duration = 1.0 if args.quick else duration
-        for seed in seeds:
-            print(f"== {name}, seed {seed}", flush=True)
-            rows += [{"seed": seed, **row} for row in
-                     study_tool(name, over, k, weights, n_tests=n_tests, duration_s=duration, seed=seed,
-                                progress=args.progress)]
-    frame = pd.DataFrame(rows)
+    size = dict(QUICK if args.quick else FULL)
+    if size["fit_options"] == "quick":
+        from identification.fitting import FitOptions
+
+        size["fit_options"] = FitOptions(max_iterations=1)
+    tools = args.tools.split(",") if args.tools else (["double-strong"] if args.quick else list(TOOLS))
+    unknown = [t for t in tools if t not in TOOLS]
+    if unknown:
+        ap.error(f"unknown tools {unknown}; choose among {', '.join(TOOLS)}")
+    seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else list(size["seeds"])
     out = Path(args.out)
-    name = "identification_study.csv" if len(seeds) == 1 else "identification_study_seeds.csv"
-    drilljax.io.write_csv(out / name, frame if len(seeds) > 1 else frame.drop(columns="seed"))
-    with pd.option_context("display.width", 200, "display.max_columns", 20):
-        columns = ["tool", "parameter", "true", "regression_error_pct", "fit_error_pct", "fit_error_in_stderr",
-                   "converged", "reliable", "secant_tests", "fit_seconds"]
-        print(frame[(["seed"] if len(seeds) > 1 else []) + columns].to_string(index=False, float_format="%.4g"))
-    print(f"wrote {out / name}")
+    data_root = out / "identification_study_data"
+    t_all = time.perf_counter()
+
+    # compile the reference once
+    reference_run(_reference_params(user_config(tools[0]), 1500.0), dt_s=1e-6, duration_s=2e-3,
+                  window_start_s=1e-3, start="lab", seed=0, sample_every_s=1e-3)
+    folders, truths = {}, {}
+    with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        for seed in seeds:  # draw-major: a run stopped early has whole draws of every tool
+            for tool in tools:
+                folder = data_root / tool.replace("/", "_") / f"seed_{seed}"
+                truths[(tool, seed)] = make_dataset(tool, seed, folder, size, pool)
+                folders[(tool, seed)] = folder
+                print(f"== data {tool}, seed {seed}: {truths[(tool, seed)]['generate_seconds']:.1f} s "
+                      f"-> {folder}", flush=True)
+    generate_s = time.perf_counter() - t_all
+    print(f"all data in {generate_s:.0f} s", flush=True)
+
+    rows = []
+    for (tool, seed), folder in folders.items():
+        new = identify(tool, seed, folder, truths[(tool, seed)], options=size["fit_options"])
+        rows += new
+        r0 = new[0] if new else {}
+        print(f"== fit {tool}, seed {seed}: {r0.get('fit_seconds', 0):.0f} s, "
+              + (f"REFUSED: {r0['refusal']}" if r0.get("refused") else
+                 f"converged {r0.get('converged')}, reliable {r0.get('reliable')}: "
+                 + ", ".join(f"{r['parameter']} {r['fit_error_pct']:+.2f} % ({r['fit_error_in_stderr']:+.1f} SE)"
+                             for r in new)), flush=True)
+        # partial results after every fit (a long run can be read while it goes on)
+        dio.write_csv(out / "identification_study.csv", pd.DataFrame(rows))
+        dio.write_text(out / "identification_study.md",
+                       summary_markdown(pd.DataFrame(rows), size, time.perf_counter() - t_all, partial=True))
+    frame = pd.DataFrame(rows)
+    wall = time.perf_counter() - t_all
+    dio.write_csv(out / "identification_study.csv", frame)
+    if len(seeds) > 1:
+        dio.write_csv(out / "identification_study_seeds.csv", frame)
+    text = summary_markdown(frame, size, wall)
+    dio.write_text(out / "identification_study.md", text)
+    print(text)
+    print(f"wrote {out / 'identification_study.csv'}, {out / 'identification_study.md'}; {wall:.0f} s "
+          f"({generate_s:.0f} s generating)")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
