@@ -192,6 +192,9 @@ SCHEMA: tuple = (
     _k("rig", "mass_bottom_kg", "float", "kg", _V2, "bottom mass M_bot (below the tool)", **_POS),
     _k("rig", "weight_bottom_n", "float", "N", _V2, "bottom weight W_bot", **_NONNEG),
     _k("rig", "inertia_kgm2", "float", "kg m^2", _V2, "rotating inertia J", **_POS),
+    _k("rig", "weight_top_n", "float", "N", _V2,
+       "top weight W_top of a drop test (Table 5.1's WOB_TOP: motor head, swivel, top of the tool); "
+       "drilling uses operation.applied_weight_n - rig.weight_bottom_n", **_POS),
     _k("rig", "tool", "str", "-", _V2,
        "compliant tool configuration (Table 5.2); 'none': top and bottom move as one mass",
        choices=tuple(_presets.TOOLS)),
@@ -235,8 +238,9 @@ SCHEMA: tuple = (
     _k("numerics", "dtype", "str", "-", _BOTH,
        "floating-point type; only 'float64' is accepted (see rules)",
        choices=("float64", "float32")),
-    _k("numerics", "method", "str", "-", _BOTH, "integrator; only explicit Euler is implemented",
-       choices=("euler",)),
+    _k("numerics", "method", "str", "-", _BOTH,
+       "integrator: 'imex-euler' (bit-rock forces linearly implicit) or 'euler' (explicit, the thesis's)",
+       choices=("euler", "imex-euler")),
     # [analysis]
     _k("analysis", "window_start_s", "float", "s", _BOTH,
        "start of the analysis window of the summary metrics", lo=0.0,
@@ -515,9 +519,6 @@ def _check_value(spec: KeySpec, value, origin: _Origin, ctx: _Context):
     # Choices, with the two refusals that need a reason rather than a list.
     if spec.full == "numerics.dtype" and value == "float32":
         raise ctx.error(f'numerics.dtype = "float32"{at} is refused: {FLOAT32_REASON}')
-    if spec.full == "numerics.method" and value != "euler":
-        raise ctx.error(f"numerics.method = {_toml_value(value)}{at} is not implemented; "
-                        f"implemented methods: " + ", ".join(_toml_value(c) for c in spec.choices))
     if spec.full == "preset" and value not in spec.choices:
         raise ctx.error(f"unknown preset {_toml_value(value)}{at}; known presets: "
                         + ", ".join(spec.choices))
@@ -1120,6 +1121,10 @@ def config_reference_markdown() -> str:
         "`[0, duration_s)`.",
         "- **Applied weight (variant 2).** `operation.applied_weight_n` is W_top + W_bot and must be "
         ">= `rig.weight_bottom_n`.",
+        "- **Drop tests (variant 2).** A drop falls under the rig's own weights, never under the "
+        "drilling load: W_top = `rig.weight_top_n` (Table 5.1's 362.47 N; a drop manifest's "
+        "`weight_n` column replaces it per drop) and W_bot = `rig.weight_bottom_n`. "
+        "`operation.applied_weight_n` plays no part in a drop (SPEC §5).",
         f"- **dtype.** `numerics.dtype = \"float32\"` is refused: {FLOAT32_REASON}.",
         "- **method.** Only `\"euler\"` (explicit Euler, the thesis's integrator) is implemented; "
         "any other value is refused as not implemented.",

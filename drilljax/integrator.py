@@ -65,7 +65,7 @@ def _axpy(alpha, x, y):
     return jax.tree_util.tree_map(lambda xi, yi: yi + alpha * xi, x, y)
 
 
-def step(method: str, dt_s, rates: Callable, forces: Callable, state):
+def step(method: str, dt_s, rates: Callable, forces: Callable, state, *, linearised: Callable | None = None):
     """One step of ``method``: (state, forces at the step's start).
 
     Args:
@@ -75,6 +75,9 @@ def step(method: str, dt_s, rates: Callable, forces: Callable, state):
         linear in ``forces``.
       forces: ``forces(state) -> tuple`` of scalar forces (may be empty).
       state: a pytree of scalars.
+      linearised: the same forces with whatever they remember of earlier steps
+        (the angular history) cut from differentiation; default ``forces``. Their
+        gradient at the frozen state is G (see below).
 
     Returns:
       (new_state, forces(state)).
@@ -90,20 +93,18 @@ def step(method: str, dt_s, rates: Callable, forces: Callable, state):
     m = len(f_value)
     if m == 0:
         return _axpy(dt_s, f_rate, state), f_value
-    # The step matrix W = I - dt U G is frozen for derivatives (stop_gradient):
-    # tangents then follow the same linearly implicit scheme applied to the
-    # continuous variational equation, d' = J d. Differentiating through G
-    # instead adds dt^2 U (dG/dx) f, which is O(dt^2) but scales with c1^2 inside
-    # the bands and made 12 s tangents grow to 1e100 on limit cycles that are
-    # not chaotic.
-    freeze = jax.lax.stop_gradient
-    gradients = [freeze(g) for g in jax.jacrev(forces)(state)]  # rows of G
+    # G = dF/dx at a state cut from differentiation (stop_gradient), parameters kept:
+    # tangents then follow the same scheme applied to the continuous variational
+    # equation. Differentiating G along the trajectory instead adds
+    # dt^2 U (dG/dx) f, O(dt^2) but scaled by c1^2 inside the bands: 12 s tangents
+    # grew to 1e100 on limit cycles that are not chaotic.
+    gradients = jax.jacrev(linearised or forces)(jax.lax.stop_gradient(state))
     zero_forces = tuple(jnp.zeros_like(v) for v in f_value)
     base = rates(state, zero_forces)
-    columns = []  # U: the rates' response to a unit change of each force
+    columns = []  # U: the rates' response to a unit change of each force (f is linear in F)
     for j in range(m):
         unit = tuple(jnp.ones_like(v) if i == j else jnp.zeros_like(v) for i, v in enumerate(f_value))
-        columns.append(freeze(jax.tree_util.tree_map(lambda a, b: a - b, rates(state, unit), base)))
+        columns.append(jax.tree_util.tree_map(lambda a, b: a - b, rates(state, unit), base))
     g_f = [_dot(g, f_rate) for g in gradients]  # G f
     # (I_m - dt G U) z = G f
     a = [[(1.0 if i == j else 0.0) - dt_s * _dot(gradients[i], columns[j]) for j in range(m)] for i in range(m)]

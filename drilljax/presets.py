@@ -86,6 +86,7 @@ def _lab(tool):
             "mass_bottom_kg": 8.57,
             "weight_bottom_n": 84.06,
             "inertia_kgm2": 0.0176,
+            "weight_top_n": 362.47,  # Table 5.1's WOB_TOP: what a drop test falls under (SPEC §5)
             "tool": tool,
             "tool_stiffness_n_m": k,
             "tool_damping_ns_m": r,
@@ -95,7 +96,7 @@ def _lab(tool):
             "parasitic_damping_nms_rad": 8.4,
         },
         "contact": dict(CONTACT_DEFAULTS),
-        "numerics": {**NUMERICS_DEFAULTS, "duration_s": 4.0},
+        "numerics": {**NUMERICS_DEFAULTS, "duration_s": 4.0, "method": "imex-euler"},
     }
 
 

@@ -168,8 +168,8 @@ def step(params, state: State, *, settings: Settings, hold_depth_of_cut):
     model = rig_model(settings)
     mech, history = state
 
-    def depth_of_cut(m):
-        u_prev = previous_position(history, m.theta, settings.cell_width_rad)
+    def depth_of_cut(m, hist=history):
+        u_prev = previous_position(hist, m.theta, settings.cell_width_rad)
         depth = settings.blades * (m.u - u_prev)
         if settings.start == "rest":
             depth = jnp.where(m.theta < settings.sector_rad, hold_depth_of_cut, depth)
@@ -178,10 +178,14 @@ def step(params, state: State, *, settings: Settings, hold_depth_of_cut):
     def forces(m):
         return bit_rock_forces(params, depth_of_cut(m), m.omega, m.v)
 
+    def linearised(m):  # the history is the past state: cut from G's derivative like the state
+        return bit_rock_forces(params, depth_of_cut(m, lax.stop_gradient(history)), m.omega, m.v)
+
     def rates(m, f):
         return model.rates(params, m, *f)
 
-    new_mech, (wob, tob) = integrator.step(settings.method, settings.dt_s, rates, forces, mech)
+    new_mech, (wob, tob) = integrator.step(settings.method, settings.dt_s, rates, forces, mech,
+                                           linearised=linearised)
     history, crossings = advance(
         history,
         mech.theta,

@@ -18,7 +18,9 @@ from drilljax.simulation import simulate
 
 
 def _both(config, semantics="delay"):
-    config = config.replace({"contact.depth_of_cut": semantics})
+    # The oracle is explicit Euler: compare it with drilljax's explicit Euler (the lab
+    # presets default to imex-euler, checked against the dt -> 0 reference elsewhere).
+    config = config.replace({"contact.depth_of_cut": semantics, "numerics.method": "euler"})
     s = config.settings
     p = config.params._asdict()
     ours = simulate(config.params, s)

@@ -92,6 +92,15 @@ def test_energy_balance_variant1():
     assert np.isclose(b1, np.sum(euler[:-1]), rtol=1e-4)
 
 
+def test_energy_balance_variant1_imex_closes_at_first_order():
+    """The same budget with the linearly implicit step: its residual is O(dt) too, and halves with dt."""
+    cfg = preset_config("table4.1-sim3", numerics__method="imex-euler")
+    b1, dissipated, _ = _energy_terms(cfg, 1e-5)
+    b2, _, _ = _energy_terms(cfg, 5e-6)
+    assert abs(b1) < 1e-5 * dissipated
+    assert 1.6 < b1 / b2 < 2.4
+
+
 def _rop_tob(cfg):
     def f(x):
         p = cfg.params._replace(epsilon_pa=x[0], zeta=x[1], sigma_pa=x[2], gamma_mu=x[3])
@@ -101,17 +110,27 @@ def _rop_tob(cfg):
     return f, x0
 
 
-@pytest.mark.parametrize("preset", ["table4.1-sim3", "lab-double-strong"])
-def test_gradients_match_central_finite_differences(preset):
-    cfg = preset_config(preset, numerics__duration_s=0.6)
+@pytest.mark.parametrize("preset,method", [("table4.1-sim3", "euler"), ("lab-double-strong", "euler"),
+                                           ("lab-double-strong", "imex-euler")])
+def test_gradients_match_central_finite_differences(preset, method):
+    cfg = preset_config(preset, numerics__duration_s=0.6, numerics__method=method)
     f, x0 = _rop_tob(cfg)
     jac = np.asarray(jax.jit(jax.jacfwd(f))(x0))
     fj = jax.jit(f)
+    f0 = np.asarray(fj(x0))
     for i in range(4):
         h = 1e-6 * float(x0[i])
         e = jnp.zeros(4).at[i].set(h)
         fd = (np.asarray(fj(x0 + e)) - np.asarray(fj(x0 - e))) / (2 * h)
-        np.testing.assert_allclose(jac[:, i], fd, rtol=1e-5, atol=1e-12 * np.abs(fd).max())
+        if method == "euler":
+            # Euler's tangent is the exact derivative of its map.
+            np.testing.assert_allclose(jac[:, i], fd, rtol=1e-5, atol=1e-12 * np.abs(fd).max())
+        else:
+            # imex-euler's tangent is the same scheme applied to the variational equation
+            # (its step matrix is not differentiated): it agrees with the differences of
+            # its map to O(dt). Measured: d ln f/d ln x within 3e-5 (TOB's sensitivity to
+            # epsilon is 1e-3, so 3 % of it).
+            np.testing.assert_allclose(jac[:, i] * float(x0[i]) / f0, fd * float(x0[i]) / f0, atol=1e-4)
         assert abs(jac[1, i]) > 0
     # gamma_mu enters only the torque; with the rig torsionally rigid and the contact kept,
     # it cannot reach the axial motion, so d ROP/d gamma_mu is exactly 0 there.

@@ -1,0 +1,236 @@
+"""Stiff-aware integration (issue: the lab rig converged at the thesis's time step).
+
+Measures, side by side in one run:
+
+1. accuracy: ROP, WOB and TOB means and the tool deflection's spread over 8-12 s of a
+   12 s run against the dt -> 0 limit of the independent reference
+   (``experiments/lab_reference.py``: explicit Euler at 1e-7 s, checked at 5e-8 s), for
+   explicit Euler and imex-euler over a sweep of dt, on the three verification cases;
+2. cost: the wall time of each run, the largest dt at which each method is within
+   0.3 % on all three cases, and what reaching it costs;
+3. ns per step of both methods on the lab rig and the field string (median of 3);
+4. integration-induced chaos: twin runs with the kick changed by 1e-7 and by 1e-6 (the
+   rigid tool at 1200-1900 N and a 150 kN/m tool at 1250-2250 N, 31.41 rad/s) at the
+   default dt: a regular run's spread shrinks with the change;
+5. the field string (Table 4.1 sim 2, 20 s): accuracy per wall time of both methods
+   against the same methods at 2.5e-7 s.
+
+Writes stiff_integration_accuracy.csv, stiff_integration_cost.csv,
+stiff_integration_twins.csv, stiff_integration_field.csv and stiff_integration.png.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+
+from drilljax import simulate, simulate_batch
+from experiments.common import Run, config, parser, style
+from experiments.lab_reference import reference_run
+
+CASES = {
+    "lab-rigid 1600 N": ("lab-rigid", {"operation.applied_weight_n": 1600.0, "operation.omega_rad_s": 24.874,
+                                        "operation.bhp_psi": 120.0}),
+    "lab-single-strong 2000 N": ("lab-single-strong", {"operation.applied_weight_n": 2000.0}),
+    "150 kN/m tool 2200 N": ("lab-single-strong", {"rig.tool": "custom", "rig.tool_stiffness_n_m": 150e3,
+                                                    "rig.tool_damping_ns_m": 1500.0,
+                                                    "operation.applied_weight_n": 2200.0,
+                                                    "operation.omega_rad_s": 28.0, "operation.bhp_psi": 100.0}),
+}
+QUANTITIES = ("rop_m_s", "wob_n", "tob_nm", "tool_deflection_std_m")
+TOLERANCE = 3e-3  # the issue's 0.3 % on the means
+
+
+def _detrended_std(t, x):
+    coef = np.polyfit(t - t[0], x, 1)
+    return float(np.std(x - np.polyval(coef, t - t[0])))
+
+
+def _ours(cfg, method, dt, sample_dt):
+    cfg = cfg.replace({"numerics.method": method, "numerics.dt_s": dt,
+                       "numerics.save_every": max(1, round(sample_dt / dt))})
+    simulate(cfg.params, cfg.settings)  # compile
+    t0 = time.perf_counter()
+    tr = simulate(cfg.params, cfg.settings)
+    jax.block_until_ready(tr.summary.rop_m_s)
+    wall = time.perf_counter() - t0
+    t, x = np.asarray(tr.t), np.asarray(tr.tool_compression)
+    win = t >= cfg.window_start_s
+    s = tr.summary
+    return {"rop_m_s": float(s.rop_m_s), "wob_n": float(s.wob_n), "tob_nm": float(s.tob_nm),
+            "tool_deflection_std_m": _detrended_std(t[win], x[win]), "wall_s": wall,
+            "ns_per_step": 1e9 * wall / cfg.settings.n_steps}
+
+
+def _reference(cfg, dt, sample_dt):
+    r = reference_run(cfg.params._asdict(), dt_s=dt, duration_s=cfg.duration_s, window_start_s=cfg.window_start_s,
+                      kick=float(cfg.params.perturbation), rigid_coupling=cfg.settings.rigid_coupling,
+                      sample_every_s=sample_dt)
+    smp = r["samples"]
+    win = smp["time_s"] >= cfg.window_start_s
+    return {"rop_m_s": r["rop_m_s"], "wob_n": r["wob_n"], "tob_nm": r["tob_nm"],
+            "tool_deflection_std_m": _detrended_std(smp["time_s"][win], smp["tool_deflection_m"][win]),
+            "wall_s": r["wall_s"]}
+
+
+def accuracy(quick: bool):
+    duration, window = (1.0, 0.5) if quick else (12.0, 8.0)
+    ref_dts = (1e-6, 5e-7) if quick else (1e-7, 5e-8)
+    sweeps = {"euler": (1e-5,) if quick else (1e-5, 5e-6, 2.5e-6, 1e-6, 5e-7),
+              "imex-euler": (1e-5,) if quick else (4e-5, 2e-5, 1e-5, 5e-6)}
+    sample_dt = 1e-4
+    rows = []
+    for case, (preset, overrides) in CASES.items():
+        cfg = config(preset, {**overrides, "numerics.duration_s": duration, "analysis.window_start_s": window})
+        refs = [_reference(cfg, dt, sample_dt) for dt in ref_dts]
+        for dt, ref in zip(ref_dts, refs):
+            rows.append({"case": case, "method": "reference", "dt_s": dt, **ref,
+                         **{f"err_{q}": ref[q] / refs[-1][q] - 1 for q in QUANTITIES}})
+        for method, dts in sweeps.items():
+            for dt in dts:
+                ours = _ours(cfg, method, dt, sample_dt)
+                rows.append({"case": case, "method": method, "dt_s": dt, **ours,
+                             **{f"err_{q}": ours[q] / refs[-1][q] - 1 for q in QUANTITIES}})
+                print(f"  {case:26s} {method:10s} dt={dt:.1e}  ROP {100 * rows[-1]['err_rop_m_s']:+.3f} %  "
+                      f"TOB {100 * rows[-1]['err_tob_nm']:+.3f} %  wall {ours['wall_s']:.2f} s", flush=True)
+    return pd.DataFrame(rows)
+
+
+def cost_to_tolerance(acc: pd.DataFrame) -> pd.DataFrame:
+    """Per method: the largest dt within 0.3 % (ROP, WOB, TOB) on every case, and its wall time."""
+    rows = []
+    for method, group in acc[acc.method != "reference"].groupby("method"):
+        worst = group.assign(err=group[[f"err_{q}" for q in QUANTITIES[:3]]].abs().max(axis=1))
+        by_dt = worst.groupby("dt_s").agg(err=("err", "max"), wall_s=("wall_s", "sum"))
+        ok = by_dt[by_dt.err <= TOLERANCE]
+        if len(ok):
+            dt = ok.index.max()
+            rows.append({"method": method, "largest_dt_within_0.3pct": dt, "worst_error": ok.loc[dt, "err"],
+                         "wall_s_three_cases": ok.loc[dt, "wall_s"]})
+        else:
+            rows.append({"method": method, "largest_dt_within_0.3pct": np.nan,
+                         "worst_error": by_dt.err.min(), "wall_s_three_cases": np.nan})
+    return pd.DataFrame(rows)
+
+
+def ns_per_step(quick: bool) -> pd.DataFrame:
+    rows = []
+    duration = 0.5 if quick else 4.0
+    for label, preset in (("lab rig", "lab-single-strong"), ("field string", "table4.1-sim2")):
+        cfg = config(preset, {"numerics.duration_s": duration})
+        for method in ("euler", "imex-euler"):
+            c = cfg.replace({"numerics.method": method})
+            simulate(c.params, c.settings)
+            walls = []
+            for _ in range(3):
+                t0 = time.perf_counter()
+                jax.block_until_ready(simulate(c.params, c.settings).summary.rop_m_s)
+                walls.append(time.perf_counter() - t0)
+            rows.append({"model": label, "method": method, "ns_per_step": 1e9 * np.median(walls) / c.settings.n_steps})
+    frame = pd.DataFrame(rows)
+    for label in frame.model.unique():
+        sel = frame.model == label
+        euler = float(frame[sel & (frame.method == "euler")].ns_per_step.iloc[0])
+        frame.loc[sel, "ratio_to_euler"] = frame[sel].ns_per_step / euler
+    return frame
+
+
+def twins(quick: bool) -> pd.DataFrame:
+    duration, window = (1.0, 0.5) if quick else (12.0, 8.0)
+    sets = {"rigid": ("lab-rigid", {}, (1200.0, 1900.0) if quick else (1200.0, 1350.0, 1500.0, 1650.0, 1800.0, 1900.0)),
+            "150 kN/m": ("lab-single-strong", {"rig.tool": "custom", "rig.tool_stiffness_n_m": 150e3,
+                                               "rig.tool_damping_ns_m": 1500.0},
+                         (1250.0, 2250.0) if quick else (1250.0, 1500.0, 1750.0, 2000.0, 2250.0))}
+    rows = []
+    for tool, (preset, overrides, weights) in sets.items():
+        cfg = config(preset, {**overrides, "operation.omega_rad_s": 31.41, "numerics.duration_s": duration,
+                              "analysis.window_start_s": window})
+        members = [cfg.params._replace(applied_weight_n=w, perturbation=0.01 + dk)
+                   for w in weights for dk in (0.0, 1e-7, 1e-6)]
+        batch = jax.tree_util.tree_map(lambda *xs: jnp.asarray(xs), *members)
+        s, _ = simulate_batch(batch, cfg.settings, summary_only=True)
+        for i, w in enumerate(weights):
+            k = 3 * i
+            means = {q: np.asarray(getattr(s, q))[k:k + 3] for q in ("rop_m_s", "wob_n", "tob_nm")}
+            spread = {dk: max(abs(means[q][j] / means[q][0] - 1) for q in means) for j, dk in ((1, 1e-7), (2, 1e-6))}
+            rows.append({"tool": tool, "applied_weight_n": w, "method": cfg.settings.method, "dt_s": cfg.settings.dt_s,
+                         "rop_m_s": float(means["rop_m_s"][0]), "spread_kick_1e-7": spread[1e-7],
+                         "spread_kick_1e-6": spread[1e-6],
+                         "shrinks_with_kick": bool(spread[1e-7] < spread[1e-6] / 3)})
+    return pd.DataFrame(rows)
+
+
+def field(quick: bool) -> pd.DataFrame:
+    duration = 1.0 if quick else 20.0
+    cfg = config("table4.1-sim2", {"numerics.duration_s": duration})
+    ref_dt = 1e-6 if quick else 2.5e-7
+    rows = []
+    refs = {m: _field_run(cfg, m, ref_dt) for m in ("euler", "imex-euler")}
+    limit = refs["euler"]
+    for method in ("euler", "imex-euler"):
+        for dt in ((1e-5,) if quick else (1e-5, 5e-6, 2.5e-6)):
+            r = _field_run(cfg, method, dt)
+            rows.append({"method": method, "dt_s": dt, **r,
+                         "err_rop": r["rop_m_s"] / limit["rop_m_s"] - 1, "err_tob": r["tob_nm"] / limit["tob_nm"] - 1,
+                         "err_severity": r["severity"] - limit["severity"]})
+    rows.append({"method": "both at the reference dt", "dt_s": ref_dt,
+                 "err_rop": refs["imex-euler"]["rop_m_s"] / limit["rop_m_s"] - 1,
+                 "err_tob": refs["imex-euler"]["tob_nm"] / limit["tob_nm"] - 1})
+    return pd.DataFrame(rows)
+
+
+def _field_run(cfg, method, dt):
+    c = cfg.replace({"numerics.method": method, "numerics.dt_s": dt, "numerics.save_every": max(1, round(1e-3 / dt))})
+    simulate(c.params, c.settings)
+    t0 = time.perf_counter()
+    s = simulate(c.params, c.settings).summary
+    jax.block_until_ready(s.rop_m_s)
+    return {"rop_m_s": float(s.rop_m_s), "tob_nm": float(s.tob_nm), "severity": float(s.stick_slip_severity),
+            "wall_s": time.perf_counter() - t0}
+
+
+def plot(acc: pd.DataFrame):
+    style()
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4), sharey=True)
+    for ax, (case, group) in zip(axes, acc.groupby("case", sort=False)):
+        for method, g in group[group.method != "reference"].groupby("method"):
+            ax.loglog(g.dt_s, 100 * g.err_rop_m_s.abs().clip(lower=1e-6), "o-", label=f"{method}: |ROP error|")
+            ax.loglog(g.dt_s, 100 * g.err_tob_nm.abs().clip(lower=1e-6), "s--", alpha=0.6, label=f"{method}: |TOB error|")
+        ax.axhline(100 * TOLERANCE, color="k", lw=0.8, ls=":", label="0.3 %")
+        ax.set_title(case)
+        ax.set_xlabel("time step dt [s]")
+    axes[0].set_ylabel("error against the dt → 0 reference [%]")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def main(argv=None) -> int:
+    args = parser(__doc__.splitlines()[0]).parse_args(argv)
+    run = Run("stiff_integration", args)
+    print("accuracy against the dt -> 0 reference:")
+    acc = accuracy(run.quick)
+    run.csv("stiff_integration_accuracy.csv", acc)
+    cost = pd.concat([cost_to_tolerance(acc).assign(table="to 0.3 %"), ns_per_step(run.quick).assign(table="per step")])
+    run.csv("stiff_integration_cost.csv", cost)
+    tw = twins(run.quick)
+    run.csv("stiff_integration_twins.csv", tw)
+    fl = field(run.quick)
+    run.csv("stiff_integration_field.csv", fl)
+    run.png("stiff_integration.png", plot(acc))
+    with pd.option_context("display.width", 200, "display.max_columns", 20):
+        print(cost.to_string(index=False))
+        print(tw.to_string(index=False))
+        print(fl.to_string(index=False))
+    run.finish()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
