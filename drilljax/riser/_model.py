@@ -56,6 +56,7 @@ Decisions where Appendix C is ambiguous (also in docs/riser.md):
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -223,6 +224,7 @@ class Modes(NamedTuple):
     lowest_lateral_eigenvalue: jax.Array  # ω² of the first lateral mode (< 0: buckled)
 
 
+@functools.partial(jax.jit, static_argnums=1)
 def linear_modes(p: RiserParams, n: int) -> Modes:
     """Natural frequencies of the model linearised about its static state: K v = ω² M v.
 

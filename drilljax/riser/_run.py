@@ -21,12 +21,20 @@ class RiserError(RuntimeError):
 
 
 def half_sine_initial(p: RiserParams, n: int, amplitude_m: float = FREE_AMPLITUDE_M) -> jnp.ndarray:
-    """Deviation state of a half-sine lateral shape y = a sin(π x/d), at rest (free response)."""
+    """Deviation state of a half-sine lateral shape, at rest (free response).
+
+    The joints sit on y = a sin(π x/d) and each rigid segment spans two of them; the
+    segments are lifted to keep every axial gap at its static value. So no spring but the
+    bending ones starts off its static deformation, and mode 1 carries nearly all of it.
+    """
     l = p.water_depth_m / n
-    xg = (jnp.arange(n) + 0.5) * l
-    y = amplitude_m * jnp.sin(math.pi * xg / p.water_depth_m)
-    th = jnp.arctan(amplitude_m * math.pi / p.water_depth_m * jnp.cos(math.pi * xg / p.water_depth_m))
-    return jnp.concatenate([jnp.zeros(n), y, th, jnp.zeros(3 * n)])
+    joints = amplitude_m * jnp.sin(math.pi * jnp.arange(n + 1) / n)
+    th = jnp.arcsin((joints[1:] - joints[:-1]) / l)
+    y = 0.5 * (joints[1:] + joints[:-1])
+    short = l * (1 - jnp.cos(th))  # how much shorter each segment is in x
+    below = jnp.cumsum(short[::-1])[::-1] - short  # the segments under segment i
+    dx = -(below + 0.5 * short)
+    return jnp.concatenate([dx, y, th, jnp.zeros(3 * n)])
 
 
 def free_params(p: RiserParams) -> RiserParams:
