@@ -296,7 +296,9 @@ def add_synth_command(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("synth", help="a synthetic lab dataset in the SPEC §5 formats",
                               description="Simulate the lab rig with the config's (true) parameters over a "
                                           "range of applied weights, sample at 1000 Hz, add sensor noise "
-                                          "and rotor unbalance, and write drill-off and drop-test files.")
+                                          "and rotor unbalance, and write drill-off and drop-test files "
+                                          "(the drops fall under the rig's own weight, rig.weight_top_n, "
+                                          "not the applied weights).")
     p.add_argument("--config", required=True, metavar="RIG.toml", help="variant-2 config with the true parameters")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     p.add_argument("--weights", default="1300:2300:6", metavar="LO:HI:N", help="applied weights [N]")

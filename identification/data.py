@@ -21,7 +21,8 @@ thresholds behind the "evidently wrong unit" ones (module constants, SI):
   every row with as many fields as the header;
 * cells: numeric where a number is expected, and finite (no NaN/inf);
   ``test_id`` non-empty and unique; ``tool`` one of :data:`drilljax.presets.TOOLS`;
-  drop ``kind`` one of ``head``, ``string``; referenced files exist;
+  drop ``kind`` one of ``head``, ``string``; a drop's ``weight_n`` > 0;
+  referenced files exist;
 * time: strictly increasing and uniform: every step within
   :data:`TIME_STEP_REL_TOL` (1 %) of the median step;
 * signs: weights, speeds, ROP, depth of cut, pressure and flow are >= 0 (imposed
@@ -112,7 +113,7 @@ SERIES_COLUMNS = (
     ("time_s", "wob_n", "omega_rad_s", "bit_position_m"),
     ("tob_nm", "motor_current_a", "head_position_m", "tool_deflection_m"),
 )
-DROP_MANIFEST_COLUMNS = (("test_id", "file", "kind"), ())
+DROP_MANIFEST_COLUMNS = (("test_id", "file", "kind"), ("weight_n",))
 DROP_SERIES_COLUMNS = (("time_s", "position_m"), ())
 
 TWO_PI = 2.0 * math.pi
@@ -1036,6 +1037,9 @@ class DropTest:
     """One drop test (SPEC §5): ``kind`` "head" (fits R_rp) or "string" (fits R_seal).
 
     ``time_s`` and ``position_m`` (down positive, 0 at release t = 0) have shape (N,).
+    ``weight_n``: the weight W_top riding on the head in this drop [N], from the
+    manifest's optional ``weight_n`` column; None when the manifest has none, and the
+    drop then falls under the config's ``rig.weight_top_n``.
     """
 
     test_id: str
@@ -1044,6 +1048,7 @@ class DropTest:
     manifest_line: int
     time_s: np.ndarray
     position_m: np.ndarray
+    weight_n: Optional[float] = None
 
     @property
     def dt_s(self) -> float:
@@ -1052,6 +1057,11 @@ class DropTest:
 
 def load_drop_tests(manifest_path) -> list:
     """Load a drop-test manifest ``test_id, file, kind`` and its files ``time_s, position_m``.
+
+    The manifest's optional column ``weight_n`` is the weight W_top riding on the head
+    in each drop [N]: when the column is there every row needs a finite value > 0 (a
+    drop without one would silently fall under another weight); without the column
+    every drop falls under the config's ``rig.weight_top_n``.
 
     Besides the common checks, the record must start at the release: its first
     sample no later than 1.5 steps after t = 0, and the position of the sample
@@ -1065,6 +1075,10 @@ def load_drop_tests(manifest_path) -> list:
     ids = _ids(table)
     kinds = _choices(table, "kind", DROP_KINDS)
     files = table.strings("file")
+    weights = None
+    if table.has("weight_n"):
+        weights = table.numbers("weight_n")
+        _nonnegative(table, "weight_n", weights, strict=True)
     drops = []
     for i, test_id in enumerate(ids):
         if files[i] == "":
@@ -1082,5 +1096,6 @@ def load_drop_tests(manifest_path) -> list:
         if abs(position[k]) > DROP_RELEASE_POSITION_TOL_M:
             raise series.error(f"position {position[k]:.6g} m at t = {t[k]:.6g} s: the position must be 0 at "
                                f"release (subtract the release position)", k, "position_m")
-        drops.append(DropTest(test_id, kinds[i], path, int(table.lines[i]), t, position))
+        weight = None if weights is None else float(weights[i])
+        drops.append(DropTest(test_id, kinds[i], path, int(table.lines[i]), t, position, weight))
     return drops

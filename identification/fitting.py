@@ -17,7 +17,9 @@ over the window's first half (the axial-motion features: the spread, and how it 
 or decays) and, where they carry the head position, the head's vibration about its
 trend and 1x-3x unbalance harmonics (the top mass moves by ~ k_s/(M_top w^2) times the
 deflection, which the spreads alone leave on a valley of k_s against R_d; offsets cancel);
-per drop test the position curve. The simulated features come from the simulated
+per drop test the position curve, simulated under the rig's own weights (SPEC §5: W_top
+the drop's manifest ``weight_n`` if given, else ``rig.weight_top_n``; never the drilling
+load ``operation.applied_weight_n``). The simulated features come from the simulated
 series sampled like the data (the same sampling step, WOB
 and current averaged over each sample interval as a DAQ does, each test's own
 steady window, Hann-weighted on both sides so that the phase of a limit cycle at the
@@ -175,6 +177,12 @@ def scale_by_levenberg_marquardt(initial_damping: float = 1e-3,
 # ------------------------------------------------------------------ per-test model
 
 
+def drop_weight_n(drop, params) -> float:
+    """W_top of a drop test [N]: its manifest ``weight_n`` if given, else the config's ``rig.weight_top_n``."""
+    weight = getattr(drop, "weight_n", None)
+    return float(params.weight_top_n if weight is None else weight)
+
+
 def _apply(base, z, reference, free: tuple):
     return base._replace(**{name: reference[i] * jnp.exp(z[i]) for i, name in enumerate(free)})
 
@@ -244,7 +252,7 @@ class FitResult:
     converged: bool
     iterations: int
     tests: list  # per drill-off test: measured and simulated features, jacobian method
-    drops: list  # per drop: rms residual, kind
+    drops: list  # per drop: test_id, kind, weight_n (the W_top it was simulated under), rms residual
     warnings: list
     fitted_config: object
     drop_curves: list = dataclasses.field(default_factory=list)
@@ -482,6 +490,10 @@ class _Problem:
 
         def f(zz):
             p = _apply(jax.tree_util.tree_map(jnp.asarray, base), zz, reference, free)
+            # The weight on the head in this drop (SPEC §5), never the drilling load:
+            # the manifest's weight_n, else the config's rig.weight_top_n (already in p).
+            if drop.weight_n is not None:
+                p = p._replace(weight_top_n=jnp.asarray(drop.weight_n, jnp.float64))
             _, pos = simulate_drop(p, kind=drop.kind, dt_s=self.config.dt_s, n_steps=target["n_steps"],
                                    save_every=target["save_every"], rigid_coupling=rigid)
             return pos[target["pick"]]
@@ -903,7 +915,8 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     for sim, target in zip(info["drops"], problem.drop_data, strict=True):
         d = target["drop"]
         resid = sim - target["measured"]
-        drop_rows.append({"test_id": d.test_id, "kind": d.kind, "rms_residual_m": float(np.sqrt(np.mean(resid**2)))})
+        drop_rows.append({"test_id": d.test_id, "kind": d.kind, "weight_n": drop_weight_n(d, config.params),
+                          "rms_residual_m": float(np.sqrt(np.mean(resid**2)))})
         drop_curves.append({"test_id": d.test_id, "kind": d.kind, "time_s": d.time_s[target["pick"]],
                             "measured_m": target["measured"], "simulated_m": sim})
     if not converged:

@@ -17,8 +17,9 @@ drop tests, samples them at 1000 Hz like the thesis's DAQ (§5.1.1) and adds:
 * a constant offset on every position (the files may carry any).
 
 It writes the SPEC §5 files: ``drilloff.csv`` (manifest) with ``drilloff/*.csv``,
-``drops.csv`` with ``drops/*.csv``, plus ``truth.json`` (the true parameters and the
-noise model) and ``rig.toml`` (the config the data was made with).
+``drops.csv`` (with the ``weight_n`` each drop fell under: the rig's own weight,
+``rig.weight_top_n``, by default) with ``drops/*.csv``, plus ``truth.json`` (the true
+parameters and the noise model) and ``rig.toml`` (the config the data was made with).
 """
 
 from __future__ import annotations
@@ -64,23 +65,43 @@ def _batch(params, **fields):
     return base._replace(**{k: jnp.asarray(v, jnp.float64) for k, v in fields.items()})
 
 
+def _drop_weights(given, default: float, n: int) -> list:
+    """W_top per drop [N]: ``given`` (a number or one per drop), else ``default``; each finite and > 0."""
+    if given is None:
+        weights = [default] * n
+    elif np.ndim(given) == 0:
+        weights = [float(given)] * n
+    else:
+        weights = [float(w) for w in given]
+        if len(weights) != n:
+            raise ValueError(f"drop_weights_n gives {len(weights)} weights for {n} drops")
+    for w in weights:
+        if not (np.isfinite(w) and w > 0):
+            raise ValueError(f"drop weight {w!r} N must be a finite number > 0")
+    return weights
+
+
 def make_lab_dataset(config, out_dir, *, applied_weights_n, duration_s: float = 4.0, seed: int = 0,
                      noise: SensorNoise = SensorNoise(), drop_kinds=("head", "head", "string", "string"),
-                     drop_duration_s: float = 0.5, perturbation: float | None = None,
+                     drop_duration_s: float = 0.5, drop_weights_n=None, perturbation: float | None = None,
                      calibration: TorqueCalibration = TorqueCalibration(), tool_label: str | None = None,
                      progress: bool = True) -> dict:
     """Simulate and write a synthetic lab dataset in the SPEC §5 formats.
 
     Args:
-      config: a variant-2 ``Config`` holding the TRUE parameters. Its
-        ``operation.applied_weight_n`` is the weight of the drop tests; each
-        drill-off test runs at one of ``applied_weights_n`` with the config's
-        speed, pressure and flow.
+      config: a variant-2 ``Config`` holding the TRUE parameters. Each drill-off
+        test runs at one of ``applied_weights_n`` with the config's speed, pressure
+        and flow. The drops fall under the rig's own weight (SPEC §5):
+        ``rig.weight_top_n`` (362.47 N in the lab presets), never
+        ``operation.applied_weight_n``.
       out_dir: folder to write (created).
       applied_weights_n: the drill-off tests' total applied weights [N].
       duration_s: length of each drill-off record [s]; the run starts in steady
         drilling with a ``perturbation`` kick on V (default: the config's).
       seed: NumPy random seed of the noise.
+      drop_weights_n: W_top of each drop [N], one number for all or one per
+        ``drop_kinds`` (default: the config's ``rig.weight_top_n``); written to the
+        drop manifest's ``weight_n`` column.
       tool_label: the manifest's ``tool`` column (default: the config's tool). A lab
         names its tool configuration ("double-strong") even when the true constants
         differ from Table 5.2, which is what a fit then finds out.
@@ -102,6 +123,7 @@ def make_lab_dataset(config, out_dir, *, applied_weights_n, duration_s: float = 
     for w in weights:  # validate every weight before any compute
         run.replace({"operation.applied_weight_n": w})
     p = run.params
+    drop_weights = _drop_weights(drop_weights_n, float(p.weight_top_n), len(drop_kinds))
     batch = _batch(p, applied_weight_n=weights)
     # The DAQ averages the load cell and the motor current over each sample interval.
     trajectories = simulate_batch(batch, dataclasses.replace(run.settings, interval_mean_forces=True))
@@ -136,14 +158,15 @@ def make_lab_dataset(config, out_dir, *, applied_weights_n, duration_s: float = 
     drops = []
     n_drop = round(drop_duration_s / dt)
     for j, kind in enumerate(drop_kinds):
-        t, pos = (np.asarray(x) for x in simulate_drop(p, kind=kind, dt_s=dt, n_steps=n_drop,
+        q = p._replace(weight_top_n=drop_weights[j])
+        t, pos = (np.asarray(x) for x in simulate_drop(q, kind=kind, dt_s=dt, n_steps=n_drop,
                                                          save_every=save_every,
                                                          rigid_coupling=run.settings.rigid_coupling))
         pos = pos + rng.normal(0, noise.drop_position_m, t.size)
         pos[0] = 0.0  # "0 at release"
         name = f"drops/drop_{j + 1:02d}.csv"
         files[name] = pd.DataFrame({"time_s": t, "position_m": pos})
-        drops.append({"test_id": f"D{j + 1:02d}", "file": name, "kind": kind})
+        drops.append({"test_id": f"D{j + 1:02d}", "file": name, "kind": kind, "weight_n": drop_weights[j]})
 
     truth = {
         "source": "drilljax synth (identification.synthetic.make_lab_dataset)",
@@ -155,7 +178,7 @@ def make_lab_dataset(config, out_dir, *, applied_weights_n, duration_s: float = 
         "sample_rate_hz": 1.0 / (save_every * dt),
         "noise": dataclasses.asdict(noise),
         "torque_calibration": dataclasses.asdict(calibration),
-        "drops_applied_weight_n": float(p.applied_weight_n),
+        "drop_weights_n": drop_weights,
     }
     for name, frame in files.items():
         io.write_csv(out / name, frame)

@@ -652,14 +652,16 @@ def test_manifest_refusals(tmp_path):
 # --------------------------------------------------------------------------- drop tests
 
 
-def write_drops(tmp_path, kinds=("head", "string"), positions=None, t0=0.0):
+def write_drops(tmp_path, kinds=("head", "string"), positions=None, t0=0.0, weights=None, name="drops.csv"):
+    """A drop manifest and its files; ``weights`` (cells, str or float) adds the ``weight_n`` column."""
     rows = []
     for i, kind in enumerate(kinds):
         t = t0 + np.arange(200) * 1e-3
         z = 0.5 * 9.0 * np.clip(t, 0, None) ** 2 if positions is None else positions[i]
         write_rows(tmp_path / f"drop{i}.csv", ("time_s", "position_m"), list(zip(t, z, strict=True)))
-        rows.append((f"D{i}", f"drop{i}.csv", kind))
-    return write_rows(tmp_path / "drops.csv", ("test_id", "file", "kind"), rows)
+        rows.append((f"D{i}", f"drop{i}.csv", kind) + (() if weights is None else (weights[i],)))
+    header = ("test_id", "file", "kind") + (() if weights is None else ("weight_n",))
+    return write_rows(tmp_path / name, header, rows)
 
 
 def test_drop_round_trip(tmp_path):
@@ -670,6 +672,49 @@ def test_drop_round_trip(tmp_path):
     assert np.isclose(drops[0].dt_s, 1e-3)
     # Pre-release samples at rest are allowed.
     assert len(load_drop_tests(write_drops(tmp_path, t0=-0.01))) == 2
+    # Without the optional weight_n column every drop falls under the config's rig.weight_top_n.
+    assert [d.weight_n for d in drops] == [None, None]
+
+
+def test_drop_weight_column(tmp_path):
+    """Optional ``weight_n``: the weight W_top riding on the head in each drop [N] (SPEC §5)."""
+    drops = load_drop_tests(write_drops(tmp_path, weights=(362.47, 600.0)))
+    assert [d.weight_n for d in drops] == [362.47, 600.0]
+    assert [d.kind for d in drops] == ["head", "string"]
+    # A misspelt column is refused, with the right one suggested.
+    path = write_rows(tmp_path / "m.csv", ("test_id", "file", "kind", "weight_N"), [("A", "drop0.csv", "head", "1")])
+    refused(load_drop_tests, path, file=path, line=1, column="weight_N", fragments=["did you mean 'weight_n'"])
+
+
+@pytest.mark.parametrize("bad,fragment", [
+    ("heavy", "non-numeric value 'heavy'"),
+    ("", "an empty cell"),
+    ("nan", "not a finite number"),
+    ("inf", "not a finite number"),
+    ("0", "must be > 0"),
+    ("-362.47", "must be > 0"),
+])
+def test_drop_weight_refusals(tmp_path, bad, fragment):
+    # The bad cell is on the second drop's row: manifest line 3, column weight_n.
+    path = write_drops(tmp_path, weights=("362.47", bad))
+    refused(load_drop_tests, path, file=path, line=3, column="weight_n", fragments=[fragment])
+
+
+@FAST
+@given(st.lists(st.floats(1e-3, 1e6, allow_nan=False, allow_infinity=False), min_size=1, max_size=4),
+       st.booleans())
+def test_drop_weight_parse_property(weights, crlf):
+    # Any positive finite weights, written as repr floats (LF or CRLF line ends), come back exactly,
+    # one per drop in manifest order.
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        kinds = ["head" if i % 2 == 0 else "string" for i in range(len(weights))]
+        path = write_drops(tmp, kinds=kinds, weights=weights)
+        if crlf:
+            path.write_bytes(path.read_bytes().replace(b"\n", b"\r\n"))
+        drops = load_drop_tests(path)
+        assert [d.weight_n for d in drops] == [float(w) for w in weights]
+        assert [d.test_id for d in drops] == [f"D{i}" for i in range(len(weights))]
 
 
 def test_drop_refusals(tmp_path):

@@ -14,8 +14,8 @@ from identification.data import SteadyDetection, load_drilloff_series, load_drop
 from identification.fitting import FitError, FitOptions, _Problem, fit
 from identification.synthetic import SensorNoise, make_lab_dataset
 
-TRUE = {"rig.rack_pinion_ns_m": 190.0, "rig.seal_ns_m": 700.0, "operation.applied_weight_n": 446.53,
-        "rock.epsilon_pa": 1.1 * 116.729e6}
+# Drops fall under rig.weight_top_n (362.47 N), whatever operation.applied_weight_n (SPEC §5).
+TRUE = {"rig.rack_pinion_ns_m": 190.0, "rig.seal_ns_m": 700.0, "rock.epsilon_pa": 1.1 * 116.729e6}
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +29,7 @@ def small_dataset(tmp_path_factory):
 def test_head_drop_matches_the_closed_form():
     p = preset_config("lab-single-strong").params
     t, x = (np.asarray(a) for a in simulate_drop(p, kind="head", dt_s=1e-5, n_steps=50_000, save_every=100))
-    w, r, m = p.applied_weight_n - p.weight_bottom_n, p.rack_pinion_ns_m, p.mass_top_kg
+    w, r, m = p.weight_top_n, p.rack_pinion_ns_m, p.mass_top_kg  # the rig's own weight, not the drilling load
     exact = w / r * (t - m / r * (1 - np.exp(-r * t / m)))
     assert np.max(np.abs(x - exact)) < 1e-4 * exact.max()  # Euler's O(dt)
 
@@ -41,6 +41,9 @@ def test_synthetic_files_load_and_carry_the_truth(small_dataset):
         ds = load_drilloff_series(out / "drilloff.csv")
     drops = load_drop_tests(out / "drops.csv")
     assert len(ds) == 3 and [d.kind for d in drops] == ["head", "head", "string", "string"]
+    # The drops fell under the rig's own weight, and the manifest says so.
+    assert [d.weight_n for d in drops] == [362.47] * 4
+    assert truth["drop_weights_n"] == [362.47] * 4
     assert json.loads((out / "truth.json").read_text())["parameters"]["seal_ns_m"] == 700.0
     test = ds.tests[0]
     assert test.head_position_m is not None and test.tool_deflection_m is not None
@@ -92,7 +95,8 @@ def test_simulated_sensors_reproduce_noise_free_data_at_the_truth(tmp_path, pres
 
 def test_drop_tests_alone_recover_rack_pinion_and_seal(small_dataset):
     out, true, _ = small_dataset
-    nominal = preset_config("lab-double-strong", operation__applied_weight_n=446.53)
+    # The lab preset's drilling load (1894.302 N) plays no part in the drops.
+    nominal = preset_config("lab-double-strong")
     drops = load_drop_tests(out / "drops.csv")
     result = fit(nominal, None, drops, progress=False)
     assert result.free == ("rack_pinion_ns_m", "seal_ns_m")
