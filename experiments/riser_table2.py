@@ -5,7 +5,7 @@ of both of the thesis's columns between its rows 1.1 and 1.6 puts the third row 
 k = 1.44 (ω_n1) and 1.46 (max Y_G); in our model, the k whose ω_n1 sits at the thesis's
 fraction of the way from ω_n1(1.1) to ω_n1(1.6) is 1.41; and 1.4 is the top of the
 practical range 0.8-1.4 the paper quotes from its reference [3]. (1.3 or 1.5 would sit at
-0.46 or 0.83 of that way, against the thesis's 0.68.)
+0.48 or 0.84 of that way, against the thesis's 0.68.)
 
 Per k: the preset (Table 1, n = 10, 200 s, diffrax Kvaerno5 at rtol 1e-6), the maximum
 |Y| at 414 m, ω_n1 from the linearised model and from the FFT of a free response. Then,
