@@ -221,7 +221,7 @@ SCHEMA: tuple = (
        "U_prev semantics: rock 'surface' (default) or previous blade 'delay' (SPEC §2)",
        choices=("surface", "delay")),
     # [numerics]
-    _k("numerics", "dt_s", "float", "s", _BOTH, "Euler step", lo=0.0, lo_open=True, hi=1e-3,
+    _k("numerics", "dt_s", "float", "s", _BOTH, "time step of numerics.method", lo=0.0, lo_open=True, hi=1e-3,
        range_note="and small enough for the history cells (see rules)"),
     _k("numerics", "duration_s", "float", "s", _BOTH, "simulated time", **_POS,
        range_note="and >= dt_s * save_every"),
@@ -1126,8 +1126,9 @@ def config_reference_markdown() -> str:
         "`weight_n` column replaces it per drop) and W_bot = `rig.weight_bottom_n`. "
         "`operation.applied_weight_n` plays no part in a drop (SPEC §5).",
         f"- **dtype.** `numerics.dtype = \"float32\"` is refused: {FLOAT32_REASON}.",
-        "- **method.** Only `\"euler\"` (explicit Euler, the thesis's integrator) is implemented; "
-        "any other value is refused as not implemented.",
+        "- **method.** `\"imex-euler\"` (the lab presets' default) takes the bit-rock forces "
+        "linearly implicitly and the rig's springs and masses explicitly; `\"euler\"` (the field "
+        "presets' default) is the thesis's explicit Euler. See docs/integration.md.",
         "- **Refusals.** Unknown sections and keys (with the closest valid key suggested), keys "
         "of the other variant (e.g. `operation.wob_n` in a variant-2 config), wrong types (a "
         "boolean is not a number; a quoted number is a string), non-finite numbers, out-of-range "

@@ -67,17 +67,6 @@ def effective_samples(weight, xp=np):
     return xp.sum(weight) ** 2 / xp.sum(weight**2)
 
 
-def first_half(weight, xp=np):
-    """The window's first half: ``weight`` where the cumulative weight is at most half its sum, else 0.
-
-    For a 0/1 window this keeps its first ⌊n/2⌋ samples. The spread of a vibration over the
-    first half beside that over the whole window says how it grows or decays (a growing
-    axial mode and a steady one of the same final spread differ there).
-    """
-    cumulative = xp.cumsum(weight)
-    return xp.where(cumulative <= 0.5 * xp.sum(weight), weight, 0.0)
-
-
 def _trend_fit(time_s, theta, y, weight, harmonics: int, xp):
     """Weighted least squares of y on [1, t - t̄, cos hθ, sin hθ (h ≤ harmonics)]: (coefficients, residuals)."""
     tc = time_s - weighted_mean(time_s, weight, xp)

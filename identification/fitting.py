@@ -11,24 +11,25 @@ is minimised over the free parameters, mapped to stay positive as
 p = p_start exp(z), by Levenberg-Marquardt steps written as an optax gradient
 transformation (``scale_by_levenberg_marquardt``).
 
-Residuals: per drill-off test its WOB, TOB and ROP and, where the files carry the
-tool deflection, that deflection's detrended standard deviation over the window and
-over the window's first half (the axial-motion features: the spread, and how it grows
-or decays) and, where they carry the head position, the head's vibration about its
-trend and 1x-3x unbalance harmonics (the top mass moves by ~ k_s/(M_top w^2) times the
-deflection, which the spreads alone leave on a valley of k_s against R_d; offsets cancel);
-per drop test the position curve, simulated under the rig's own weights (SPEC §5: W_top
-the drop's manifest ``weight_n`` if given, else ``rig.weight_top_n``; never the drilling
-load ``operation.applied_weight_n``). The simulated features come from the simulated
-series sampled like the data (the same sampling step, WOB
-and current averaged over each sample interval as a DAQ does, each test's own
-steady window, Hann-weighted on both sides so that the phase of a limit cycle at the
-window's edges does not leak into the features: ``FitOptions.window_taper``; the
-"measured" values in the report are therefore these weighted averages, not the
-loader's flat ones) and reduced by the loaders' own estimators
-(``identification.estimators``: ROP with the 1x-6x angle harmonics fitted out, TOB by
-eq. B.4 from the RMS current where the data give current), so every estimator bias
-is the same on both sides and cancels.
+Residuals: per drill-off test its WOB, TOB and ROP and, where the files carry the tool
+deflection, that deflection's detrended standard deviation over the window (the axial
+vibration's spread on its limit cycle; the spread's growth, which measures the unknown
+start rather than the rig, is not compared) and, where they carry the head position, the
+head's vibration about its trend and 1x-3x unbalance harmonics (the top mass moves by ~
+k_s/(M_top w^2) times the deflection, which the spreads alone leave on a valley of k_s
+against R_d; offsets cancel); per drop test the position curve, simulated under the
+rig's own weights (SPEC §5: W_top the drop's manifest ``weight_n`` if given, else
+``rig.weight_top_n``; never the drilling load ``operation.applied_weight_n``). The
+simulated features come from the simulated series sampled like the data (the same
+sampling step, WOB and current averaged over each sample interval as a DAQ does; each
+test's data are compared over their own steady window, the simulation over as long a
+stretch after ``FitOptions.settle_s`` of settling, so that neither start matters; Hann-
+weighted on both sides so that the phase of a limit cycle at the window's edges does not
+leak into the features: ``FitOptions.window_taper``; the "measured" values in the report
+are therefore these weighted averages, not the loader's flat ones) and reduced by the
+loaders' own estimators (``identification.estimators``: ROP with the 1x-6x angle
+harmonics fitted out, TOB by eq. B.4 from the RMS current where the data give current),
+so every estimator bias is the same on both sides and cancels.
 
 Jacobians: forward mode (``jax.jacfwd`` of each test's features with respect to
 z, memory independent of the simulated time). Where the bit loses contact
@@ -74,14 +75,14 @@ from identification.data import SteadyDetection
 FIT_PARAMETERS = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu", "tool_stiffness_n_m", "tool_damping_ns_m",
                   "rack_pinion_ns_m", "seal_ns_m")
 ROCK_PARAMETERS = FIT_PARAMETERS[:4]
-FEATURES = ("wob_n", "tob_nm", "rop_m_s", "deflection_std_m", "deflection_std_early_m", "head_vibration_std_m")
-_AXIAL = slice(3, 6)  # the features measured only where the files carry the tool deflection / head position
+FEATURES = ("wob_n", "tob_nm", "rop_m_s", "deflection_std_m", "head_vibration_std_m")
+_AXIAL = slice(3, 5)  # the features measured only where the files carry the tool deflection / head position
 # The head position's trend carries the rotor unbalance at 1x-3x Omega (thesis Fig. 5.18-5.19), fitted
 # out beside it; higher orders would take the axial vibration itself (it is near 4x on the lab rig).
 HEAD_HARMONICS = 3
 # Initial residual scales (re-estimated from the residuals after a first convergence).
 _INITIAL_RELATIVE_SIGMA = {"wob_n": 0.01, "tob_nm": 0.01, "rop_m_s": 0.01, "deflection_std_m": 0.05,
-                          "deflection_std_early_m": 0.05, "head_vibration_std_m": 0.05}
+                          "head_vibration_std_m": 0.05}
 _INITIAL_DROP_SIGMA_M = 1e-3
 
 
@@ -121,6 +122,13 @@ class FitOptions:
       1e-7 change, is chaotic: its means are one draw of a random variable, not a
       function of the parameters, and it is excluded from the fit. (A smooth but
       sensitive response moves ten times less under the ten times smaller kick.)
+    settle_s: the least simulated time [s] before a test's comparison stretch: the
+      data's steady window is compared with as long a stretch of simulation, at the
+      same time from the start, or from ``settle_s`` if the window begins earlier, so
+      that the statistics compared are those of the settled motion on both sides and
+      neither start matters (SPEC §5: a record starts wherever the rig was). On the
+      Table 5.2 tools the axial vibration settles into its limit cycle within 3-6 s.
+      0 compares at the data's own times (a simulation from the data's own start).
     """
 
     max_iterations: int = 40
@@ -134,6 +142,7 @@ class FitOptions:
     drop_points: int = 100
     initial_damping: float = 1e-3
     chaos_limit: float = 3e-4
+    settle_s: float = 6.0
 
     def __post_init__(self):
         if self.window_taper not in estimators.TAPERS:
@@ -195,8 +204,7 @@ def _features(params, settings, sensors, harmonics: int, calibration):
     estimators are the loaders' own (:mod:`identification.estimators`): mean WOB, TOB
     (mean, or eq. B.4 from mean speed and RMS current), ROP (slope with angle
     harmonics), the detrended standard deviation of the tool deflection over the
-    window and over its first half (:func:`estimators.first_half`), and that of the
-    head position about its trend and 1x-3x angle harmonics (the unbalance).
+    window, and that of the head position about its trend and 1x-3x angle harmonics (the unbalance).
     """
     weight, from_current = sensors
     tr = _simulate_pure(params, settings)
@@ -207,9 +215,8 @@ def _features(params, settings, sensors, harmonics: int, calibration):
                     estimators.weighted_mean(tr.tob, weight, jnp))
     rop = estimators.rop_slope(t, theta, tr.u, weight, harmonics, jnp)
     deflection = estimators.vibration_std(t, tr.tool_compression, weight, jnp)
-    early = estimators.vibration_std(t, tr.tool_compression, estimators.first_half(weight, jnp), jnp)
     head = estimators.vibration_std(t, tr.head_position, weight, jnp, theta, min(HEAD_HARMONICS, harmonics))
-    return jnp.stack([wob, tob, rop, deflection, early, head]), tr.fault.step
+    return jnp.stack([wob, tob, rop, deflection, head]), tr.fault.step
 
 
 def _drilloff_value(member, shared, *, settings, harmonics, calibration, free):
@@ -313,11 +320,18 @@ class _Problem:
             if abs(save_every * dt / sample_dt - 1) > 1e-6:
                 raise FitError(f"the sampling step {sample_dt:g} s is not a whole number of simulation steps "
                                f"(numerics.dt_s = {dt:g} s); choose a dt_s that divides it")
-            n_samples = max(len(t.time_s) for t in self.tests)
+            # A record starts wherever the rig was (SPEC §5), the simulation from exact
+            # steady drilling plus a kick: only the settled part of each is comparable.
+            # Each test's data window (its steady part) is compared with a simulated
+            # stretch as long, at the same time from the start where that is at least
+            # settle_s, else starting at settle_s.
+            settle = round(options.settle_s / sample_dt)
+            lengths = [len(t.time_s) - t.steady.start_index for t in self.tests]
+            offsets = [max(t.steady.start_index, settle) for t in self.tests]
+            n_samples = max(o + n for o, n in zip(offsets, lengths))
             duration = n_samples * save_every * dt
-            window = min(float(t.steady.start_s - t.time_s[0]) for t in self.tests)
             run = config.replace({"numerics.duration_s": duration, "numerics.save_every": save_every,
-                                  "analysis.window_start_s": min(window, 0.5 * duration)})
+                                  "analysis.window_start_s": min(offsets) * sample_dt})
             self.settings = dataclasses.replace(run.settings, interval_mean_forces=True)
             self.harmonics = min(
                 estimators.harmonics_resolved(estimators.rotation_angle(t.time_s[t.steady_slice],
@@ -326,7 +340,7 @@ class _Problem:
                 for t in self.tests)
             weight = np.zeros((len(self.tests), self.settings.n_samples))
             for i, t in enumerate(self.tests):
-                weight[i, t.steady.start_index:len(t.time_s)] = self._taper(t)
+                weight[i, offsets[i]:offsets[i] + lengths[i]] = self._taper(t)
             from_current = np.asarray([float(t.averages.torque_source == "motor_current_a") for t in self.tests])
             self.sensors = (jnp.asarray(weight), jnp.asarray(from_current))
             calibration = self.tests[0].calibration
@@ -361,14 +375,14 @@ class _Problem:
                                                         t.calibration))
             else:
                 tob = float(estimators.weighted_mean(t.tob_nm[window], weight))
-            spreads, floor = [np.nan] * 3, [0.0] * 3
+            spreads, floor = [np.nan] * 2, [0.0] * 2
             compliant = not self.config.settings.rigid_coupling
             series = []
             if t.tool_deflection_m is not None and compliant:
                 x = t.tool_deflection_m[window]
-                series += [(0, x, weight, None, 0), (1, x, estimators.first_half(weight), None, 0)]
+                series.append((0, x, weight, None, 0))
             if t.head_position_m is not None and compliant:
-                series.append((2, t.head_position_m[window], weight, theta, min(HEAD_HARMONICS, self.harmonics)))
+                series.append((1, t.head_position_m[window], weight, theta, min(HEAD_HARMONICS, self.harmonics)))
             for j, x, w, angle, orders in series:
                 spreads[j] = float(estimators.vibration_std(time, x, w, np, angle, orders))
                 floor[j] = _spread_standard_error(spreads[j], float(np.var(np.diff(x)) / 2),

@@ -395,9 +395,14 @@ def test_float32_refused_with_reason(tmp_path):
     assert load_config({"variant": 1}, ["numerics.dtype=float64"]).get("numerics.dtype") == "float64"
 
 
-def test_method_not_implemented():
-    refused({"variant": 1}, ["numerics.method=rk4"], "numerics.method", "rk4", "not implemented",
-            '"euler"')
+def test_unknown_method_is_refused_with_the_implemented_ones():
+    refused({"variant": 1}, ["numerics.method=rk4"], "numerics.method", "rk4", '"euler"', '"imex-euler"')
+
+
+def test_method_defaults_per_variant_and_either_can_be_chosen():
+    assert load_config({"preset": "lab-single-strong"}).settings.method == "imex-euler"
+    assert load_config({"variant": 1}).settings.method == "euler"
+    assert load_config({"preset": "lab-rigid"}, {"numerics.method": "euler"}).settings.method == "euler"
 
 
 def test_duration_shorter_than_one_sample(tmp_path):

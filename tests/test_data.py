@@ -873,22 +873,6 @@ def test_unsteady_end_of_record_warns(tmp_path):
     assert data[0].steady.final_rop_spread < 0.05
 
 
-@settings(max_examples=60, deadline=None)
-@given(n=st.integers(1, 400), lead=st.integers(0, 50), tail=st.integers(0, 50))
-def test_first_half_keeps_the_first_half_of_the_window_in_numpy_and_jax(n, lead, tail):
-    # The fit's early-spread feature must split the data's window and the simulated one at the
-    # same sample, whatever samples lie outside the window.
-    import jax.numpy as jnp
-
-    from identification.estimators import first_half
-
-    weight = np.concatenate([np.zeros(lead), np.ones(n), np.zeros(tail)])
-    half = first_half(weight)
-    assert half.sum() == n // 2
-    assert np.all(half[lead:lead + n // 2] == 1) and np.all(half[:lead] == 0)
-    np.testing.assert_array_equal(np.asarray(first_half(jnp.asarray(weight), jnp)), half)
-
-
 def blade_locked_stick_slip(duration=4.0, fs=1000.0, omega=24.874, rop=1.3e-3, onset_s=None, seed=0):
     """The rigid tool's limit cycle: per blade pass (2 blades) the bit cuts for 40 % of the period and
     stands still for the rest, with ~100 N of WOB chatter; before ``onset_s`` (if given) it drills

@@ -74,15 +74,17 @@ def test_noise_free_synthetic_averages_equal_the_simulator(tmp_path):
 def test_simulated_sensors_reproduce_noise_free_data_at_the_truth(tmp_path, preset):
     # The fit computes its features from the simulated series with the loaders' own
     # estimators, sampled like the data: at the true parameters every residual vanishes
-    # (to the round-off of another compilation), whatever the estimators' biases.
-    cfg = preset_config(preset, operation__applied_weight_n=446.53)
+    # (to the round-off of another compilation), whatever the estimators' biases. These data
+    # start where the simulation starts, so settle_s = 0 compares at the data's own times.
+    cfg = preset_config(preset)
     make_lab_dataset(cfg, tmp_path, applied_weights_n=[1500.0, 1900.0, 2300.0], duration_s=1.0,
                      noise=SensorNoise.none(), progress=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds = load_drilloff_series(tmp_path / "drilloff.csv")
     free = ("epsilon_pa", "zeta")
-    problem = _Problem(cfg, ds, None, free, FitOptions(), {n: float(getattr(cfg.params, n)) for n in free})
+    problem = _Problem(cfg, ds, None, free, FitOptions(settle_s=0.0),
+                       {n: float(getattr(cfg.params, n)) for n in free})
     value, _, _, _ = problem.drilloff(jax.numpy.zeros(2), jacobian=False)
     measured = problem.measured
     assert problem.harmonics == SteadyDetection.harmonics == 6
@@ -231,10 +233,10 @@ def test_a_forward_derivative_that_disagrees_with_the_secant_marks_the_test_roug
 
 
 def test_the_shipped_example_fit_recovers_the_truth():
-    # data/examples is what `drilljax demo` fits. Its axial vibration grows from the start kick,
-    # and the deflection's spread alone left k_s and R_d on a valley: with the seed-2017 noise
-    # the fit landed at k_s -28 %, R_d +12 % (at ~20 standard errors), its sigma floor 20x too
-    # wide. The head's vibration (~k_s/(M_top w^2) times the deflection's) separates them.
+    # data/examples is what `drilljax demo` fits: 6 tests of 12 s and 4 drops under
+    # rig.weight_top_n, made by the independent reference (experiments/lab_reference.py,
+    # explicit Euler at 2.5e-7 s) from its "lab" start with random kicks, fitted from the
+    # nominal preset (rig.toml) as a lab user would.
     from pathlib import Path
 
     from drilljax.config import load_config
@@ -250,3 +252,28 @@ def test_the_shipped_example_fit_recovers_the_truth():
     for name, est in result.parameters.items():
         assert est["value"] == pytest.approx(truth[name], rel=tolerance.get(name, 0.02)), name
         assert abs(est["value"] - truth[name]) < 4 * est["stderr"], name
+
+
+def test_the_compared_statistics_do_not_depend_on_the_records_start(tmp_path):
+    # Two records of the same rig from different starts (kicks of 1 % and 4 %): once both have
+    # settled into the limit cycle their window statistics agree, and the fit's simulation (from
+    # its own start, settled for settle_s) reproduces them. A growth-of-the-transient feature
+    # would not: it measures the start.
+    cfg = preset_config("lab-single-strong", rig__tool="custom", rig__tool_stiffness_n_m=150e3,
+                        rig__tool_damping_ns_m=1500.0, operation__omega_rad_s=28.0)
+    measured = []
+    for kick, folder in ((0.01, tmp_path / "a"), (0.04, tmp_path / "b")):
+        make_lab_dataset(cfg, folder, applied_weights_n=[2200.0], duration_s=8.0, perturbation=kick,
+                         noise=SensorNoise.none(), progress=False, drop_kinds=())
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ds = load_drilloff_series(folder / "drilloff.csv", steady_start_s=5.0)
+        free = ("epsilon_pa",)
+        problem = _Problem(cfg, ds, None, free, FitOptions(settle_s=6.0), {"epsilon_pa": cfg.params.epsilon_pa})
+        value, _, _, _ = problem.drilloff(jax.numpy.zeros(1), jacobian=False)
+        measured.append(problem.measured[0])
+    simulated = value[0]
+    np.testing.assert_allclose(measured[0][:3], measured[1][:3], rtol=1e-3)  # WOB, TOB, ROP
+    np.testing.assert_allclose(simulated[:3], measured[0][:3], rtol=1e-3)
+    np.testing.assert_allclose(measured[0][3:], measured[1][3:], rtol=1e-2)  # deflection, head spreads
+    np.testing.assert_allclose(simulated[3:], measured[0][3:], rtol=1e-2)
