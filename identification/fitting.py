@@ -705,12 +705,13 @@ def _chaotic(spread, shrink, options: FitOptions):
 
 def _friction_band_advice(config) -> str:
     limit = friction_band_dt_limit_s(config.params, config.settings.rigid_coupling)
-    if config.dt_s <= limit:
-        return ""
-    return (f" Note: numerics.dt_s = {config.dt_s:g} s is above {limit:.2g} s, the explicit-Euler stability limit "
-            "inside the friction contact band (drilljax.lab_rig.friction_band_dt_limit_s); where the bit "
-            "vibrates through V = 0 this chaos may be an integration artifact (on the rigid tool it is: regular at "
-            f"dt_s <= 1e-6 s); try a dt_s below {limit:.2g} s that divides the sampling step.")
+    if config.settings.method == "euler" and config.dt_s > limit:
+        return (f" Note: numerics.method = \"euler\" at numerics.dt_s = {config.dt_s:g} s is above {limit:.2g} s, "
+                "the explicit-Euler stability limit inside the friction contact band "
+                "(drilljax.lab_rig.friction_band_dt_limit_s); where the bit vibrates through V = 0 this chaos may be "
+                "an integration artifact (on the rigid tool it is): use numerics.method = \"imex-euler\".")
+    return (" Such chaos can be the rig's own: the rigid tool at 1900 N, 31.41 rad/s is chaotic in the "
+            "continuous model (docs/integration.md); fit tests from a regular range of weights.")
 
 
 def default_free(dataset, drops, config) -> tuple:

@@ -16,6 +16,9 @@ from identification.synthetic import SensorNoise, make_lab_dataset
 
 # Drops fall under rig.weight_top_n (362.47 N), whatever operation.applied_weight_n (SPEC §5).
 TRUE = {"rig.rack_pinion_ns_m": 190.0, "rig.seal_ns_m": 700.0, "rock.epsilon_pa": 1.1 * 116.729e6}
+# These unit tests fit short records that drilljax made from its own start: compare at the data's own
+# times (settle_s = 0). The default, settled comparison is tested on data from other starts below.
+SAME_START = FitOptions(settle_s=0.0)
 
 
 @pytest.fixture(scope="module")
@@ -115,12 +118,12 @@ def test_fit_compiles_once_per_dataset_shape(small_dataset):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds = load_drilloff_series(out / "drilloff.csv")
-    fit(nominal, ds, None, free=("epsilon_pa", "sigma_pa"), progress=False)
+    fit(nominal, ds, None, free=("epsilon_pa", "sigma_pa"), options=SAME_START, progress=False)
     compiles = []
     jax.monitoring.register_event_duration_secs_listener(
         lambda name, *_a, **_k: compiles.append(name) if "backend_compile" in name else None)
     # Same shapes, other values: a different start must reuse every compiled function.
-    result = fit(nominal, ds, None, free=("epsilon_pa", "sigma_pa"), start={"epsilon_pa": 1.2e8},
+    result = fit(nominal, ds, None, free=("epsilon_pa", "sigma_pa"), start={"epsilon_pa": 1.2e8}, options=SAME_START,
                  progress=False)
     assert compiles == []
     assert result.parameters["epsilon_pa"]["value"] > 0
@@ -134,7 +137,8 @@ def test_a_start_worse_than_the_config_yields_to_the_config(small_dataset):
         warnings.simplefilter("ignore")
         ds = load_drilloff_series(out / "drilloff.csv")
     eps = true.params.epsilon_pa
-    result = fit(true, ds, None, free=("epsilon_pa", "sigma_pa"), start={"epsilon_pa": 0.6 * eps}, progress=False)
+    result = fit(true, ds, None, free=("epsilon_pa", "sigma_pa"), start={"epsilon_pa": 0.6 * eps},
+                 options=SAME_START, progress=False)
     assert any("started from the config's values" in w for w in result.warnings)
     assert result.parameters["epsilon_pa"]["start"] == pytest.approx(eps, rel=1e-12)
     assert result.parameters["epsilon_pa"]["value"] == pytest.approx(eps, rel=0.02)
@@ -153,7 +157,8 @@ def test_a_fitted_config_with_custom_tool_constants_fits_again(small_dataset):
         warnings.simplefilter("ignore")
         ds = load_drilloff_series(out / "drilloff.csv")
     custom = true.replace({"rig.tool": "custom", "rig.tool_stiffness_n_m": 700e3, "rig.tool_damping_ns_m": 2300.0})
-    result = fit(custom, ds, None, free=("epsilon_pa",), options=FitOptions(max_iterations=2), progress=False)
+    result = fit(custom, ds, None, free=("epsilon_pa",), options=FitOptions(max_iterations=2, settle_s=0.0),
+                    progress=False)
     assert result.fixed["tool_stiffness_n_m"] == 700e3
     assert result.fitted_config.params.tool_stiffness_n_m == 700e3
 
@@ -179,27 +184,28 @@ def test_friction_band_step_limit():
         limit * (p.mass_bottom_kg + p.mass_top_kg) / p.mass_bottom_kg)
 
 
-def test_rigid_tool_chaos_at_dt_1e5_is_refused_and_gone_below_the_friction_band_limit(tmp_path):
+def test_rigid_tool_chaos_of_explicit_euler_is_refused_and_gone_with_imex_euler(tmp_path):
     # The rigid tool chatters at ~300 Hz; its bit passes V = 0 every cycle. At dt = 1e-5 s
     # explicit Euler is unstable in the friction band and the runs are chaotic: the fit refuses,
-    # and says why. Below the limit the same rig is regular and its tests are all kept.
-    rigid = preset_config("lab-rigid", operation__applied_weight_n=446.53)
+    # and says why. With the stiff-aware step the same rig is regular and its tests are all kept.
+    rigid = preset_config("lab-rigid", numerics__method="euler")
     make_lab_dataset(rigid, tmp_path / "coarse", applied_weights_n=[1900.0, 2000.0, 2100.0], duration_s=2.0,
                      seed=5, progress=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds = load_drilloff_series(tmp_path / "coarse" / "drilloff.csv")
     with pytest.raises(FitError, match="of 3 drill-off tests are chaotic.*integration artifact"):
-        fit(rigid, ds, None, progress=False)
+        fit(rigid, ds, None, options=SAME_START, progress=False)
 
-    fine = rigid.replace({"numerics.dt_s": 2.5e-7})
-    make_lab_dataset(fine, tmp_path / "fine", applied_weights_n=[1300.0, 1600.0, 1900.0], duration_s=1.0,
+    stiff = preset_config("lab-rigid", numerics__dt_s=2.5e-6)
+    assert stiff.settings.method == "imex-euler"
+    make_lab_dataset(stiff, tmp_path / "stiff", applied_weights_n=[1300.0, 1600.0], duration_s=1.0,
                      seed=5, progress=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        ds = load_drilloff_series(tmp_path / "fine" / "drilloff.csv")
+        ds = load_drilloff_series(tmp_path / "stiff" / "drilloff.csv")
     free = ("epsilon_pa",)
-    problem = _Problem(fine, ds, None, free, FitOptions(), {"epsilon_pa": fine.params.epsilon_pa})
+    problem = _Problem(stiff, ds, None, free, SAME_START, {"epsilon_pa": stiff.params.epsilon_pa})
     spread, shrink = problem.measure_chaos(jax.numpy.zeros(1))
     assert np.all(spread[:, :3] < 1e-3)
     assert np.all(shrink < 0.2)  # moves in proportion to the kick: smooth, not chaotic
@@ -210,7 +216,7 @@ def test_a_forward_derivative_that_disagrees_with_the_secant_marks_the_test_roug
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds = load_drilloff_series(out / "drilloff.csv")
-    problem = _Problem(true, ds, None, ("sigma_pa",), FitOptions(), {"sigma_pa": true.params.sigma_pa})
+    problem = _Problem(true, ds, None, ("sigma_pa",), SAME_START, {"sigma_pa": true.params.sigma_pa})
     z = jax.numpy.zeros(1)
     value, jac, _, methods = problem.drilloff(z, jacobian=True)
     smooth = [i for i, m in enumerate(methods) if m == "forward-mode"]
@@ -218,7 +224,7 @@ def test_a_forward_derivative_that_disagrees_with_the_secant_marks_the_test_roug
     np.testing.assert_allclose(jac[smooth, :3, 0], problem._secant(z, smooth)[:, :3, 0], rtol=0.05, atol=1e-9)
 
     # A secant three times the forward-mode derivative: the response is "rough".
-    fresh = _Problem(true, ds, None, ("sigma_pa",), FitOptions(), {"sigma_pa": true.params.sigma_pa})
+    fresh = _Problem(true, ds, None, ("sigma_pa",), SAME_START, {"sigma_pa": true.params.sigma_pa})
     real = fresh._secant
     fresh._secant = lambda zz, tests: 3.0 * real(zz, tests)
     _, jac, _, methods = fresh.drilloff(z, jacobian=True)
