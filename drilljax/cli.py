@@ -110,7 +110,7 @@ DEMO_DATA = Path(__file__).resolve().parents[1] / "data" / "examples"
 
 
 def _demo_identification(out: Path, quiet: bool) -> None:
-    """Regress and fit the shipped synthetic dataset; print truth, regression and fit side by side."""
+    """Regress and fit the shipped lab-like dataset; print truth, regression and fit side by side."""
     import json
     import warnings
 
@@ -122,7 +122,7 @@ def _demo_identification(out: Path, quiet: bool) -> None:
         return
     rig = load_config(DEMO_DATA / "rig.toml")
     truth = json.loads((DEMO_DATA / "truth.json").read_text())["parameters"]
-    print(f"\n== Identification on {DEMO_DATA} (synthetic: the truth is known)")
+    print(f"\n== Identification on {DEMO_DATA} (lab-like data from an independent reference: the truth is known)")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         reg = run_regression(DEMO_DATA / "drilloff.csv", rig, out / "regress")

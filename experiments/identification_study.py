@@ -63,6 +63,7 @@ from __future__ import annotations  # noqa: I001  (drilljax before jax: it sets 
 
 import argparse
 import dataclasses
+import json
 import math
 import sys
 import time
@@ -165,14 +166,81 @@ def _seed_int(*parts) -> int:
     return int(np.random.SeedSequence(list(parts)).generate_state(1)[0])
 
 
+def reference_drilloff(truth, weight: float, *, dt_s: float, duration_s: float, seed: int) -> dict:
+    """One drill-off test of the Config ``truth`` at ``weight`` [N] by the reference.
+
+    The ``"lab"`` start with the random kick drawn from ``seed``, sampled at 1 kHz
+    (numba, GIL released: runs in a thread).
+    """
+    return reference_run(_reference_params(truth, weight), dt_s=dt_s, duration_s=duration_s,
+                         window_start_s=0.5 * duration_s, start="lab", seed=seed,
+                         sample_every_s=1.0 / SAMPLE_RATE_HZ)
+
+
 def drilloff_job(tool: str, seed: int, i: int, weight: float, size: dict) -> dict:
-    """One drill-off test by the reference (numba, GIL released: runs in a thread)."""
-    truth = true_config(tool, seed)
-    p = _reference_params(truth, weight)
-    out = reference_run(p, dt_s=size["dt_s"], duration_s=size["duration_s"],
-                        window_start_s=0.5 * size["duration_s"], start="lab",
-                        seed=_seed_int(seed, 7, i, list(TOOLS).index(tool)), sample_every_s=1.0 / SAMPLE_RATE_HZ)
-    return out
+    """One drill-off test of a study draw by the reference (runs in a thread)."""
+    return reference_drilloff(true_config(tool, seed), weight, dt_s=size["dt_s"], duration_s=size["duration_s"],
+                              seed=_seed_int(seed, 7, i, list(TOOLS).index(tool)))
+
+
+def simulate_lab_data(truth, weights, kick_seeds, rng, *, dt_s: float, duration_s: float, tool_label: str,
+                      pool, noise: SensorNoise = SensorNoise(),
+                      calibration: TorqueCalibration = TorqueCalibration(), drop_kinds=DROP_KINDS) -> dict:
+    """A lab dataset of the Config ``truth`` by the reference, in memory, as the DAQ records it.
+
+    One drill-off test per ``weights`` [N], each from the ``"lab"`` start with the kick of
+    its ``kick_seeds`` entry, run in ``pool``; the drops (``drop_kinds``) fall under the
+    rig's own weight ``rig.weight_top_n`` (SPEC §5). ``rng`` (a NumPy Generator) draws the
+    sensor noise, the unbalance phases and the position offsets, test by test, then the
+    drops'. Returns ``files`` ({relative name: DataFrame}), the manifests ``manifest``
+    and ``drops`` (lists of rows), ``tests`` (per test: kick, start, reference time and
+    late-half statistics) and ``drop_weights_n``.
+    """
+    weights = [float(w) for w in weights]
+    futures = [pool.submit(reference_drilloff, truth, w, dt_s=dt_s, duration_s=duration_s, seed=s)
+               for w, s in zip(weights, kick_seeds, strict=True)]
+    p = truth.params
+    omega0 = float(p.omega_rad_s)
+    manifest, files, runs = [], {}, []
+    for i, (w, fut) in enumerate(zip(weights, futures, strict=True)):
+        out = fut.result()
+        name = f"drilloff/test_{i + 1:02d}.csv"
+        files[name] = _sensors(out["samples"], omega0, rng, noise, calibration)
+        manifest.append({"test_id": f"T{i + 1:02d}", "file": name, "applied_weight_n": w,
+                         "omega_rad_s": omega0, "bhp_psi": float(p.bhp_psi), "flow_gpm": float(p.flow_gpm),
+                         "tool": tool_label})
+        runs.append({"test_id": f"T{i + 1:02d}", "applied_weight_n": w, "kick": out["kick"],
+                     "d0_m": out["d0_m"], "v0_m_s": out["v0_m_s"], "reference_wall_s": out["wall_s"],
+                     "late_half_rop_m_s": out["rop_m_s"], "late_half_wob_n": out["wob_n"],
+                     "late_half_tob_nm": out["tob_nm"], "v_min_m_s": out["v_min"]})
+    drops = []
+    w_top = float(p.weight_top_n)  # the rig's own weight (SPEC §5), never the applied weight
+    for j, kind in enumerate(drop_kinds):
+        t, pos = reference_drop(_reference_params(truth, p.applied_weight_n), kind, dt_s=dt_s,
+                                duration_s=DROP_DURATION_S, weight_top_n=w_top,
+                                sample_every_s=1.0 / SAMPLE_RATE_HZ)
+        pos = pos + rng.normal(0, noise.drop_position_m, t.size)
+        pos[0] = 0.0  # "0 at release"
+        name = f"drops/drop_{j + 1:02d}.csv"
+        files[name] = pd.DataFrame({"time_s": t, "position_m": pos})
+        drops.append({"test_id": f"D{j + 1:02d}", "file": name, "kind": kind, "weight_n": w_top})
+    return {"files": files, "manifest": manifest, "drops": drops, "tests": runs,
+            "drop_weights_n": [w_top] * len(drop_kinds)}
+
+
+def write_lab_data(folder: Path, data: dict, record: dict, decimals: dict | None = None) -> None:
+    """Write ``simulate_lab_data``'s files, the two manifests and ``truth.json`` under ``folder``.
+
+    ``decimals`` ({column: n}): round those columns of the series files to n decimals
+    before writing (default: none, every value as ``drilljax.io.write_csv`` writes it).
+    """
+    for name, frame in data["files"].items():
+        if decimals:
+            frame = frame.round({k: v for k, v in decimals.items() if k in frame.columns})
+        dio.write_csv(folder / name, frame)
+    dio.write_csv(folder / "drilloff.csv", pd.DataFrame(data["manifest"]))
+    dio.write_csv(folder / "drops.csv", pd.DataFrame(data["drops"]))
+    dio.write_json(folder / "truth.json", record)
 
 
 def make_dataset(tool: str, seed: int, folder: Path, size: dict, pool) -> dict:
@@ -181,34 +249,13 @@ def make_dataset(tool: str, seed: int, folder: Path, size: dict, pool) -> dict:
     truth = true_config(tool, seed)
     user = user_config(tool)
     weights = np.linspace(*TOOLS[tool]["weights"], size["n_tests"])
-    futures = [pool.submit(drilloff_job, tool, seed, i, float(w), size) for i, w in enumerate(weights)]
+    stream = list(TOOLS).index(tool)
     noise, calibration = SensorNoise(), TorqueCalibration()
-    rng = np.random.default_rng([seed, 11, list(TOOLS).index(tool)])
+    rng = np.random.default_rng([seed, 11, stream])
+    data = simulate_lab_data(truth, weights, [_seed_int(seed, 7, i, stream) for i in range(len(weights))], rng,
+                             dt_s=size["dt_s"], duration_s=size["duration_s"], tool_label=user.tool, pool=pool,
+                             noise=noise, calibration=calibration)
     p = truth.params
-    omega0 = float(p.omega_rad_s)
-    manifest, files, runs = [], {}, []
-    for i, (w, fut) in enumerate(zip(weights, futures, strict=True)):
-        out = fut.result()
-        name = f"drilloff/test_{i + 1:02d}.csv"
-        files[name] = _sensors(out["samples"], omega0, rng, noise, calibration)
-        manifest.append({"test_id": f"T{i + 1:02d}", "file": name, "applied_weight_n": float(w),
-                         "omega_rad_s": omega0, "bhp_psi": float(p.bhp_psi), "flow_gpm": float(p.flow_gpm),
-                         "tool": user.tool})
-        runs.append({"test_id": f"T{i + 1:02d}", "applied_weight_n": float(w), "kick": out["kick"],
-                     "d0_m": out["d0_m"], "v0_m_s": out["v0_m_s"], "reference_wall_s": out["wall_s"],
-                     "late_half_rop_m_s": out["rop_m_s"], "late_half_wob_n": out["wob_n"],
-                     "late_half_tob_nm": out["tob_nm"], "v_min_m_s": out["v_min"]})
-    drops = []
-    w_top = float(p.weight_top_n)  # the rig's own weight (SPEC §5), never the applied weight
-    for j, kind in enumerate(DROP_KINDS):
-        t, pos = reference_drop(_reference_params(truth, p.applied_weight_n), kind, dt_s=size["dt_s"],
-                                duration_s=DROP_DURATION_S, weight_top_n=w_top,
-                                sample_every_s=1.0 / SAMPLE_RATE_HZ)
-        pos = pos + rng.normal(0, noise.drop_position_m, t.size)
-        pos[0] = 0.0  # "0 at release"
-        name = f"drops/drop_{j + 1:02d}.csv"
-        files[name] = pd.DataFrame({"time_s": t, "position_m": pos})
-        drops.append({"test_id": f"D{j + 1:02d}", "file": name, "kind": kind, "weight_n": w_top})
     record = {
         "source": "experiments/identification_study.py with experiments.lab_reference (numba explicit Euler)",
         "tool": tool, "seed": seed, "dt_s": size["dt_s"], "start": "lab", "duration_s": size["duration_s"],
@@ -216,18 +263,25 @@ def make_dataset(tool: str, seed: int, folder: Path, size: dict, pool) -> dict:
         "parameters": {k: float(v) for k, v in p._asdict().items() if k != "perturbation"},
         "user_config": {k: float(getattr(user.params, k)) for k in ("tool_stiffness_n_m", "tool_damping_ns_m",
                                                                      "rack_pinion_ns_m", "seal_ns_m")},
-        "tests": runs, "drop_weights_n": [w_top] * len(DROP_KINDS),
+        "tests": data["tests"], "drop_weights_n": data["drop_weights_n"],
         "noise": dataclasses.asdict(noise),
         "torque_calibration": dataclasses.asdict(calibration),
         "generate_seconds": time.perf_counter() - t0,
     }
-    for name, frame in files.items():
-        dio.write_csv(folder / name, frame)
-    dio.write_csv(folder / "drilloff.csv", pd.DataFrame(manifest))
-    dio.write_csv(folder / "drops.csv", pd.DataFrame(drops))
-    dio.write_json(folder / "truth.json", record)
+    write_lab_data(folder, data, record)
     user.write_toml(folder / "rig.toml")
     return record
+
+
+def _existing(folder: Path, size: dict):
+    """The truth record of a dataset already in ``folder`` made at ``size``, else None."""
+    try:
+        record = json.loads((folder / "truth.json").read_text())
+    except (OSError, ValueError):
+        return None
+    same = (record.get("dt_s") == size["dt_s"] and record.get("duration_s") == size["duration_s"]
+            and len(record.get("tests", ())) == size["n_tests"] and (folder / "drops.csv").exists())
+    return record if same else None
 
 
 # ---------------------------------------------------------------- identification
@@ -323,7 +377,8 @@ def summary_markdown(frame: pd.DataFrame, size: dict, wall_s: float, partial: bo
              + ("QUICK (CI size; the fit stops after one iteration per pass; numbers not meaningful). "
                 if size["fit_options"] is not None else "")
              + (f"PARTIAL (the study is still running): {wall_s / 60:.1f} min so far." if partial
-              else f"Whole study: {wall_s / 60:.1f} min."), "",
+                else f"Whole study: {wall_s / 60:.1f} min." if np.isfinite(wall_s)
+                else "Merged from runs in parallel (fit times per draw below)."), "",
              "| tool | draws | regression median / max abs error % (rock) | fit median / max abs error % (all free) "
              "| coverage abs(err) <= 2 SE | refused | not converged | fit time median / max [s] |",
              "|---|---|---|---|---|---|---|---|"]
@@ -375,6 +430,13 @@ def main(argv=None) -> int:
                     "(default: all; --quick: double-strong)")
     ap.add_argument("--seeds", default=None, help="comma-separated draw seeds (default 1,2,3,4,5; --quick: 1)")
     ap.add_argument("--jobs", type=int, default=2, help="threads generating the data (default 2)")
+    ap.add_argument("--data", default=None,
+                    help="folder of the draws' datasets (default: OUT/identification_study_data)")
+    ap.add_argument("--reuse-data", action="store_true",
+                    help="fit a draw's dataset already in --data (same dt, duration, tests) instead of making it again")
+    ap.add_argument("--combine", default=None, metavar="CSV,CSV",
+                    help="only merge the rows of earlier runs' identification_study.csv files (e.g. one run per tool "
+                         "in parallel) into OUT's CSV and summary")
     args = ap.parse_args(argv)
     size = dict(QUICK if args.quick else FULL)
     if size["fit_options"] == "quick":
@@ -387,7 +449,21 @@ def main(argv=None) -> int:
         ap.error(f"unknown tools {unknown}; choose among {', '.join(TOOLS)}")
     seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else list(size["seeds"])
     out = Path(args.out)
-    data_root = out / "identification_study_data"
+    if args.combine:
+        frame = pd.concat([pd.read_csv(f, keep_default_na=False, na_values=[""]) for f in args.combine.split(",")],
+                          ignore_index=True)
+        frame["refusal"] = frame["refusal"].fillna("")
+        for col in ("excluded_tests", "rough_tests"):
+            frame[col] = frame[col].fillna("").astype(str)
+        order = {t: i for i, t in enumerate(TOOLS)}
+        frame = frame.sort_values(["tool", "seed"], key=lambda c: c.map(order) if c.name == "tool" else c,
+                                  kind="stable")
+        dio.write_csv(out / "identification_study.csv", frame)
+        text = summary_markdown(frame, size, math.nan)
+        dio.write_text(out / "identification_study.md", text)
+        print(text)
+        return 0
+    data_root = Path(args.data) if args.data else out / "identification_study_data"
     t_all = time.perf_counter()
 
     # compile the reference once
@@ -398,7 +474,8 @@ def main(argv=None) -> int:
         for seed in seeds:  # draw-major: a run stopped early has whole draws of every tool
             for tool in tools:
                 folder = data_root / tool.replace("/", "_") / f"seed_{seed}"
-                truths[(tool, seed)] = make_dataset(tool, seed, folder, size, pool)
+                truths[(tool, seed)] = (_existing(folder, size) if args.reuse_data else None) \
+                    or make_dataset(tool, seed, folder, size, pool)
                 folders[(tool, seed)] = folder
                 print(f"== data {tool}, seed {seed}: {truths[(tool, seed)]['generate_seconds']:.1f} s "
                       f"-> {folder}", flush=True)

@@ -84,7 +84,7 @@ def test_demo_runs_and_prints_summaries(tmp_path, capsys):
 
 
 def test_synth_regress_fit_and_the_fitted_config_simulates(tmp_path, capsys):
-    rig = _write(tmp_path, 'variant = 2\npreset = "lab-double-strong"\n[operation]\napplied_weight_n = 446.53\n')
+    rig = _write(tmp_path, 'variant = 2\npreset = "lab-double-strong"\n')
     data = tmp_path / "data"
     assert main(["synth", "--config", str(rig), "--weights", "1400:2200:3", "--duration", "1.0",
                  "--out", str(data)]) == 0
