@@ -7,9 +7,12 @@ measures, on the ``lab-rigid`` preset (Table 5.1):
 
 1. the window means over a range of dt, each twice with the start kick changed by 1e-5
    (relative): the spread says whether the run is chaotic, the trend how ROP converges;
+   for explicit Euler (``numerics.method = "euler"``, the thesis's scheme, the subject of
+   the study) and, beside it, the preset's default ``"imex-euler"`` (column ``method``);
 2. at dt below the limit, d ln(mean ROP)/d ln ε by forward mode (``jax.jacfwd``) against
    central differences of half-width h = 2e-2, 2e-3, 2e-4: the pathwise derivative follows
-   fine wiggles, the wide secant the trend (why the fit checks each test for roughness).
+   fine wiggles, the wide secant the trend (why the fit checks each test for roughness);
+   with explicit Euler at 2.5e-7 s, and with imex-euler at the default 1e-5 s.
 
 Writes results/rigid_tool_dt.csv, results/rigid_tool_roughness.csv, results/rigid_tool_dt.png.
 
@@ -46,24 +49,26 @@ def means(cfg, kick):
             "bit_bounce_fraction": float(s.bit_bounce_fraction), "v_std_m_s": float(np.std(np.asarray(tr.v)[half:]))}
 
 
-def dt_table(weight, duration, dts):
+def dt_table(weight, duration, dts, method="euler"):
     rows = []
     for dt in dts:
         cfg = common.config("lab-rigid", {"numerics.duration_s": duration, "operation.applied_weight_n": weight,
-                                          "numerics.dt_s": dt, "numerics.save_every": max(1, round(1e-3 / dt))})
+                                          "numerics.dt_s": dt, "numerics.save_every": max(1, round(1e-3 / dt)),
+                                          "numerics.method": method})
         a, b = means(cfg, KICK), means(cfg, KICK * (1 + 1e-5))
         spread = max(abs(a[k] - b[k]) / abs(a[k]) for k in ("rop_m_s", "wob_n", "tob_nm"))
-        rows.append({"applied_weight_n": weight, "duration_s": duration, "dt_s": dt, **a,
+        rows.append({"method": method, "applied_weight_n": weight, "duration_s": duration, "dt_s": dt, **a,
                      "twin_relative_spread": spread,
                      "euler_band_factor": 2 * dt / friction_band_dt_limit_s(cfg.params, False)})
     return pd.DataFrame(rows)
 
 
-def roughness(weights, duration, dt, steps):
+def roughness(weights, duration, dt, steps, method="euler"):
     rows = []
     for w in weights:
         cfg = common.config("lab-rigid", {"numerics.duration_s": duration, "operation.applied_weight_n": w,
-                                          "numerics.dt_s": dt, "numerics.save_every": round(1e-3 / dt)})
+                                          "numerics.dt_s": dt, "numerics.save_every": round(1e-3 / dt),
+                                          "numerics.method": method})
         p, settings = cfg.params, cfg.settings
 
         def rop(z, p=p, settings=settings):
@@ -72,10 +77,12 @@ def roughness(weights, duration, dt, steps):
         f = jax.jit(rop)
         r0 = float(f(0.0))
         # (dROP/d ln eps) / ROP: ROP itself may be near zero or negative on a bouncing bit.
-        rows.append({"applied_weight_n": w, "method": "forward mode", "h": 0.0, "rop_m_s": r0,
+        rows.append({"integrator": method, "dt_s": dt, "applied_weight_n": w, "method": "forward mode", "h": 0.0,
+                     "rop_m_s": r0,
                      "dlnrop_dlneps": float(jax.jit(jax.jacfwd(rop))(0.0)) / r0})  # forward mode: O(1) memory
         for h in steps:
-            rows.append({"applied_weight_n": w, "method": "central difference", "h": h, "rop_m_s": r0,
+            rows.append({"integrator": method, "dt_s": dt, "applied_weight_n": w, "method": "central difference",
+                         "h": h, "rop_m_s": r0,
                          "dlnrop_dlneps": float((f(h) - f(-h)) / (2 * h)) / r0})
     return pd.DataFrame(rows)
 
@@ -84,33 +91,41 @@ def main(argv=None) -> int:
     args = common.parser(__doc__.splitlines()[0]).parse_args(argv)
     run = common.Run("rigid_tool_dt", args)
     if run.quick:
-        table = dt_table(1500.0, 0.5, (1e-5, 1e-6))
-        rough = roughness((1600.0,), 0.5, 1e-6, (2e-2, 2e-4))
+        table = pd.concat([dt_table(1500.0, 0.5, (1e-5, 1e-6)), dt_table(1500.0, 0.5, (1e-5,), "imex-euler")])
+        rough = pd.concat([roughness((1600.0,), 0.5, 1e-6, (2e-2, 2e-4)),
+                           roughness((1600.0,), 0.5, 1e-5, (2e-2, 2e-4), "imex-euler")])
     else:
-        table = dt_table(1500.0, 2.0, (1e-5, 4e-6, 1e-6, 4e-7, 2e-7, 1e-7))
-        rough = roughness((1300.0, 1600.0, 1900.0), 4.0, 2.5e-7, (2e-2, 2e-3, 2e-4))
+        table = pd.concat([dt_table(1500.0, 2.0, (1e-5, 4e-6, 1e-6, 4e-7, 2e-7, 1e-7)),
+                           dt_table(1500.0, 2.0, (2e-5, 1e-5, 4e-6, 1e-6), "imex-euler")])
+        steps = (2e-2, 2e-3, 2e-4)
+        rough = pd.concat([roughness((1300.0, 1600.0, 1900.0), 4.0, 2.5e-7, steps),
+                           roughness((1300.0, 1600.0, 1900.0), 4.0, 1e-5, steps, "imex-euler")])
     run.csv("rigid_tool_dt.csv", table)
     run.csv("rigid_tool_roughness.csv", rough)
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
-    ax1.semilogx(table.dt_s, table.rop_m_s * 1e3, "o-", color="C0")
+    for (method, g), c in zip(table.groupby("method", sort=False), ("C0", "C2")):
+        ax1.semilogx(g.dt_s, g.rop_m_s * 1e3, "o-", color=c, label=f"{method}: mean ROP")
     limit = friction_band_dt_limit_s(common.config("lab-rigid").params, False)
     ax1.axvline(limit, color="k", ls="--", lw=1, label=f"friction-band limit {limit:.2g} s")
-    ax1.set_xlabel("Euler step dt [s]")
+    ax1.set_xlabel("step dt [s]")
     ax1.set_ylabel("mean ROP [mm/s]")
     ax1.set_title("lab-rigid, 1500 N: mean ROP against dt")
     ax1.legend(loc="lower left")
     ax1b = ax1.twinx()
-    ax1b.loglog(table.dt_s, table.twin_relative_spread, "s:", color="C3")
-    ax1b.set_ylabel("twin-run spread (kick × (1+1e-5)) [-]", color="C3")
-    for w, g in rough.groupby("applied_weight_n"):
+    for (method, g), m in zip(table.groupby("method", sort=False), ("s", "^")):
+        ax1b.loglog(g.dt_s, g.twin_relative_spread, m + ":", color="C3")
+    ax1b.set_ylabel("twin-run spread (kick × (1+1e-5)) [-]; ■ euler, ▲ imex", color="C3")
+    for (integ, w), g in rough.groupby(["integrator", "applied_weight_n"], sort=False):
         fd = g[g.method == "central difference"]
         fm = g[g.method == "forward mode"].dlnrop_dlneps.iloc[0]
-        ax2.semilogx(fd.h, fd.dlnrop_dlneps, "o-", label=f"{w:.0f} N (forward mode {fm:.3g})")
+        ax2.semilogx(fd.h, fd.dlnrop_dlneps, "o-" if integ == "euler" else "^--",
+                     label=f"{integ} {g.dt_s.iloc[0]:.2g} s, {w:.0f} N (forward mode {fm:.3g})")
     ax2.axhline(-1.0, color="k", lw=0.8, ls=":")
     ax2.set_xlabel("central-difference half-width h in ln ε [-]")
     ax2.set_ylabel("d ln ROP / d ln ε [-]")
-    ax2.set_title("roughness below the limit")
+    ax2.set_yscale("symlog", linthresh=2.0)
+    ax2.set_title("roughness: euler below the limit, imex at 1e-5 s")
     ax2.legend(fontsize=8)
     fig.tight_layout()
     run.png("rigid_tool_dt.png", fig)
