@@ -55,7 +55,7 @@ With several ``--seeds`` the table is also written as ``identification_study_see
 
     python experiments/identification_study.py [--quick] [--tools T1,T2] [--seeds 1,2,3,4,5] [--out results]
 
-``--quick``: one tool (double-strong), one draw, 3 tests of 4 s at dt 1e-6 s (numbers not
+``--quick``: one tool (double-strong), one draw, 3 tests of 2 s at dt 1e-6 s, one iteration (numbers not
 meaningful; CI).
 """
 
@@ -107,6 +107,7 @@ TOOLS = {
 FULL = {"n_tests": 6, "duration_s": 12.0, "dt_s": 2.5e-7, "seeds": (1, 2, 3, 4, 5), "fit_options": None}
 # --quick: the fit's Levenberg-Marquardt passes stop after one iteration each (an 8-parameter fit of
 # 4 s records takes ~35 iterations, minutes): CI checks the pipeline, not the numbers.
+# The quick fit also compares from t = 0 (settle_s 0): 2 s records have no settled part.
 QUICK = {"n_tests": 3, "duration_s": 2.0, "dt_s": 1e-6, "seeds": (1,), "fit_options": "quick"}
 
 
@@ -442,7 +443,7 @@ def main(argv=None) -> int:
     if size["fit_options"] == "quick":
         from identification.fitting import FitOptions
 
-        size["fit_options"] = FitOptions(max_iterations=1)
+        size["fit_options"] = FitOptions(max_iterations=1, settle_s=0.0)
     tools = args.tools.split(",") if args.tools else (["double-strong"] if args.quick else list(TOOLS))
     unknown = [t for t in tools if t not in TOOLS]
     if unknown:

@@ -190,7 +190,7 @@ def plot_fit(result):
 
 
 def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, steady_start_s=None,
-            progress=True):
+            settle_s=None, progress=True):
     """Load the data, start from the regression, fit, and write fit.json, fitted.toml, fit.png.
 
     Returns (FitResult, RegressionResult or None).
@@ -198,7 +198,7 @@ def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, stead
     from drilljax import io
     from drilljax.config import Config, load_config
     from identification.data import load_drilloff_series, load_drop_tests
-    from identification.fitting import fit
+    from identification.fitting import FitOptions, fit
     from identification.regression import regress
 
     cfg = config if isinstance(config, Config) else load_config(config)
@@ -208,7 +208,8 @@ def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, stead
     if dataset is not None and len(dataset) >= 3:
         reg = regress(dataset.summary_frame(), cfg.params.radius_m, cfg.params.wearflat_length_m)
         start = {k: reg.parameters[k].value for k in ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu")}
-    result = fit(cfg, dataset, drops, free=free, start=start, progress=progress)
+    options = FitOptions() if settle_s is None else FitOptions(settle_s=settle_s)
+    result = fit(cfg, dataset, drops, free=free, start=start, options=options, progress=progress)
     payload = result.to_json_dict()
     payload["regression_start"] = {k: v for k, v in start.items()}
     png = _render_png(plot_fit(result))
@@ -229,7 +230,8 @@ def _cmd_fit(args) -> int:
     free = tuple(f.strip() for f in args.free.split(",") if f.strip()) if args.free else None
     try:
         result, _ = run_fit(args.config, args.drilloff, args.drop, args.out, free=free,
-                            steady_start_s=args.steady_start_s, progress=not args.quiet)
+                            steady_start_s=args.steady_start_s, settle_s=args.settle_s,
+                            progress=not args.quiet)
     except (DataError, ConfigError, FitError) as err:
         print(f"drilljax fit: {err}\nNothing was written.", file=sys.stderr)
         return EXIT_USAGE
@@ -242,6 +244,16 @@ def _cmd_fit(args) -> int:
     for note in result.warnings:
         print(f"  warning: {note}")
     return 0
+
+
+def _non_negative_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (value >= 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number of seconds >= 0")
+    return value
 
 
 def add_fit_command(subparsers) -> argparse.ArgumentParser:
@@ -259,6 +271,10 @@ def add_fit_command(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", default="out", help="output directory (default: out)")
     p.add_argument("--steady-start-s", type=float, default=None, metavar="S",
                    help="start of the steady part [s] for every test (default: detected)")
+    p.add_argument("--settle-s", type=_non_negative_seconds, default=None, metavar="S",
+                   help="least simulated time before the compared stretch [s] (default: 6, the "
+                        "limit-cycle settling of the Table 5.2 tools; 0 only for data simulated "
+                        "from drilljax's own start)")
     p.add_argument("--quiet", action="store_true", help="no iteration log")
     p.set_defaults(func=_cmd_fit)
     return p

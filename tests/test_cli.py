@@ -3,6 +3,7 @@
 import json
 
 import pandas as pd
+import pytest
 
 from drilljax.cli import main
 
@@ -94,7 +95,8 @@ def test_synth_regress_fit_and_the_fitted_config_simulates(tmp_path, capsys):
     out = tmp_path / "f"
     assert main(["fit", "--drilloff", str(data / "drilloff.csv"), "--drop", str(data / "drops.csv"),
                  "--config", str(rig), "--free", "epsilon_pa,sigma_pa,rack_pinion_ns_m", "--out", str(out),
-                 "--quiet"]) == 0
+                 # 1 s records simulated from drilljax's own start: compare at their own times
+                 "--settle-s", "0", "--quiet"]) == 0
     fit = json.loads((out / "fit.json").read_text())
     assert set(fit["parameters"]) == {"epsilon_pa", "sigma_pa", "rack_pinion_ns_m"}
     assert all(v["stderr"] > 0 for v in fit["parameters"].values())
@@ -102,6 +104,16 @@ def test_synth_regress_fit_and_the_fitted_config_simulates(tmp_path, capsys):
     capsys.readouterr()
     assert main(["simulate", str(out / "fitted.toml"), "--out", str(tmp_path / "s"), "--quiet",
                  "--set", "numerics.duration_s=0.2", "--set", "analysis.window_start_s=0.1"]) == 0
+
+
+def test_fit_refuses_a_negative_settle_time_before_compute(tmp_path, capsys):
+    rig = _write(tmp_path, 'variant = 2\npreset = "lab-double-strong"\n')
+    drops = tmp_path / "drops.csv"
+    drops.write_text("test_id,file,kind\n")
+    with pytest.raises(SystemExit) as exit_:
+        main(["fit", "--drop", str(drops), "--config", str(rig), "--settle-s", "-1"])
+    assert exit_.value.code == 2
+    assert "--settle-s" in capsys.readouterr().err
 
 
 def test_fit_refuses_bad_free_names(tmp_path, capsys):
