@@ -18,6 +18,15 @@ EXIT_USAGE = 2
 EXIT_FAILED = 1
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("drilljax")
+    except PackageNotFoundError:  # pragma: no cover - running from a tree that was never installed
+        return "unknown (not installed)"
+
+
 def _print_summary(summary: dict, stream=None, indent: str = "  ") -> None:
     stream = stream or sys.stdout
     width = max(len(k) for k in summary)
@@ -109,8 +118,12 @@ DEMO_CASES = (
 DEMO_DATA = Path(__file__).resolve().parents[1] / "data" / "examples"
 
 
-def _demo_identification(out: Path, quiet: bool) -> None:
-    """Regress and fit the shipped lab-like dataset; print truth, regression and fit side by side."""
+def _demo_identification(out: Path, quiet: bool, quick: bool = False) -> None:
+    """Regress and fit the shipped lab-like dataset; print truth, regression and fit side by side.
+
+    ``quick``: the drill-off regression and a fit of the drop tests alone (R_rp, R_seal: seconds);
+    the full demo fits every parameter the data inform through the simulator (~10 minutes on 2 cores).
+    """
     import json
     import warnings
 
@@ -126,16 +139,30 @@ def _demo_identification(out: Path, quiet: bool) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         reg = run_regression(DEMO_DATA / "drilloff.csv", rig, out / "regress")
-        fitted, _ = run_fit(rig, DEMO_DATA / "drilloff.csv", DEMO_DATA / "drops.csv", out / "fit", progress=False)
+        if quick:
+            print("  (--quick: the drop tests alone; the full demo also fits the drill-off tests through the simulator)")
+            fitted, _ = run_fit(rig, None, DEMO_DATA / "drops.csv", out / "fit", progress=False)
+        else:
+            fitted, _ = run_fit(rig, DEMO_DATA / "drilloff.csv", DEMO_DATA / "drops.csv", out / "fit",
+                                progress=not quiet)
     print(f"  {'parameter':<20} {'true':>12} {'regression':>12} {'fit':>12} {'fit stderr':>11}")
-    for name, est in fitted.parameters.items():
+    rock = [n for n in ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu") if n in reg.parameters]
+    for name in dict.fromkeys([*rock, *fitted.parameters]):
         r = reg.parameters[name].value if name in reg.parameters else float("nan")
+        est = fitted.parameters.get(name, {"value": float("nan"), "stderr": float("nan")})
         print(f"  {name:<20} {truth[name]:>12.6g} {r:>12.6g} {est['value']:>12.6g} {est['stderr']:>11.3g}")
     print("  fit converged" if fitted.converged else "  fit NOT converged")
+    if fitted.rough_tests:
+        print(f"  fit NOT RELIABLE: tests {', '.join(fitted.rough_tests)} are rough in the parameters "
+              f"(see {out / 'fit'}/fit.json warnings)")
+    if not quick:
+        for name in ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu"):
+            print(f"  {name}: regression {100 * (reg.parameters[name].value / truth[name] - 1):+.2f} %, fit "
+                  f"{100 * (fitted.parameters[name]['value'] / truth[name] - 1):+.2f} % from the truth")
     print(f"  wrote {out / 'regress'}/regression.*, {out / 'fit'}/fit.json, fitted.toml, fit.png")
 
 
-def _demo_map(out: Path, quiet: bool) -> None:
+def _demo_map(out: Path, quiet: bool, quick: bool = False) -> None:
     try:
         from drilljax.cli_map import run_map
     except ImportError:  # pragma: no cover
@@ -143,9 +170,10 @@ def _demo_map(out: Path, quiet: bool) -> None:
     from drilljax.config import load_config
 
     print("\n== Coarse WOB x Omega stability map of the field preset (Table 4.1 base)")
-    config = load_config({"preset": "table4.1-sim2"}, overrides={"numerics.duration_s": 15.0})
-    run_map(config, ("operation.wob_n", np.linspace(30e3, 90e3, 4)),
-            ("operation.omega_rad_s", np.linspace(8.0, 24.0, 4)), out / "map", quiet)
+    n = 3 if quick else 4
+    config = load_config({"preset": "table4.1-sim2"}, overrides={"numerics.duration_s": 10.0 if quick else 15.0})
+    run_map(config, ("operation.wob_n", np.linspace(30e3, 90e3, n)),
+            ("operation.omega_rad_s", np.linspace(8.0, 24.0, n)), out / "map", quiet)
 
 
 def _cmd_demo(args) -> int:
@@ -154,7 +182,7 @@ def _cmd_demo(args) -> int:
     out = Path(args.out)
     started = time.perf_counter()
     for name, preset_name, title in DEMO_CASES:
-        overrides = {"numerics.duration_s": 30.0} if name.startswith("field") else {}
+        overrides = {"numerics.duration_s": 15.0 if args.quick else 30.0} if name.startswith("field") else {}
         if name == "field-stick-slip":
             overrides["operation.omega_rad_s"] = 10.0
         config = load_config({"preset": preset_name}, overrides=overrides)
@@ -162,9 +190,9 @@ def _cmd_demo(args) -> int:
         summary = run_simulation(config, out / name, quiet=args.quiet, title=title)
         _print_summary(summary)
     if not args.no_identification:
-        _demo_identification(out, args.quiet)
+        _demo_identification(out, args.quiet, args.quick)
     if not args.no_map:
-        _demo_map(out, args.quiet)
+        _demo_map(out, args.quiet, args.quick)
     print(f"\ndemo finished in {time.perf_counter() - started:.1f} s; outputs under {out}/")
     return 0
 
@@ -174,6 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="drilljax",
         description="Differentiable simulation of rotary drilling with a PDC bit (bit-rock interaction).",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("simulate", help="simulate one configuration")
@@ -211,6 +240,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--no-identification", action="store_true", help="skip the regression and fit")
     p.add_argument("--no-map", action="store_true", help="skip the stability map")
+    p.add_argument("--quick", action="store_true",
+                   help="about a minute: shorter field runs, a 3 x 3 map, and of the identification the "
+                        "regression and the drop tests only (the full demo: ~10 minutes on 2 cores)")
     p.set_defaults(func=_cmd_demo)
     return parser
 

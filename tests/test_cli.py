@@ -76,12 +76,22 @@ def test_fault_at_run_time_writes_nothing(tmp_path, capsys):
     assert sorted(p.name for p in out.iterdir()) == ["summary.json"]
 
 
-def test_demo_runs_and_prints_summaries(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path / "demo"), "--quiet", "--no-identification", "--no-map"]) == 0
+def test_quick_demo_runs_the_whole_pipeline(tmp_path, capsys):
+    assert main(["demo", "--quick", "--out", str(tmp_path / "demo"), "--quiet"]) == 0
     out = capsys.readouterr().out
+    assert "epsilon_pa" in out and "rack_pinion_ns_m" in out and "demo finished" in out
     assert "stick-slip" in out and "regime" in out
     for case in ("field", "field-stick-slip", "lab"):
         assert (tmp_path / "demo" / case / "plot.png").exists()
+    for name in ("regress/regression.json", "fit/fit.json", "map/map.csv", "lab/summary.json"):
+        assert (tmp_path / "demo" / name).exists(), name
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0
+    assert capsys.readouterr().out.startswith("drilljax ")
 
 
 def test_synth_regress_fit_and_the_fitted_config_simulates(tmp_path, capsys):
