@@ -16,6 +16,7 @@ import numpy as np
 
 EXIT_USAGE = 2
 EXIT_FAILED = 1
+EXIT_INTERRUPTED = 130
 
 
 def _version() -> str:
@@ -247,9 +248,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    # A user sees what the warning says, not the source line that raised it.
+    print(f"warning: {' '.join(str(message).split())}", file=file or sys.stderr)
+
+
 def main(argv=None) -> int:
+    """Parse, check the output folder, run; exit codes: 0 done, 1 a run faulted, 2 usage, 130 interrupted."""
+    import warnings
+
+    from drilljax.io import unwritable_reason
+
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    if getattr(args, "out", None) is not None:
+        reason = unwritable_reason(args.out)
+        if reason:
+            print(f"drilljax {args.command}: --out: {reason}. Nothing was computed.", file=sys.stderr)
+            return EXIT_USAGE
+    shown = warnings.showwarning
+    warnings.showwarning = _one_line_warning
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print(f"drilljax {args.command}: interrupted; finished files are whole, unfinished ones were not written",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        warnings.showwarning = shown
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -68,6 +68,28 @@ def save_figure(path, figure, dpi: int = 120) -> Path:
     return Path(path)
 
 
+def unwritable_reason(out_dir) -> str | None:
+    """Why ``out_dir`` could not receive a command's outputs, or None if it can.
+
+    Checked before any compute (a run that cannot save its results should not start):
+    an empty name, a path through a file, or a folder (or, where it does not exist yet,
+    its nearest existing parent) without write and search permission.
+    """
+    if str(out_dir).strip() == "":
+        return "the output folder is empty; give a folder name"
+    path = Path(out_dir).absolute()
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            return f"{path}: no existing parent folder"
+        probe = probe.parent
+    if not probe.is_dir():
+        return f"{probe} is a file, not a folder" + ("" if probe == path else f" (a parent of {path})")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        return f"{probe} is not writable" + ("" if probe == path else f" (the nearest existing parent of {path})")
+    return None
+
+
 class OutputBusy(RuntimeError):
     """Another writer holds the output folder."""
 

@@ -132,3 +132,41 @@ def test_fit_refuses_bad_free_names(tmp_path, capsys):
     drops.write_text("test_id,file,kind\n")
     assert main(["fit", "--drop", str(drops), "--config", str(rig), "--free", "nope"]) == 2
     assert "drilljax fit:" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", [
+    ["simulate", "examples/lab_single_strong.toml"],
+    ["regress", "data/examples/drilloff.csv", "--config", "data/examples/rig.toml"],
+    ["fit", "--drop", "data/examples/drops.csv", "--config", "data/examples/rig.toml"],
+])
+def test_an_unwritable_out_is_refused_before_compute(tmp_path, capsys, command):
+    import os
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    command = [str(root / a) if "/" in a else a for a in command]
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    cases = [(afile / "out", "is a file"), (afile, "is a file"), ("", "empty")]
+    if os.geteuid() != 0:  # root writes anywhere
+        cases.append((locked / "out", "not writable"))
+    for out, why in cases:
+        assert main([*command, "--out", str(out)]) == 2, out
+        err = capsys.readouterr().err
+        assert "--out" in err and why in err and "Nothing was computed" in err
+    assert not (locked / "out").exists()
+
+
+def test_warnings_print_as_one_line(tmp_path, capsys):
+    import warnings
+
+    from drilljax.cli import _one_line_warning
+
+    _one_line_warning(UserWarning("a\n  two-line   note"), UserWarning, "x.py", 1)
+    assert capsys.readouterr().err == "warning: a two-line note\n"
+    shown = warnings.showwarning
+    assert main(["simulate", "nope.toml"]) == 2  # a usage error
+    assert warnings.showwarning is shown  # restored
