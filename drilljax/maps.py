@@ -556,6 +556,8 @@ REGIME_COLOURS = {
     "stick-slip": "#e41a1c",
     "bit-bounce": "#377eb8",
     "stick-slip+bit-bounce": "#984ea3",
+    "axial-stick-slip": "#ff7f00",
+    "axial-oscillation": "#a6d854",
     "fault": "#999999",
 }
 

@@ -31,7 +31,10 @@ from drilljax.parameters import Settings
 
 STICK_THRESHOLD = 0.05  # stuck when Omega <= 0.05 Omega_o (SPEC §6)
 SEVERITY_THRESHOLD = 0.05  # torsional oscillation when severity >= 0.05
-REGIMES = ("steady", "torsional-oscillation", "stick-slip", "bit-bounce", "stick-slip+bit-bounce")
+# Codes 5 and 6 came later than 0-4 and are appended so that stored codes keep their meaning.
+REGIMES = ("steady", "torsional-oscillation", "stick-slip", "bit-bounce", "stick-slip+bit-bounce",
+           "axial-stick-slip", "axial-oscillation")
+AXIAL_STICK_THRESHOLD = 0.05  # the bit stands still axially when V <= 0.05 V0 (with d > 0)
 FAULTS = {0: None, 1: "non-finite state", 2: "step crossed more than one history cell"}
 
 # Loop iterations fused per compiled loop trip: amortises the while-loop
@@ -77,6 +80,17 @@ class Monitor(NamedTuple):
     n_backward: jax.Array
     u_ref: jax.Array
     first_stick_step: jax.Array
+    v0: jax.Array
+    v_min: jax.Array
+    v_max: jax.Array
+    n_axial_stick: jax.Array
+    wob_ref: jax.Array
+    sum_dwob2: jax.Array
+    sum_dwob: jax.Array
+    x_ref: jax.Array
+    sum_x: jax.Array
+    sum_xx: jax.Array
+    sum_tx: jax.Array
     fault_step: jax.Array
     fault_code: jax.Array
     fault_state: NamedTuple
@@ -91,6 +105,12 @@ class Summary(NamedTuple):
     bit_bounce_fraction: d <= 0; backward_rotation_fraction: Omega < 0;
     first_stick_time_s: first time (whole run) with Omega <= 0.05 Omega_o, NaN if
     none; regime_code: index into ``REGIMES``.
+
+    Axial (SPEC §6), with V0 = d0 Omega_o/(2 pi) the configuration's steady-state ROP
+    (the steady state of SPEC §3, ``initial_state``): axial_severity: (max V - min V)/(2 V0);
+    axial_stick_fraction: V <= 0.05 V0 while d > 0; wob_std_n: standard deviation
+    of the WOB [N]; tool_deflection_std_m: variant 2, the standard deviation of the
+    tool compression x about its least-squares line in t [m] (NaN in variant 1).
     """
 
     rop_m_s: jax.Array
@@ -105,6 +125,10 @@ class Summary(NamedTuple):
     backward_rotation_fraction: jax.Array
     first_stick_time_s: jax.Array
     regime_code: jax.Array
+    axial_severity: jax.Array
+    axial_stick_fraction: jax.Array
+    wob_std_n: jax.Array
+    tool_deflection_std_m: jax.Array
 
 
 class Fault(NamedTuple):
@@ -198,7 +222,7 @@ def step(params, state: State, *, settings: Settings, hold_depth_of_cut):
     return State(new_mech, history), StepOutput(depth_of_cut(mech), wob, tob, crossings)
 
 
-def _initial_monitor(mech) -> Monitor:
+def _initial_monitor(mech, v0) -> Monitor:
     zero = jnp.zeros_like(mech.u)
     minus_one = jnp.full((), -1, jnp.int32)
     return Monitor(
@@ -217,6 +241,17 @@ def _initial_monitor(mech) -> Monitor:
         n_backward=zero,
         u_ref=zero,
         first_stick_step=minus_one,
+        v0=zero + v0,
+        v_min=zero + jnp.inf,
+        v_max=zero - jnp.inf,
+        n_axial_stick=zero,
+        wob_ref=zero,
+        sum_dwob2=zero,
+        sum_dwob=zero,
+        x_ref=zero,
+        sum_x=zero,
+        sum_xx=zero,
+        sum_tx=zero,
         fault_step=minus_one,
         fault_code=jnp.zeros((), jnp.int32),
         fault_state=mech,
@@ -235,6 +270,14 @@ def _update_monitor(mon: Monitor, params, mech, new_mech, out: StepOutput, setti
     u_ref = jnp.where(i == window_start, mech.u, mon.u_ref)
     u_rel = mech.u - u_ref
     stuck = mech.omega <= STICK_THRESHOLD * params.omega_rad_s
+    axially_stuck = (mech.v <= AXIAL_STICK_THRESHOLD * mon.v0) & (out.depth_of_cut > 0)
+    # WOB about its first in-window value, so that the variance does not cancel digits.
+    wob_ref = jnp.where(i == window_start, out.wob, mon.wob_ref)
+    dwob = out.wob - wob_ref
+    # The tool compression likewise about its first in-window value (variant 1: no tool, zero).
+    x_abs = getattr(mech, "tool_compression", jnp.zeros_like(mech.u))
+    x_ref = jnp.where(i == window_start, x_abs, mon.x_ref)
+    x = x_abs - x_ref
 
     # NaN and inf propagate through a sum: one test per step instead of one per state.
     finite = jnp.isfinite(sum(jax.tree_util.tree_leaves(new_mech)))
@@ -258,21 +301,35 @@ def _update_monitor(mon: Monitor, params, mech, new_mech, out: StepOutput, setti
         n_backward=mon.n_backward + w * (mech.omega < 0),
         u_ref=u_ref,
         first_stick_step=jnp.where((mon.first_stick_step < 0) & stuck, i, mon.first_stick_step),
+        v0=mon.v0,
+        v_min=jnp.where(in_window, jnp.minimum(mon.v_min, mech.v), mon.v_min),
+        v_max=jnp.where(in_window, jnp.maximum(mon.v_max, mech.v), mon.v_max),
+        n_axial_stick=mon.n_axial_stick + w * axially_stuck,
+        wob_ref=wob_ref,
+        sum_dwob2=mon.sum_dwob2 + w * dwob * dwob,
+        sum_dwob=mon.sum_dwob + w * dwob,
+        x_ref=x_ref,
+        sum_x=mon.sum_x + w * x,
+        sum_xx=mon.sum_xx + w * x * x,
+        sum_tx=mon.sum_tx + w * t_rel * x,
         fault_step=jnp.where(new_fault, i, mon.fault_step),
         fault_code=jnp.where(new_fault, code, mon.fault_code),
         fault_state=select(new_fault, new_mech, mon.fault_state),
     )
 
 
-def regime_code(stick_fraction, bit_bounce_fraction, severity):
-    """SPEC §6 regime rule as an index into ``REGIMES`` (works under jit/vmap)."""
+def regime_code(stick_fraction, bit_bounce_fraction, severity, axial_stick_fraction=0.0, axial_severity=0.0):
+    """SPEC §6 regime rule as an index into ``REGIMES`` (works under jit/vmap).
+
+    Precedence: stick-slip+bit-bounce, stick-slip, bit-bounce, axial-stick-slip,
+    torsional-oscillation (severity >= 0.05), axial-oscillation (axial severity >= 0.05),
+    steady.
+    """
     stick = stick_fraction > 0
     bounce = bit_bounce_fraction > 0
-    return jnp.where(
-        stick & bounce,
-        4,
-        jnp.where(stick, 2, jnp.where(bounce, 3, jnp.where(severity >= SEVERITY_THRESHOLD, 1, 0))),
-    ).astype(jnp.int32)
+    quiet = jnp.where(axial_severity >= SEVERITY_THRESHOLD, 6, 0)
+    rest = jnp.where(axial_stick_fraction > 0, 5, jnp.where(severity >= SEVERITY_THRESHOLD, 1, quiet))
+    return jnp.where(stick & bounce, 4, jnp.where(stick, 2, jnp.where(bounce, 3, rest))).astype(jnp.int32)
 
 
 def _summary(mon: Monitor, params, settings: Settings) -> Summary:
@@ -285,6 +342,17 @@ def _summary(mon: Monitor, params, settings: Settings) -> Summary:
     first_stick = jnp.where(
         mon.first_stick_step >= 0, mon.first_stick_step.astype(n.dtype) * settings.dt_s, jnp.nan
     )
+    axial_severity = (mon.v_max - mon.v_min) / (2 * mon.v0)
+    axial_stick = mon.n_axial_stick / n
+    mean_dwob = mon.sum_dwob / n
+    wob_std = jnp.sqrt(jnp.maximum(mon.sum_dwob2 / n - mean_dwob**2, 0.0))
+    # Residual variance of x about its least-squares line in t: var(x) - cov(t, x)^2/var(t).
+    var_t = mon.sum_tt / n - (mon.sum_t / n) ** 2
+    var_x = mon.sum_xx / n - (mon.sum_x / n) ** 2
+    cov_tx = mon.sum_tx / n - mon.sum_t * mon.sum_x / n**2
+    deflection_std = jnp.sqrt(jnp.maximum(var_x - cov_tx**2 / var_t, 0.0))
+    if settings.variant == 1:
+        deflection_std = jnp.full_like(deflection_std, jnp.nan)
     return Summary(
         rop_m_s=slope,
         depth_of_cut_m=2 * jnp.pi * slope / omega0,
@@ -297,7 +365,11 @@ def _summary(mon: Monitor, params, settings: Settings) -> Summary:
         bit_bounce_fraction=bounce,
         backward_rotation_fraction=mon.n_backward / n,
         first_stick_time_s=first_stick,
-        regime_code=regime_code(stick, bounce, severity),
+        regime_code=regime_code(stick, bounce, severity, axial_stick, axial_severity),
+        axial_severity=axial_severity,
+        axial_stick_fraction=axial_stick,
+        wob_std_n=wob_std,
+        tool_deflection_std_m=deflection_std,
     )
 
 
@@ -306,8 +378,8 @@ def _as_arrays(params):
 
 
 def _init(params, settings: Settings):
-    state, d0, _ = initial_state(params, settings)
-    return (state, _initial_monitor(state.mech)), d0
+    state, d0, v0 = initial_state(params, settings)  # v0: the steady-state ROP, SPEC §6's V0
+    return (state, _initial_monitor(state.mech, v0)), d0
 
 
 def _run_blocks(params, carry, d0, settings: Settings, n_blocks: int):
@@ -484,6 +556,8 @@ def summary_dict(summary: Summary) -> dict:
         if key == "regime_code":
             continue
         v = float(value)
+        if key == "tool_deflection_std_m" and not np.isfinite(v):
+            continue  # variant 1 has no tool
         out[key] = None if (key == "first_stick_time_s" and not np.isfinite(v)) else v
     out["regime"] = REGIMES[int(summary.regime_code)]
     return out

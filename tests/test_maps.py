@@ -64,7 +64,9 @@ def _cell(frame, wob, omega):
 TABLE41_MEASURED = {
     1: (76.9e3, 63.83, "steady", 0.0108, 0.0),
     2: (76.9e3, 21.28, "steady", 0.0104, 0.0),
-    3: (76.9e3, 19.15, "torsional-oscillation", 0.0846, 0.0),
+    # The growing torsional oscillation (severity >= 0.05) with the bit standing still axially
+    # at times while it cuts: SPEC §6 ranks axial-stick-slip above torsional-oscillation.
+    3: (76.9e3, 19.15, "axial-stick-slip", 0.0846, 0.0),
     4: (30e3, 21.28, "steady", 0.0101, 0.0),
     5: (50e3, 21.28, "steady", 0.0102, 0.0),
     6: (90e3, 21.28, "steady", 0.0105, 0.0),
@@ -88,8 +90,9 @@ def test_lowering_omega_at_76_9_kn_goes_steady_then_growing_oscillation_then_sti
     growing = _cell(table41_map, 76.9e3, 19.15)
     sticking = _cell(table41_map, 76.9e3, 10.0)
     assert steady["regime"] == "steady" and steady["stick_slip_severity"] < 0.011  # holds the 1 % kick
-    assert growing["regime"] == "torsional-oscillation"
-    assert "stick-slip" in sticking["regime"]
+    assert growing["regime"] == "axial-stick-slip" and growing["stick_slip_severity"] >= 0.05
+    assert growing["stick_fraction"] == 0 and growing["axial_stick_fraction"] > 0
+    assert sticking["regime"].startswith("stick-slip")
     assert sticking["stick_fraction"] == pytest.approx(0.183, abs=0.05)
     assert sticking["stick_slip_severity"] > 1.0 and sticking["first_stick_time_s"] < 10.0
     # "Growing": sim 3 over 30 s (window 15-30 s) is smaller than over 40 s (20-40 s), and both
@@ -97,7 +100,7 @@ def test_lowering_omega_at_76_9_kn_goes_steady_then_growing_oscillation_then_sti
     # 20 s gives 0.0268 and 25 s 0.0426, still "steady").
     cfg = preset_config("table4.1-sim3", numerics__duration_s=30.0)
     short = summary_dict(simulate(cfg.params, cfg.settings).summary)
-    assert short["regime"] == "torsional-oscillation"
+    assert short["regime"] in ("torsional-oscillation", "axial-stick-slip")
     assert short["stick_slip_severity"] == pytest.approx(0.0627, rel=0.05)
     assert 0.05 < short["stick_slip_severity"] < growing["stick_slip_severity"]
 
@@ -105,10 +108,12 @@ def test_lowering_omega_at_76_9_kn_goes_steady_then_growing_oscillation_then_sti
 def test_oscillation_onset_between_19_15_and_21_28_at_every_table41_wob(table41_map):
     # The onset does not move with WOB: 19.15 rad/s oscillates and 21.28 holds at 30-90 kN.
     for wob in (30e3, 50e3, 76.9e3, 90e3):
-        assert _cell(table41_map, wob, 19.15)["regime"] == "torsional-oscillation"
+        oscillating = _cell(table41_map, wob, 19.15)
+        assert oscillating["stick_slip_severity"] >= 0.05 and oscillating["stick_fraction"] == 0
+        assert oscillating["regime"] in ("torsional-oscillation", "axial-stick-slip")
         assert _cell(table41_map, wob, 21.28)["regime"] == "steady"
         assert _cell(table41_map, wob, 63.83)["regime"] == "steady"
-        assert "stick-slip" in _cell(table41_map, wob, 10.0)["regime"]
+        assert _cell(table41_map, wob, 10.0)["regime"].startswith("stick-slip")
 
 
 # Lowest Omega_o [rad/s] on the grid 11, 12, ..., 16 at and above which no cell sticks (60 s per
@@ -129,11 +134,15 @@ def test_lower_wob_moves_the_stick_slip_boundary_down(tmp_path):
     boundary = {}
     for wob in BOUNDARY_MEASURED:
         rows = frame[frame[WOB] == wob].sort_values(OMEGA)
-        sticks = rows["regime"].str.contains("stick-slip").to_numpy() | (rows["fault"] != "").to_numpy()
+        sticks = (rows["stick_fraction"] > 0).to_numpy() | (rows["fault"] != "").to_numpy()  # torsional stick
         hit = np.flatnonzero(sticks)
         boundary[wob] = None if hit.size == 0 else float(omegas[hit[-1] + 1]) if hit[-1] + 1 < omegas.size \
             else np.inf
-    assert boundary[10e3] is None and (frame[frame[WOB] == 10e3]["regime"] == "steady").all()
+    # At 10 kN nothing sticks torsionally; the bit does stand still axially at times (SPEC §6:
+    # axial-stick-slip), just above the wearflat contact force.
+    low = frame[frame[WOB] == 10e3]
+    assert boundary[10e3] is None and (low["stick_fraction"] == 0).all()
+    assert set(low["regime"]) <= {"steady", "axial-oscillation", "axial-stick-slip"}
     for wob, expected in BOUNDARY_MEASURED.items():
         if expected is not None:  # chaotic cells: allow one grid step on another CPU
             assert abs(boundary[wob] - expected) <= 1.0, (wob, boundary)
@@ -164,13 +173,15 @@ def test_map_cells_equal_single_simulate_runs(strategy):
         assert row["regime"] == s["regime"]
         stuck = s["first_stick_time_s"] is not None
         for key in FLOAT_KEYS:
-            want = np.nan if s[key] is None else s[key]
+            want = np.nan if s.get(key) is None else s[key]  # tool_deflection_std_m: variant 2 only
             if key in ("stick_fraction", "bit_bounce_fraction", "first_stick_time_s"):
                 np.testing.assert_array_equal(row[key], want, err_msg=key)
             elif stuck and key == "backward_rotation_fraction":
                 np.testing.assert_allclose(row[key], want, atol=1e-4, err_msg=key)
             else:
-                np.testing.assert_allclose(row[key], want, rtol=1e-6 if stuck else 1e-9, atol=1e-15,
+                # The WOB's spread is set by its spikes (to 1 MN in stick-slip): round-off grows more.
+                loose = 1e-4 if key in ("wob_std_n", "axial_severity") else 1e-6  # measured 1.3e-5
+                np.testing.assert_allclose(row[key], want, rtol=loose if stuck else 1e-9, atol=1e-15,
                                            err_msg=key)
         area = np.pi * one.params.radius_m**2
         if row["rop_m_s"] > 0:

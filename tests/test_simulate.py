@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from helpers import preset_config
 
+import drilljax
 import drilljax.simulation as simulation
 from drilljax import SimulationError, simulate, simulate_batch
 from drilljax.bit_rock import steady_depth_of_cut
@@ -241,3 +242,50 @@ def test_interval_mean_forces_average_every_step_of_their_sample():
     assert float(jnp.mean(mean.tob[half:])) == pytest.approx(float(mean.summary.tob_nm), rel=1e-12)
     # Point samples of the same run miss or catch the spikes: their mean is off.
     assert abs(float(jnp.mean(point.wob[half:])) / float(mean.summary.wob_n) - 1) > 1e-6
+
+
+@pytest.mark.parametrize("preset, overrides, regime", [
+    ("lab-double-strong", {"operation.applied_weight_n": 2100.0, "numerics.duration_s": 3.0}, "axial-stick-slip"),
+    ("table4.1-sim3", {"numerics.duration_s": 6.0}, None),
+])
+def test_axial_summary_equals_numpy_on_the_full_resolution_series(preset, overrides, regime):
+    # SPEC §6's axial keys from the monitor's running sums against NumPy on every step's sample.
+    from drilljax.simulation import AXIAL_STICK_THRESHOLD, REGIMES
+
+    cfg = drilljax.load_config({"preset": preset}, overrides={**overrides, "numerics.save_every": 1})
+    tr = drilljax.simulate(cfg.params, cfg.settings)
+    s = tr.summary
+    k0 = cfg.settings.window_start_step
+    t, v, d, wob = (np.asarray(a)[k0:] for a in (tr.t, tr.v, tr.depth_of_cut, tr.wob))
+    _, d0, v0 = simulation.initial_state(cfg.params, cfg.settings)
+    v0 = float(v0)
+    assert v0 == pytest.approx(float(d0) * float(cfg.params.omega_rad_s) / (2 * np.pi), rel=1e-12)
+    assert float(s.axial_severity) == pytest.approx((v.max() - v.min()) / (2 * v0), rel=1e-12)
+    assert float(s.axial_stick_fraction) == pytest.approx(np.mean((v <= AXIAL_STICK_THRESHOLD * v0) & (d > 0)),
+                                                          abs=1e-12)
+    assert float(s.wob_std_n) == pytest.approx(np.std(wob), rel=1e-9)
+    if cfg.variant == 2:
+        x = np.asarray(tr.tool_compression)[k0:]
+        trend = np.polyval(np.polyfit(t, x, 1), t)
+        assert float(s.tool_deflection_std_m) == pytest.approx(np.std(x - trend), rel=1e-7)
+        assert "tool_deflection_std_m" in drilljax.summary_dict(s)
+    else:
+        assert "tool_deflection_std_m" not in drilljax.summary_dict(s)
+    if regime:
+        assert REGIMES[int(s.regime_code)] == regime
+
+
+def test_the_regime_rule_follows_specs_precedence():
+    from drilljax.simulation import REGIMES, regime_code
+
+    def name(stick=0.0, bounce=0.0, severity=0.0, axial_stick=0.0, axial_severity=0.0):
+        return REGIMES[int(regime_code(stick, bounce, severity, axial_stick, axial_severity))]
+
+    assert name() == "steady"
+    assert name(axial_severity=0.05) == "axial-oscillation"
+    assert name(severity=0.05, axial_severity=1.0) == "torsional-oscillation"
+    assert name(axial_stick=0.1, severity=0.5, axial_severity=1.0) == "axial-stick-slip"
+    assert name(bounce=0.1, axial_stick=0.1) == "bit-bounce"
+    assert name(stick=0.1, axial_stick=0.1) == "stick-slip"
+    assert name(stick=0.1, bounce=0.1) == "stick-slip+bit-bounce"
+    assert name(severity=0.049, axial_severity=0.049) == "steady"
