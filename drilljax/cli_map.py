@@ -63,7 +63,8 @@ def parse_axis(text: str, flag: str = "--x") -> tuple:
     return key, np.linspace(lo, hi, n)
 
 
-def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, title: str | None = None):
+def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, title: str | None = None,
+            metric: str = "stick_slip_severity"):
     """Compute (or resume) a map and write ``out_dir``/map.csv, map.meta.json and map.png.
 
     Args:
@@ -93,7 +94,7 @@ def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, tit
         return frame
     where = Path(config.source).name if config.source else f"variant {config.variant}"
     fig = plot_map(frame, x[0], y[0], title=title or f"{where}: {config.duration_s:g} s per cell, "
-                   f"window from {config.window_start_s:g} s")
+                   f"window from {config.window_start_s:g} s", metric=metric)
     io.save_figure(out_dir / "map.png", fig)
     plotting.close(fig)
     return frame
@@ -109,6 +110,12 @@ def _cmd_map(args) -> int:
     except AxisError as err:
         print(f"drilljax map: {err}", file=sys.stderr)
         return EXIT_USAGE
+    from drilljax.maps import map_metrics
+
+    if args.metric not in map_metrics():
+        print(f"drilljax map: --metric {args.metric!r}: expected one of {', '.join(map_metrics())}",
+              file=sys.stderr)
+        return 2
     if args.chunk_cells is not None and args.chunk_cells < 1:
         print(f"drilljax map: --chunk-cells {args.chunk_cells} must be >= 1", file=sys.stderr)
         return EXIT_USAGE
@@ -117,7 +124,8 @@ def _cmd_map(args) -> int:
         validate_grid(config, x, y)  # every refusal before the distributed runtime starts
         if args.distributed:
             _initialize_distributed(args)
-        frame = run_map(config, x, y, Path(args.out), quiet=args.quiet, chunk_cells=args.chunk_cells)
+        frame = run_map(config, x, y, Path(args.out), quiet=args.quiet, chunk_cells=args.chunk_cells,
+                        metric=args.metric)
     except (ConfigError, MapResumeError) as err:
         print(f"drilljax map: {err}", file=sys.stderr)
         return EXIT_USAGE
@@ -167,6 +175,9 @@ def add_map_command(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--chunk-cells", type=int, default=None, metavar="N",
                    help="cells per chunk (default: 256 on CPU, 16384 on GPU)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--metric", default="stick_slip_severity", metavar="NAME",
+                   help="the map.csv column shown as the heatmap beside the regimes (default: "
+                        "stick_slip_severity; e.g. axial_severity, wob_std_n, mse_pa)")
     g = p.add_argument_group("multi-host (docs/maps.md): run the same command once per host")
     g.add_argument("--distributed", action="store_true",
                    help="call jax.distributed.initialize() first; the map is sharded over every host's "

@@ -610,8 +610,36 @@ def _edges(values: np.ndarray) -> np.ndarray:
     return np.concatenate([[2 * values[0] - mid[0]], mid, [2 * values[-1] - mid[-1]]])
 
 
-def plot_map(frame: pd.DataFrame, x_key: str, y_key: str, *, title: str = "", mark_table41: bool = True):
-    """Regime map (categorical colours, legend) beside a stick-slip-severity heatmap with contours.
+METRIC_LABELS = {
+    "stick_slip_severity": "stick-slip severity (Ω_max − Ω_min)/(2 Ω_o) [-]",
+    "axial_severity": "axial severity (V_max − V_min)/(2 V0) [-]",
+    "axial_stick_fraction": "axial stick fraction (V ≤ 0.05 V0, d > 0) [-]",
+    "stick_fraction": "stick fraction (Ω ≤ 0.05 Ω_o) [-]",
+    "bit_bounce_fraction": "bit-bounce fraction (d ≤ 0) [-]",
+}
+
+
+def map_metrics() -> tuple:
+    """The map.csv columns a map can show as its heatmap (``drilljax map --metric``)."""
+    return tuple(k for k in SUMMARY_KEYS if k != "regime") + ("mse_pa",)
+
+
+_SI_SUFFIXES = (("_m_s", "m/s"), ("_rad_s", "rad/s"), ("_nm", "N·m"), ("_pa", "Pa"), ("_n", "N"),
+                ("_m", "m"), ("_s", "s"))
+
+
+def _metric_label(metric: str) -> str:
+    """The heatmap's colour-bar label, in the column's own SI unit (the values are not rescaled)."""
+    if metric in METRIC_LABELS:
+        return METRIC_LABELS[metric]
+    unit = next((u for suffix, u in _SI_SUFFIXES if metric.endswith(suffix)), "-")
+    return f"{metric} [{unit}]"
+
+
+def plot_map(frame: pd.DataFrame, x_key: str, y_key: str, *, title: str = "", mark_table41: bool = True,
+             metric: str = "stick_slip_severity"):
+    """Regime map (categorical colours, legend) beside a heatmap of ``metric`` (default the
+    stick-slip severity, with contours; any ``map_metrics()`` column).
 
     Axes are labelled with units from the key suffix (WOB in kN, stresses in MPa,
     lengths in mm). When the map is WOB_o x Omega_o of variant 1 (either way
@@ -635,8 +663,10 @@ def plot_map(frame: pd.DataFrame, x_key: str, y_key: str, *, title: str = "", ma
                       for r, f in zip(regime, faults, strict=True)])
     grid = np.full((ys.size, xs.size), np.nan)
     grid[yi, xi] = np.where(codes >= 0, codes, np.nan)
+    if metric not in map_metrics():
+        raise ValueError(f"metric {metric!r}: expected one of {', '.join(map_metrics())}")
     severity = np.full((ys.size, xs.size), np.nan)
-    severity[yi, xi] = frame["stick_slip_severity"].to_numpy(float)
+    severity[yi, xi] = frame[metric].to_numpy(float)
 
     xlabel, xf = axis_unit(x_key)
     ylabel, yf = axis_unit(y_key)
@@ -655,20 +685,30 @@ def plot_map(frame: pd.DataFrame, x_key: str, y_key: str, *, title: str = "", ma
     ax_r.set_title("regime")
 
     sev = np.ma.masked_invalid(severity)
-    # Cap the colour scale at 2 (Omega swinging over twice 2 Omega_o): runaway cells
-    # reach 10-20 and would wash out the boundary region, which is what users read.
-    top = float(np.nanmax(severity)) if np.isfinite(severity).any() else 1.0
-    vmax = max(min(top, 2.0), 0.1)
-    mesh = ax_s.pcolormesh(xe, ye, sev, cmap="magma", shading="flat", vmin=0.0, vmax=vmax)
-    fig.colorbar(mesh, ax=ax_s, extend="max" if top > vmax else "neither",
-                 label="stick-slip severity (Ω_max − Ω_min)/(2 Ω_o) [-]")
-    if xs.size >= 2 and ys.size >= 2 and np.isfinite(severity).sum() >= 4:
+    if metric in ("stick_slip_severity", "axial_severity"):
+        # Cap the colour scale at 2 (Omega or V swinging over twice its mean): runaway cells
+        # reach 10-20 and would wash out the boundary region, which is what users read.
+        top = float(np.nanmax(severity)) if np.isfinite(severity).any() else 1.0
+        vmax, vmin = max(min(top, 2.0), 0.1), 0.0
+    else:
+        finite = severity[np.isfinite(severity)]
+        top = vmax = float(finite.max()) if finite.size else 1.0
+        vmin = float(finite.min()) if finite.size else 0.0
+    mesh = ax_s.pcolormesh(xe, ye, sev, cmap="magma", shading="flat", vmin=vmin, vmax=vmax)
+    fig.colorbar(mesh, ax=ax_s, extend="max" if top > vmax else "neither", label=_metric_label(metric))
+    if metric in ("stick_slip_severity", "axial_severity") and xs.size >= 2 and ys.size >= 2 \
+            and np.isfinite(severity).sum() >= 4:
         lo, hi = np.nanmin(severity), np.nanmax(severity)
         levels = [v for v in (0.05, 0.25, 0.5, 1.0, 1.5, 2.0) if lo < v < hi]
         if levels:
             cs = ax_s.contour(xs * xf, ys * yf, severity, levels=levels, colors="w", linewidths=0.8)
             ax_s.clabel(cs, fmt="%g", fontsize=7)
-    ax_s.set_title("stick-slip severity (contour 0.05: torsional-oscillation threshold)", fontsize=9)
+    if metric == "stick_slip_severity":
+        ax_s.set_title("stick-slip severity (contour 0.05: torsional-oscillation threshold)", fontsize=9)
+    elif metric == "axial_severity":
+        ax_s.set_title("axial severity (contour 0.05: axial-oscillation threshold)", fontsize=9)
+    else:
+        ax_s.set_title(metric, fontsize=9)
 
     wob_omega = {x_key, y_key} == {"operation.wob_n", "operation.omega_rad_s"}
     variant_1 = "variant" not in frame or (frame["variant"] == 1).all()

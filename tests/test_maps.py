@@ -494,3 +494,34 @@ def test_cli_distributed_two_processes_process_0_writes(tmp_path):
     single = tmp_path / "single"
     assert _main(["map", str(cfg), *axes, "--out", str(single), "--quiet"]) == 0
     assert (out / "map.csv").read_text() == (single / "map.csv").read_text()
+
+
+def test_a_lab_map_sees_the_axial_instability_and_plots_any_metric(tmp_path, capsys):
+    # The lab rig's instability is axial: a map labelled by Omega and d <= 0 alone called every
+    # cell of this grid "steady" while the bit stood still axially at times (SPEC §6).
+    out = tmp_path / "lab"
+    argv = ["map", "examples/lab_single_strong.toml", "--set", "numerics.duration_s=2",
+            "--x", "operation.omega_rad_s=10:30:2", "--y", "operation.applied_weight_n=1300:2300:2",
+            "--metric", "axial_severity", "--out", str(out), "--quiet"]
+    from pathlib import Path
+
+    import pandas as pd
+
+    here = os.getcwd()
+    os.chdir(Path(__file__).resolve().parents[1])
+    try:
+        assert _main(argv) == 0
+        frame = pd.read_csv(out / "map.csv")
+        assert {"axial_severity", "axial_stick_fraction", "wob_std_n", "tool_deflection_std_m"} <= set(frame)
+        assert (frame["regime"] != "steady").any()
+        assert set(frame["regime"]) <= {"steady", "axial-oscillation", "axial-stick-slip"}
+        assert (out / "map.png").stat().st_size > 10_000
+        assert _main(argv[:-5] + ["--metric", "nope", "--out", str(tmp_path / "x")]) == 2
+        assert "--metric 'nope'" in capsys.readouterr().err and not (tmp_path / "x").exists()
+    finally:
+        os.chdir(here)
+    from drilljax.maps import plot_map
+
+    fig = plot_map(frame, "operation.omega_rad_s", "operation.applied_weight_n", metric="wob_std_n")
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert "wob_std_n [N]" in labels
