@@ -129,6 +129,13 @@ class FitOptions:
       neither start matters (SPEC §5: a record starts wherever the rig was). On the
       Table 5.2 tools the axial vibration settles into its limit cycle within 3-6 s.
       0 compares at the data's own times (a simulation from the data's own start).
+    step_correction: correct the simulated drill-off features for the integrator's
+      first-order step error (Richardson): after the first pass, the features at dt and
+      at dt/2 give e = 2 (f(dt) - f(dt/2)) ~ f(dt) - f(0), and f(dt) - e is compared
+      with the data from then on. Lab data are the dt -> 0 limit; at 1e-5 s imex-euler
+      biases the deflection spread by ~0.15 % on the 600 kN/m tool, which the fit would
+      otherwise absorb into k_s (+5.6 %) and, through the vibration's effect on the mean
+      ROP, epsilon (-1.9 %). Off for data that drilljax made at the fit's own dt.
     """
 
     max_iterations: int = 40
@@ -143,6 +150,7 @@ class FitOptions:
     initial_damping: float = 1e-3
     chaos_limit: float = 3e-4
     settle_s: float = 6.0
+    step_correction: bool = True
 
     def __post_init__(self):
         if self.window_taper not in estimators.TAPERS:
@@ -354,6 +362,9 @@ class _Problem:
                               if self.tests else None)  # raw (unscaled) secant Jacobians, last computed
         self.rough_checked = False
         self.chaos = np.zeros_like(self.measured) if self.tests else None
+        # Step-error correction of the simulated features (FitOptions.step_correction), set by
+        # fit() after the first pass; zero until then.
+        self.step_bias = np.zeros_like(self.measured) if self.tests else None
         self.sigma = self._initial_sigma()
 
     # -- targets
@@ -520,6 +531,7 @@ class _Problem:
         parts, jparts, info = [], [], {}
         if self.tests:
             value, jac, fault, methods = self.drilloff(z, jacobian=jacobian)
+            value = value - self.step_bias
             r = (value - self.measured) / self.sigma["drilloff"]
             parts.append(r[self.mask])
             info.update(value=value, fault=fault, methods=methods)
@@ -535,6 +547,17 @@ class _Problem:
                 jparts.append(jac / sigma)
         r = np.concatenate(parts)
         return r, (np.concatenate(jparts) if jacobian else None), info
+
+    def step_error(self, z):
+        """The simulated features' first-order step error at z, e = 2 (f(dt) - f(dt/2)) ~ f(dt) - f(0),
+        shape (n_tests, len(FEATURES)) (zero where masked or not finite)."""
+        half = self.config.replace({"numerics.dt_s": self.config.dt_s / 2})
+        start = {name: float(v) for name, v in zip(self.free, np.asarray(self.reference), strict=True)}
+        twin = _Problem(half, self.tests, None, self.free, self.options, start)
+        fine, _, _, _ = twin.drilloff(z, jacobian=False)
+        coarse, _, _, _ = self.drilloff(z, jacobian=False)
+        error = 2.0 * (np.asarray(coarse) - np.asarray(fine))
+        return np.where(self.mask & np.isfinite(error), error, 0.0)
 
     def roughness(self, z, steps=(1e-3, 1e-2)):
         """RMS departure of every secant test's features from the secant's straight line under +-``step``
@@ -817,6 +840,15 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                     "few to fit the rock parameters. Use longer records, other weights or tool, or the "
                     "regression (drilljax regress)." + _friction_band_advice(config))
     z, r, jac, info, converged1, it1 = _levenberg_marquardt(problem, z, options, history, progress)
+    if options.step_correction and problem.tests:
+        # The data are the dt -> 0 limit: take the integrator's step error out of the simulated
+        # features (near the optimum, where it is evaluated once) before the second pass.
+        problem.step_bias = problem.step_error(z)
+        relative = np.abs(problem.step_bias) / np.maximum(np.abs(problem.measured), 1e-300)
+        warnings.append(f"step-error correction (features at dt = {config.dt_s:g} s and dt/2, Richardson): "
+                        f"up to {relative[:, :3].max():.1e} relative in WOB, TOB and ROP"
+                        + (f", {relative[:, 3:].max():.1e} in the axial spreads" if problem.mask[:, 3:].any()
+                           else ""))
     # Second pass with each residual group's sigma estimated from its residuals.
     problem.reestimate_sigma(z, len(free))
     z, r, jac, info, converged, it2 = _levenberg_marquardt(problem, z, options, history, progress)

@@ -18,7 +18,7 @@ from identification.synthetic import SensorNoise, make_lab_dataset
 TRUE = {"rig.rack_pinion_ns_m": 190.0, "rig.seal_ns_m": 700.0, "rock.epsilon_pa": 1.1 * 116.729e6}
 # These unit tests fit short records that drilljax made from its own start: compare at the data's own
 # times (settle_s = 0). The default, settled comparison is tested on data from other starts below.
-SAME_START = FitOptions(settle_s=0.0)
+SAME_START = FitOptions(settle_s=0.0, step_correction=False)  # drilljax's own data: same start, same dt
 
 
 @pytest.fixture(scope="module")
@@ -157,7 +157,7 @@ def test_a_fitted_config_with_custom_tool_constants_fits_again(small_dataset):
         warnings.simplefilter("ignore")
         ds = load_drilloff_series(out / "drilloff.csv")
     custom = true.replace({"rig.tool": "custom", "rig.tool_stiffness_n_m": 700e3, "rig.tool_damping_ns_m": 2300.0})
-    result = fit(custom, ds, None, free=("epsilon_pa",), options=FitOptions(max_iterations=2, settle_s=0.0),
+    result = fit(custom, ds, None, free=("epsilon_pa",), options=FitOptions(max_iterations=2, settle_s=0.0, step_correction=False),
                     progress=False)
     assert result.fixed["tool_stiffness_n_m"] == 700e3
     assert result.fitted_config.params.tool_stiffness_n_m == 700e3
@@ -293,3 +293,23 @@ def test_the_compared_statistics_do_not_depend_on_the_records_start(tmp_path):
     np.testing.assert_allclose(simulated[:3], measured[0][:3], rtol=1e-3)
     np.testing.assert_allclose(measured[0][3:], measured[1][3:], rtol=1e-2)  # deflection, head spreads
     np.testing.assert_allclose(simulated[3:], measured[0][3:], rtol=1e-2)
+
+
+def test_the_step_error_estimate_matches_a_finer_step(small_dataset):
+    # FitOptions.step_correction: e = 2 (f(dt) - f(dt/2)) estimates f(dt) - f(0) for a first-order
+    # integrator. An independent estimate from dt/4: f(dt) - f(0) ~ 4/3 (f(dt) - f(dt/4)).
+    out, true, _ = small_dataset
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(out / "drilloff.csv")
+    free = ("epsilon_pa",)
+    start = {"epsilon_pa": float(true.params.epsilon_pa)}
+    z = np.zeros(1)
+    problem = _Problem(true, ds, None, free, SAME_START, start)
+    e = problem.step_error(z)
+    quarter = _Problem(true.replace({"numerics.dt_s": true.dt_s / 4}), ds, None, free, SAME_START, start)
+    coarse = problem.drilloff(z, jacobian=False)[0]
+    reference = 4.0 / 3.0 * (coarse - quarter.drilloff(z, jacobian=False)[0])
+    m = problem.mask
+    assert np.all(np.abs(e[m] - reference[m]) <= 0.2 * np.abs(reference[m]) + 1e-7 * np.abs(coarse[m]))
+    assert np.abs(reference[m] / coarse[m]).max() > 1e-5  # there is an error to estimate
