@@ -36,6 +36,21 @@ def _print_summary(summary: dict, stream=None, indent: str = "  ") -> None:
         print(f"{indent}{key:<{width}}  {shown}", file=stream)
 
 
+def operating_point_title(config) -> str:
+    """A plot title from the operating point (what was simulated), not the config's path."""
+    p = config.params
+    if config.variant == 1:
+        return (f"field string (variant 1): WOB_o = {float(p.wob_n) / 1e3:.4g} kN, "
+                f"Ω_o = {float(p.omega_rad_s):.4g} rad/s")
+    tool = config.get("rig.tool")
+    if tool == "custom":
+        tool = f"k_s = {float(p.tool_stiffness_n_m) / 1e3:.4g} kN/m, R_d = {float(p.tool_damping_ns_m):.4g} N·s/m"
+    else:
+        tool = f"tool {tool}"
+    return (f"lab rig (variant 2), {tool}: applied weight {float(p.applied_weight_n):.5g} N, "
+            f"Ω_o = {float(p.omega_rad_s):.4g} rad/s, {float(p.bhp_psi):.4g} psi")
+
+
 def run_simulation(config, out_dir: Path, *, quiet: bool = False, title: str | None = None) -> dict:
     """Simulate a validated Config and write timeseries.csv, summary.json and plot.png.
 
@@ -59,7 +74,7 @@ def run_simulation(config, out_dir: Path, *, quiet: bool = False, title: str | N
         trajectory,
         omega0_rad_s=float(config.params.omega_rad_s),
         window_start_s=config.window_start_s,
-        title=title or (str(config.source) if config.source else f"variant {config.variant}"),
+        title=title or operating_point_title(config),
     )
     io.save_figure(out_dir / "plot.png", fig)
     plotting.close(fig)

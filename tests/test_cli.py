@@ -170,3 +170,14 @@ def test_warnings_print_as_one_line(tmp_path, capsys):
     shown = warnings.showwarning
     assert main(["simulate", "nope.toml"]) == 2  # a usage error
     assert warnings.showwarning is shown  # restored
+
+
+def test_the_simulate_plot_title_gives_the_operating_point_not_the_path(tmp_path):
+    from drilljax.cli import operating_point_title
+    from drilljax.config import load_config
+
+    cfg = load_config({"preset": "lab-single-strong"}, overrides=["operation.applied_weight_n=1600"])
+    title = operating_point_title(cfg)
+    assert "1600 N" in title and "single-strong" in title and "rad/s" in title
+    field = operating_point_title(load_config({"preset": "table4.1-sim2"}))
+    assert "76.9 kN" in field and "variant 1" in field
