@@ -84,7 +84,7 @@ def unwritable_reason(out_dir) -> str | None:
             return f"{path}: no existing parent folder"
         probe = probe.parent
     if not probe.is_dir():
-        return f"{probe} is a file, not a folder" + ("" if probe == path else f" (a parent of {path})")
+        return f"{probe} is not a folder (a file)" + ("" if probe == path else f", and a parent of {path}")
     if not os.access(probe, os.W_OK | os.X_OK):
         return f"{probe} is not writable" + ("" if probe == path else f" (the nearest existing parent of {path})")
     return None

@@ -658,7 +658,9 @@ def plot_map(frame: pd.DataFrame, x_key: str, y_key: str, *, title: str = "", ma
     yi = np.searchsorted(ys, frame[y_key].to_numpy(float))
     names = list(REGIME_COLOURS)
     regime = frame["regime"].fillna("").astype(str).to_numpy()
-    faults = frame["fault"].fillna("").astype(str).to_numpy() if "fault" in frame else np.full(len(frame), "")
+    # An all-empty fault column reads back as float NaN: map it to "" without fillna's dtype clash.
+    faults = (np.where(frame["fault"].isna(), "", frame["fault"].astype(str)) if "fault" in frame
+              else np.full(len(frame), ""))
     codes = np.array([names.index("fault") if f else names.index(r) if r in names else -1
                       for r, f in zip(regime, faults, strict=True)])
     grid = np.full((ys.size, xs.size), np.nan)

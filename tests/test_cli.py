@@ -150,7 +150,7 @@ def test_an_unwritable_out_is_refused_before_compute(tmp_path, capsys, command):
     locked = tmp_path / "locked"
     locked.mkdir()
     locked.chmod(0o500)
-    cases = [(afile / "out", "is a file"), (afile, "is a file"), ("", "empty")]
+    cases = [(afile / "out", "is not a folder"), (afile, "is not a folder"), ("", "empty")]
     if os.geteuid() != 0:  # root writes anywhere
         cases.append((locked / "out", "not writable"))
     for out, why in cases:
