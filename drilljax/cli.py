@@ -138,7 +138,7 @@ def _demo_identification(out: Path, quiet: bool, quick: bool = False) -> None:
     """Regress and fit the shipped lab-like dataset; print truth, regression and fit side by side.
 
     ``quick``: the drill-off regression and a fit of the drop tests alone (R_rp, R_seal: seconds);
-    the full demo fits every parameter the data inform through the simulator (~10 minutes on 2 cores).
+    the full demo fits every parameter the data inform through the simulator (about 6 minutes on 2 cores).
     """
     import json
     import warnings
@@ -258,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-map", action="store_true", help="skip the stability map")
     p.add_argument("--quick", action="store_true",
                    help="about a minute: shorter field runs, a 3 x 3 map, and of the identification the "
-                        "regression and the drop tests only (the full demo: ~10 minutes on 2 cores)")
+                        "regression and the drop tests only (the full demo: about 6 minutes on 2 cores)")
     p.set_defaults(func=_cmd_demo)
     return parser
 
