@@ -156,7 +156,8 @@ def _demo_identification(out: Path, quiet: bool, quick: bool = False) -> None:
         warnings.simplefilter("ignore")
         reg = run_regression(DEMO_DATA / "drilloff.csv", rig, out / "regress")
         if quick:
-            print("  (--quick: the drop tests alone; the full demo also fits the drill-off tests through the simulator)")
+            print("  (--quick: the drop tests alone; the full demo also fits the drill-off tests "
+                  "through the simulator)")
             fitted, _ = run_fit(rig, None, DEMO_DATA / "drops.csv", out / "fit", progress=False)
         else:
             fitted, _ = run_fit(rig, DEMO_DATA / "drilloff.csv", DEMO_DATA / "drops.csv", out / "fit",

@@ -115,7 +115,7 @@ def _cmd_map(args) -> int:
     if args.metric not in map_metrics():
         print(f"drilljax map: --metric {args.metric!r}: expected one of {', '.join(map_metrics())}",
               file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     if args.chunk_cells is not None and args.chunk_cells < 1:
         print(f"drilljax map: --chunk-cells {args.chunk_cells} must be >= 1", file=sys.stderr)
         return EXIT_USAGE

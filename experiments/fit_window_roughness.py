@@ -33,14 +33,14 @@ import pandas as pd  # noqa: E402
 
 import drilljax  # noqa: E402
 from experiments import common  # noqa: E402
+from identification.data import load_drilloff_series  # noqa: E402
+from identification.fitting import FEATURES, FitOptions, _Problem  # noqa: E402
+from identification.synthetic import make_lab_dataset  # noqa: E402
 
 # The true rig of the roughness study (the old identification study's; that study now draws its truths).
 TRUE_ROCK = {"rock.epsilon_pa": 1.10 * 116.729e6, "rock.zeta": 0.95 * 0.8269, "rock.sigma_pa": 1.05 * 11.682e6,
              "rock.gamma_mu": 1.10 * 7.4473 * 0.25}
 TRUE_RIG = {"rig.tool_damping_ns_m": 2200.0, "rig.rack_pinion_ns_m": 190.0, "rig.seal_ns_m": 700.0}
-from identification.data import load_drilloff_series  # noqa: E402
-from identification.fitting import FEATURES, FitOptions, _Problem  # noqa: E402
-from identification.synthetic import make_lab_dataset  # noqa: E402
 
 WINDOWS = {  # name: (steady_start_s override, window taper)
     "whole record, flat": (0.0, "none"),

@@ -157,8 +157,8 @@ def test_a_fitted_config_with_custom_tool_constants_fits_again(small_dataset):
         warnings.simplefilter("ignore")
         ds = load_drilloff_series(out / "drilloff.csv")
     custom = true.replace({"rig.tool": "custom", "rig.tool_stiffness_n_m": 700e3, "rig.tool_damping_ns_m": 2300.0})
-    result = fit(custom, ds, None, free=("epsilon_pa",), options=FitOptions(max_iterations=2, settle_s=0.0, step_correction=False),
-                    progress=False)
+    options = FitOptions(max_iterations=2, settle_s=0.0, step_correction=False)
+    result = fit(custom, ds, None, free=("epsilon_pa",), options=options, progress=False)
     assert result.fixed["tool_stiffness_n_m"] == 700e3
     assert result.fitted_config.params.tool_stiffness_n_m == 700e3
 
