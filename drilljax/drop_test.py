@@ -40,6 +40,8 @@ class HeadDrop:
     (and ``v_top``), so that every drop records ``u``.
     """
 
+    kinematic = ()
+
     def initial_state(self, params) -> lab_rig.LabRigState:
         zero = jnp.zeros_like(jnp.asarray(params.mass_top_kg, jnp.float64))
         return lab_rig.LabRigState(zero, zero, zero, zero, zero, zero, zero)
@@ -55,6 +57,7 @@ class StringDrop:
     """Everything in the cell seal: the variant-2 axial equations with WOB = 0, F_hyd = 0 (a rig model)."""
 
     rigid_coupling: bool = False
+    kinematic = lab_rig.LabRig.kinematic
 
     def initial_state(self, params) -> lab_rig.LabRigState:
         zero = jnp.zeros_like(jnp.asarray(params.mass_top_kg, jnp.float64))
@@ -85,7 +88,9 @@ def simulate_drop(params, *, kind: str, dt_s: float, n_steps: int, save_every: i
         another weight, ``params._replace(weight_top_n=w)``.
       kind: ``"head"`` or ``"string"``.
       method: the ``drilljax.integrator`` method, as ``simulate``'s. A drop has
-        no contact forces, so both methods take the same explicit Euler step.
+        no contact forces: both methods take the explicit Euler step, except that
+        imex-euler advances a string drop's tool compression with the new
+        velocities, as it does in ``simulate``.
 
     Returns:
       (t [s], position [m]), each of shape (n_steps // save_every,).
@@ -94,7 +99,8 @@ def simulate_drop(params, *, kind: str, dt_s: float, n_steps: int, save_every: i
     params = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float64), params)
 
     def one_step(_, s):
-        new, _ = integrator.step(method, dt_s, lambda m, f: model.rates(params, m), lambda m: (), s)
+        new, _ = integrator.step(method, dt_s, lambda m, f: model.rates(params, m), lambda m: (), s,
+                                 kinematic=model.kinematic)
         return new
 
     def block(s, _):

@@ -69,7 +69,13 @@ def extra_outputs(params, state: FieldStringState) -> dict:
 
 @dataclasses.dataclass(frozen=True)
 class FieldString:
-    """Variant 1 as a rig model driven by ``drilljax.integrator`` (no static options)."""
+    """Variant 1 as a rig model driven by ``drilljax.integrator`` (no static options).
+
+    ``kinematic`` is empty: the field string's default is explicit Euler, and its
+    imex-euler step is left as measured in ``experiments/stiff_integration.py``.
+    """
+
+    kinematic = ()
 
     def initial_state(self, params, start: str):
         return initial_state(params, start)

@@ -31,6 +31,16 @@ F(x) = (WOB, TOB) of eq. 3.3-3.11 are a closure over the angular history.
     on position (S(d)) it is the symplectic Euler step, stable for omega dt < 2.
     With no forces (a drop test) it is explicit Euler.
 
+    Kinematic fields (``kinematic=``): a rig model may name state fields whose rates
+    are sums of velocities only, such as the lab tool's compression x' = V_top - V.
+    The scheme advances them with the step's new velocities, x+ = x + dt (V_top+ - V+):
+    symplectic Euler in that spring. Explicit Euler there gives the tool's
+    oscillator a negative damping of about omega dt / 2 (0.0094 on the rigid tool,
+    beside its own 0.078): at 1e-5 s the rigid tool's deflection spread was 3.0 %
+    too large; with the kinematic update it is 0.16 % (``experiments/stiff_integration.py``).
+    Only the tool compression is named: advancing U and theta the same way moves the
+    depth of cut's reference and costs ROP accuracy (-0.3 % at 1e-5 s, measured).
+
 Why this scheme (measured in ``experiments/stiff_integration.py``): the stiffness
 sits only in the two contact forces; the rig's own elements are mild at the
 thesis's dt (the rigid tool, 3e7 N/m on 8.57 kg, gives omega dt = 0.019). Treating
@@ -65,7 +75,27 @@ def _axpy(alpha, x, y):
     return jax.tree_util.tree_map(lambda xi, yi: yi + alpha * xi, x, y)
 
 
-def step(method: str, dt_s, rates: Callable, forces: Callable, state, *, linearised: Callable | None = None):
+def _fields(state, names):
+    return {k: state[k] for k in names} if isinstance(state, dict) else {k: getattr(state, k) for k in names}
+
+
+def _replace(state, values):
+    return {**state, **values} if isinstance(state, dict) else state._replace(**values)
+
+
+def _kinematic_update(dt_s, rates, f_value, state, new, kinematic):
+    """Advance the ``kinematic`` fields of ``new`` with the rates at the new velocities."""
+    if not kinematic:
+        return new
+    others = {k: v for k, v in (new.items() if isinstance(new, dict) else new._asdict().items())
+              if k not in kinematic}
+    mixed_rates = _fields(rates(_replace(state, others), f_value), kinematic)
+    old = _fields(state, kinematic)
+    return _replace(new, {k: old[k] + dt_s * mixed_rates[k] for k in kinematic})
+
+
+def step(method: str, dt_s, rates: Callable, forces: Callable, state, *, linearised: Callable | None = None,
+         kinematic: tuple = ()):
     """One step of ``method``: (state, forces at the step's start).
 
     Args:
@@ -78,6 +108,10 @@ def step(method: str, dt_s, rates: Callable, forces: Callable, state, *, lineari
       linearised: the same forces with whatever they remember of earlier steps
         (the angular history) cut from differentiation; default ``forces``. Their
         gradient at the frozen state is G (see below).
+      kinematic: names of state fields (a NamedTuple's or a dict's) whose rates
+        depend on the other fields' values only, not on the forces or on one
+        another; ``"imex-euler"`` advances them with the step's new values
+        (static; ignored by ``"euler"``).
 
     Returns:
       (new_state, forces(state)).
@@ -92,7 +126,7 @@ def step(method: str, dt_s, rates: Callable, forces: Callable, state, *, lineari
     f_rate = rates(state, f_value)
     m = len(f_value)
     if m == 0:
-        return _axpy(dt_s, f_rate, state), f_value
+        return _kinematic_update(dt_s, rates, f_value, state, _axpy(dt_s, f_rate, state), kinematic), f_value
     # G = dF/dx at a state cut from differentiation (stop_gradient), parameters kept:
     # tangents then follow the same scheme applied to the continuous variational
     # equation. Differentiating G along the trajectory instead adds
@@ -111,7 +145,8 @@ def step(method: str, dt_s, rates: Callable, forces: Callable, state, *, lineari
     z = _solve(a, g_f)
     correction = jax.tree_util.tree_map(lambda *cs: sum(zj * c for zj, c in zip(z, cs)), *columns)
     increment = _axpy(dt_s, correction, f_rate)
-    return _axpy(dt_s, increment, state), f_value
+    new = _axpy(dt_s, increment, state)
+    return _kinematic_update(dt_s, rates, f_value, state, new, kinematic), f_value
 
 
 def _solve(a, b):

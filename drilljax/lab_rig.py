@@ -145,7 +145,12 @@ class LabRig:
     """Variant 2 as a rig model driven by ``drilljax.integrator``.
 
     ``rigid_coupling`` (static): tool "none", top and bottom move as one mass.
+    ``kinematic``: the tool compression, x' = V_top - V, which imex-euler advances
+    with the step's new velocities (symplectic Euler in the tool spring; see
+    ``drilljax.integrator``).
     """
+
+    kinematic = ("tool_compression",)
 
     rigid_coupling: bool = False
 

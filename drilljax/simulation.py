@@ -209,7 +209,7 @@ def step(params, state: State, *, settings: Settings, hold_depth_of_cut):
         return model.rates(params, m, *f)
 
     new_mech, (wob, tob) = integrator.step(settings.method, settings.dt_s, rates, forces, mech,
-                                           linearised=linearised)
+                                           linearised=linearised, kinematic=model.kinematic)
     history, crossings = advance(
         history,
         mech.theta,

@@ -11,7 +11,8 @@ Measures, side by side in one run:
 3. ns per step of both methods on the lab rig and the field string (median of 3);
 4. integration-induced chaos: twin runs with the kick changed by 1e-7 and by 1e-6 (the
    rigid tool at 1200-1900 N and a 150 kN/m tool at 1250-2250 N, 31.41 rad/s) at the
-   default dt: a regular run's spread shrinks with the change;
+   default dt and at finer steps of both methods: a regular run's spread shrinks with
+   the change, and chaos that stays as dt -> 0 is the model's, not the integrator's;
 5. the field string (Table 4.1 sim 2, 20 s): accuracy per wall time of both methods
    against the same methods at 2.5e-7 s.
 
@@ -141,28 +142,43 @@ def ns_per_step(quick: bool) -> pd.DataFrame:
     return frame
 
 
+TWIN_SCHEMES = (("imex-euler", 1e-5), ("imex-euler", 2.5e-6), ("euler", 2.5e-7))
+
+
 def twins(quick: bool) -> pd.DataFrame:
+    """Twin runs at the default dt and at two finer steps of either method.
+
+    A regular run's window means move in proportion to the kick's change; where they
+    move as much for 1e-7 as for 1e-6 the run is chaotic. The finer steps say whether
+    that chaos is the integrator's (it goes away as dt -> 0) or the model's (it stays).
+    Explicit Euler at 2.5e-7 s is below the friction-band limit (~3.9e-7 s).
+    """
     duration, window = (1.0, 0.5) if quick else (12.0, 8.0)
+    schemes = TWIN_SCHEMES[:1] if quick else TWIN_SCHEMES
     sets = {"rigid": ("lab-rigid", {}, (1200.0, 1900.0) if quick else (1200.0, 1350.0, 1500.0, 1650.0, 1800.0, 1900.0)),
             "150 kN/m": ("lab-single-strong", {"rig.tool": "custom", "rig.tool_stiffness_n_m": 150e3,
                                                "rig.tool_damping_ns_m": 1500.0},
                          (1250.0, 2250.0) if quick else (1250.0, 1500.0, 1750.0, 2000.0, 2250.0))}
     rows = []
-    for tool, (preset, overrides, weights) in sets.items():
-        cfg = config(preset, {**overrides, "operation.omega_rad_s": 31.41, "numerics.duration_s": duration,
-                              "analysis.window_start_s": window})
-        members = [cfg.params._replace(applied_weight_n=w, perturbation=0.01 + dk)
-                   for w in weights for dk in (0.0, 1e-7, 1e-6)]
-        batch = jax.tree_util.tree_map(lambda *xs: jnp.asarray(xs), *members)
-        s, _ = simulate_batch(batch, cfg.settings, summary_only=True)
-        for i, w in enumerate(weights):
-            k = 3 * i
-            means = {q: np.asarray(getattr(s, q))[k:k + 3] for q in ("rop_m_s", "wob_n", "tob_nm")}
-            spread = {dk: max(abs(means[q][j] / means[q][0] - 1) for q in means) for j, dk in ((1, 1e-7), (2, 1e-6))}
-            rows.append({"tool": tool, "applied_weight_n": w, "method": cfg.settings.method, "dt_s": cfg.settings.dt_s,
-                         "rop_m_s": float(means["rop_m_s"][0]), "spread_kick_1e-7": spread[1e-7],
-                         "spread_kick_1e-6": spread[1e-6],
-                         "shrinks_with_kick": bool(spread[1e-7] < spread[1e-6] / 3)})
+    for method, dt in schemes:
+        for tool, (preset, overrides, weights) in sets.items():
+            cfg = config(preset, {**overrides, "operation.omega_rad_s": 31.41, "numerics.duration_s": duration,
+                                  "analysis.window_start_s": window, "numerics.method": method,
+                                  "numerics.dt_s": dt, "numerics.save_every": max(1, round(1e-3 / dt))})
+            members = [cfg.params._replace(applied_weight_n=w, perturbation=0.01 + dk)
+                       for w in weights for dk in (0.0, 1e-7, 1e-6)]
+            batch = jax.tree_util.tree_map(lambda *xs: jnp.asarray(xs), *members)
+            s, _ = simulate_batch(batch, cfg.settings, summary_only=True)
+            for i, w in enumerate(weights):
+                k = 3 * i
+                means = {q: np.asarray(getattr(s, q))[k:k + 3] for q in ("rop_m_s", "wob_n", "tob_nm")}
+                spread = {dk: max(abs(means[q][j] / means[q][0] - 1) for q in means)
+                          for j, dk in ((1, 1e-7), (2, 1e-6))}
+                rows.append({"tool": tool, "applied_weight_n": w, "method": method, "dt_s": dt,
+                             "rop_m_s": float(means["rop_m_s"][0]), "spread_kick_1e-7": spread[1e-7],
+                             "spread_kick_1e-6": spread[1e-6],
+                             "shrinks_with_kick": bool(spread[1e-7] < spread[1e-6] / 3)})
+            print(f"  twins {tool:9s} {method:10s} dt={dt:.1e} done", flush=True)
     return pd.DataFrame(rows)
 
 

@@ -88,14 +88,17 @@ def _final(cfg, method, dt):
 
 
 def test_both_methods_converge_at_first_order_to_the_same_limit():
-    cfg = preset_config("lab-single-strong", operation__applied_weight_n=2000.0, numerics__duration_s=1.0,
-                        numerics__perturbation=0.05)
+    # The 150 kN/m tool rings after a 5 % kick: a transient that exercises the tool spring
+    # (a steady-leaning case decays so fast that its errors sit at 1e-10, where the orders mix).
+    cfg = preset_config("lab-single-strong", numerics__duration_s=1.0, numerics__perturbation=0.05,
+                        **SOFT_TOOL)
     ref = _final(cfg, "imex-euler", 3.125e-7)
     for method in ("imex-euler", "euler"):
-        errors = [np.max(np.abs(_final(cfg, method, dt) / ref - 1)) for dt in (2e-5, 1e-5, 5e-6)]
+        errors = [np.max(np.abs(_final(cfg, method, dt) / ref - 1)) for dt in (1e-5, 5e-6, 2.5e-6)]
         ratios = np.array(errors[:-1]) / np.array(errors[1:])
-        # measured: imex 2.2, 2.1; euler 2.3, 2.1 (their limit agrees: euler's error falls too)
+        # measured: imex 1.1e-5 at 1e-5 s, ratios 2.05, 2.13; euler 1.8e-4, ratios 2.38, 2.03
         assert np.all((ratios > 1.6) & (ratios < 2.8)), (method, errors)
+    assert errors[0] > 10 * 1.2e-5  # euler's error at 1e-5 s is ~16x imex's
 
 
 def test_imex_meets_the_dt_to_0_reference_on_a_limit_cycle_where_euler_misses():
@@ -146,9 +149,38 @@ def test_imex_under_vmap_equals_a_loop_and_does_not_recompile():
     assert _simulate_jit._cache_size() == before
 
 
-def test_drop_tests_take_the_same_step_for_both_methods():
-    # No contact forces in a drop: the linearly implicit step is explicit Euler.
-    p = preset_config("lab-single-strong").params
-    a = simulate_drop(p, kind="string", dt_s=1e-5, n_steps=2000, save_every=10, method="imex-euler")[1]
-    b = simulate_drop(p, kind="string", dt_s=1e-5, n_steps=2000, save_every=10, method="euler")[1]
+def test_kinematic_fields_take_the_new_velocities_symplectic_euler():
+    # x' = v, v' = -k x with no contact force: explicit Euler, except that a kinematic x
+    # is advanced with the new v (symplectic Euler, |eigenvalues| = 1 for omega dt < 2).
+    k, dt = 3.5e6, 1e-5
+
+    def rates(s, f):
+        return {"x": s["v"], "v": -k * s["x"]}
+
+    s = {"x": jnp.asarray(1e-3), "v": jnp.asarray(0.2)}
+    new, _ = integrator.step("imex-euler", dt, rates, lambda m: (), s, kinematic=("x",))
+    v_new = 0.2 - dt * k * 1e-3
+    assert np.isclose(float(new["v"]), v_new, rtol=1e-14)
+    assert np.isclose(float(new["x"]), 1e-3 + dt * v_new, rtol=1e-14)
+    plain, _ = integrator.step("euler", dt, rates, lambda m: (), s, kinematic=("x",))
+    assert np.isclose(float(plain["x"]), 1e-3 + dt * 0.2, rtol=1e-14)  # euler ignores it
+
+
+def test_drop_tests_step_through_the_same_integrator_and_imex_is_closer_to_the_limit():
+    # A head drop has no kinematic field: both methods take the same explicit Euler step.
+    # A string drop rings the tool (3e7 N/m on the rigid tool); imex-euler updates its
+    # compression symplectically. The position's error is the fall's own O(dt) (measured
+    # 6.5e-7 m against 6.6e-7 m for euler over 20 ms): the update must not add to it.
+    p = preset_config("lab-rigid").params
+    a = simulate_drop(p, kind="head", dt_s=1e-5, n_steps=2000, save_every=10, method="imex-euler")[1]
+    b = simulate_drop(p, kind="head", dt_s=1e-5, n_steps=2000, save_every=10, method="euler")[1]
     np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    fine = np.asarray(simulate_drop(p, kind="string", dt_s=1e-7, n_steps=200_000, save_every=1000,
+                                    method="imex-euler")[1])
+    errors = {}
+    for method in ("euler", "imex-euler"):
+        coarse = np.asarray(simulate_drop(p, kind="string", dt_s=1e-5, n_steps=2000, save_every=10,
+                                          method=method)[1])
+        errors[method] = np.max(np.abs(coarse - fine))
+    assert errors["imex-euler"] < min(1e-6, errors["euler"]), errors
+    assert np.max(np.abs(fine)) > 1e-4  # the string did fall
