@@ -30,7 +30,9 @@ def load_summary_or_manifest(path, *, steady_start_s=None):
     from identification.data import is_series_manifest, load_drilloff_series, load_drilloff_summary
 
     if is_series_manifest(path):
-        return load_drilloff_series(path, steady_start_s=steady_start_s).summary_frame()
+        # regress reduces the records only: the operating point's bhp, flow and tool are optional
+        return load_drilloff_series(path, steady_start_s=steady_start_s,
+                                    require_operating_point=False).summary_frame()
     return load_drilloff_summary(path)
 
 

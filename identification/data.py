@@ -15,16 +15,23 @@ is a :class:`DataError` (a ``ValueError``) whose message starts with
 is line 1, the first data row line 2; blank lines count). The checks, and the
 thresholds behind the "evidently wrong unit" ones (module constants, SI):
 
-* header: no empty, duplicate, unknown or missing column (unknown ones are refused
-  so that a misspelt optional column, ``tool_deflection_mm``, is not silently
-  ignored); at least one data row (:data:`MIN_SAMPLES` rows in a time series);
-  every row with as many fields as the header;
+* what is accepted (SPEC §5, as lab files commonly are): ``#`` comment lines
+  anywhere, CRLF line ends, a UTF-8 BOM, a ``,``, ``;`` or tab delimiter (detected
+  from the header line), ``omega_rpm`` in place of ``omega_rad_s`` (converted), and
+  extra columns: ignored, and named in one :class:`DataWarning` with the closest
+  known column (a misspelt ``tool_deflection_mm`` is therefore not silent); a known
+  column in other letter case (``weight_N``) is refused, as ignoring it would
+  change the result;
+* header: no empty, duplicate or missing column (a missing column's message names
+  a look-alike the file has); at least one data row (:data:`MIN_SAMPLES` rows in a
+  time series); every row with as many fields as the header;
 * cells: numeric where a number is expected, and finite (no NaN/inf);
   ``test_id`` non-empty and unique; ``tool`` one of :data:`drilljax.presets.TOOLS`;
   drop ``kind`` one of ``head``, ``string``; a drop's ``weight_n`` > 0;
   referenced files exist;
-* time: strictly increasing and uniform: every step within
-  :data:`TIME_STEP_REL_TOL` (1 %) of the median step;
+* time: strictly increasing and uniform to within DAQ jitter: every step within
+  :data:`TIME_STEP_REL_TOL` (10 %) of the median step; jittered time stamps are
+  used as recorded;
 * signs: weights, speeds, ROP, depth of cut, pressure and flow are >= 0 (imposed
   and mean speeds > 0); in a time series a sample may dip below zero by sensor
   noise, up to :data:`NEGATIVE_NOISE_FRACTION` (5 %) of the column's largest value;
@@ -75,6 +82,7 @@ __all__ = [
     "detect_steady_start",
     "steady_state_check",
     "SteadyStateWarning",
+    "DataWarning",
     "read_header",
     "is_series_manifest",
     "SUMMARY_COLUMNS",
@@ -84,7 +92,7 @@ __all__ = [
 ]
 
 # ---------------------------------------------------------------- thresholds (SI)
-TIME_STEP_REL_TOL = 0.01
+TIME_STEP_REL_TOL = 0.10
 NEGATIVE_NOISE_FRACTION = 0.05
 OMEGA_MAX_RAD_S = 100.0
 POSITION_SPAN_MAX_M = 1.0
@@ -109,6 +117,12 @@ MANIFEST_COLUMNS = (
     ("test_id", "file", "applied_weight_n", "omega_rad_s", "bhp_psi", "flow_gpm", "tool"),
     ("steady_start_s",),
 )
+# The manifest columns that only the fit uses (each test's simulated operating point):
+# optional for a command that reduces the records only (regress).
+OPERATING_COLUMNS = ("bhp_psi", "flow_gpm", "tool")
+# Column aliases: a name a file may use in place of a known one, and the factor to it.
+ALIASES = {"omega_rpm": ("omega_rad_s", 2.0 * math.pi / 60.0)}
+DELIMITERS = (",", ";", "\t")
 SERIES_COLUMNS = (
     ("time_s", "wob_n", "omega_rad_s", "bit_position_m"),
     ("tob_nm", "motor_current_a", "head_position_m", "tool_deflection_m"),
@@ -121,6 +135,10 @@ TWO_PI = 2.0 * math.pi
 
 class SteadyStateWarning(UserWarning):
     """A drill-off record does not end in steady drilling (its averages are suspect)."""
+
+
+class DataWarning(UserWarning):
+    """A data file was accepted with something ignored (extra columns), named in the message."""
 
 
 class DataError(ValueError):
@@ -151,6 +169,8 @@ class _Table:
     header_line: int
     cells: dict  # column -> list[str] (stripped)
     lines: np.ndarray  # int, one per data row
+    file_names: dict = dataclasses.field(default_factory=dict)  # column -> its name in the file (aliases)
+    factors: dict = dataclasses.field(default_factory=dict)  # column -> factor from the file's unit
 
     @property
     def n_rows(self) -> int:
@@ -158,7 +178,7 @@ class _Table:
 
     def error(self, message, row: Optional[int] = None, column: Optional[str] = None) -> DataError:
         line = self.header_line if row is None else int(self.lines[row])
-        return DataError(message, file=self.path, line=line, column=column)
+        return DataError(message, file=self.path, line=line, column=self.file_names.get(column, column))
 
     def has(self, column: str) -> bool:
         return column in self.cells
@@ -178,22 +198,46 @@ class _Table:
                     float(text)
                 except ValueError:
                     shown = "an empty cell" if text == "" else f"non-numeric value {text!r}"
-                    raise self.error(f"{shown}; a number is expected", i, column) from None
+                    hint = ""
+                    try:
+                        float(text.replace(",", "."))
+                        hint = " (a decimal comma? write 1.5, not 1,5)"
+                    except ValueError:
+                        pass
+                    raise self.error(f"{shown}; a number is expected{hint}", i, column) from None
             raise  # pragma: no cover
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
             i = int(bad[0])
             raise self.error(f"{raw[i]!r} is not a finite number (NaN/inf are refused)", i, column)
-        return values
+        return values * self.factors[column] if column in self.factors else values
+
+
+def _is_comment(row) -> bool:
+    return bool(row) and row[0].lstrip().startswith("#")
+
+
+def _sniff(path: Path) -> str:
+    """The delimiter of ``path``: the most frequent of , ; and tab on its first content line."""
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as handle:
+            for line in handle:
+                text = line.strip()
+                if text and not text.startswith("#"):
+                    counts = [text.count(d) for d in DELIMITERS]
+                    return DELIMITERS[int(np.argmax(counts))] if max(counts) else ","
+    except UnicodeDecodeError as err:
+        raise DataError(f"not a UTF-8 text file ({err.reason})", file=path) from None
+    return ","
 
 
 def read_header(path) -> tuple:
-    """The stripped column names of a CSV file's first non-blank line (DataError if none)."""
+    """The stripped column names of a CSV file's first line that is neither blank nor a comment."""
     path = Path(path)
     _check_file(path, None)
     with path.open(newline="", encoding="utf-8-sig") as handle:
-        for row in csv.reader(handle):
-            if row:
+        for row in csv.reader(handle, delimiter=_sniff(path)):
+            if row and not _is_comment(row):
                 return tuple(c.strip() for c in row)
     raise DataError("empty file: no header line", file=path, line=1)
 
@@ -213,19 +257,25 @@ def _check_file(path: Path, referenced_from) -> None:
     raise table.error(f"{what}: {path}", row, column)
 
 
-def _read_table(path: Path, columns, *, what: str, referenced_from=None) -> _Table:
-    """Read a CSV whose header must hold all ``columns[0]`` and only ``columns[0] + columns[1]``."""
+def _read_table(path: Path, columns, *, what: str, referenced_from=None, optional_required=()) -> _Table:
+    """Read a CSV whose header must hold all ``columns[0]`` (less ``optional_required``).
+
+    Known columns are ``columns[0] + columns[1]``; others are ignored with one
+    :class:`DataWarning`; an alias of :data:`ALIASES` stands for its known column.
+    """
     required, optional = columns
+    required = tuple(c for c in required if c not in optional_required)
     _check_file(path, referenced_from)
+    delimiter = _sniff(path)
     header = None
     header_line = 1
     rows, lines = [], []
     try:
         with path.open(newline="", encoding="utf-8-sig") as handle:
-            reader = csv.reader(handle)
+            reader = csv.reader(handle, delimiter=delimiter)
             for row in reader:
-                if not row:
-                    continue  # a blank line; reader.line_num keeps counting it
+                if not row or _is_comment(row):
+                    continue  # a blank or comment line; reader.line_num keeps counting it
                 if header is None:
                     header, header_line = [c.strip() for c in row], reader.line_num
                     continue
@@ -238,35 +288,62 @@ def _read_table(path: Path, columns, *, what: str, referenced_from=None) -> _Tab
     if header is None:
         raise DataError(f"empty file: no header line; a {what} needs the columns {', '.join(required)}",
                         file=path, line=1)
-    allowed = tuple(required) + tuple(optional)
-    seen = {}
+    allowed = tuple(columns[0]) + tuple(optional)
+    seen, ignored, file_names, factors = {}, [], {}, {}
+    names = []  # each header column's name inside drilljax (None: ignored)
     for name in header:
         if name == "":
             raise DataError("empty column name in the header", file=path, line=header_line, column="")
         if name in seen:
             raise DataError("duplicate column", file=path, line=header_line, column=name)
         seen[name] = True
-        if name not in allowed:
-            hit = difflib.get_close_matches(name, allowed, n=1)
-            hint = f"; did you mean {hit[0]!r}?" if hit else ""
-            raise DataError(f"unknown column for a {what}{hint} (allowed: {', '.join(allowed)})",
-                            file=path, line=header_line, column=name)
+        known = name
+        if name in ALIASES and ALIASES[name][0] in allowed:
+            known, factor = ALIASES[name]
+            if known in header:
+                raise DataError(f"both {known!r} and its alias {name!r}; give one", file=path,
+                                line=header_line, column=name)
+            file_names[known], factors[known] = name, factor
+        if known not in allowed:
+            same = [c for c in allowed if c.lower() == known.lower()]
+            if same:
+                # Not an extra column but a known one misspelt: ignoring it would change the
+                # result silently (a drop's weight_N, a tob_Nm).
+                raise DataError(f"column names are case-sensitive: rename it {same[0]!r}", file=path,
+                                line=header_line, column=name)
+            ignored.append(name)
+            names.append(None)
+            continue
+        names.append(known)
+    present = {n for n in names if n is not None}
     for name in required:
-        if name not in seen:
-            raise DataError(f"missing column (a {what} needs {', '.join(required)})",
+        if name not in present:
+            hit = difflib.get_close_matches(name, ignored, n=1)
+            hint = f"; the file has {hit[0]!r}: a misspelling?" if hit else ""
+            raise DataError(f"missing column (a {what} needs {', '.join(required)}){hint}",
                             file=path, line=header_line, column=name)
     if not rows:
         raise DataError("empty file: a header but no data rows", file=path, line=header_line)
     width = len(header)
     for row, line in zip(rows, lines, strict=True):
         if len(row) != width:
+            shown = {",": "','", ";": "';'", "\t": "tab"}[delimiter]
             if len(row) < width:
-                raise DataError(f"{len(row)} fields where the header has {width}: missing value",
-                                file=path, line=line, column=header[len(row)])
-            raise DataError(f"{len(row)} fields where the header has {width}: extra value after the "
-                            "last column", file=path, line=line, column=header[-1])
-    cells = {name: [row[j].strip() for row in rows] for j, name in enumerate(header)}
-    return _Table(path, tuple(header), header_line, cells, np.asarray(lines, dtype=np.int64))
+                raise DataError(f"{len(row)} fields where the header has {width} ({shown}-delimited): "
+                                "missing value", file=path, line=line, column=header[len(row)])
+            raise DataError(f"{len(row)} fields where the header has {width} ({shown}-delimited): extra "
+                            "value after the last column", file=path, line=line, column=header[-1])
+    if ignored:
+        notes = []
+        for name in ignored:
+            hit = difflib.get_close_matches(name, allowed, n=1)
+            notes.append(f"{name!r}" + (f" (did you mean {hit[0]!r}?)" if hit else ""))
+        plural = "s" if len(ignored) > 1 else ""
+        warnings.warn(f"{path}: ignoring column{plural} {', '.join(notes)}, unknown to a {what} "
+                      f"(known: {', '.join(allowed)})", DataWarning, stacklevel=3)
+    cells = {name: [row[j].strip() for row in rows] for j, name in enumerate(names) if name is not None}
+    return _Table(path, tuple(n for n in names if n is not None), header_line, cells,
+                  np.asarray(lines, dtype=np.int64), file_names, factors)
 
 
 # ---------------------------------------------------------------- cell checks
@@ -732,7 +809,7 @@ class DrilloffTest:
     imposed_omega_rad_s: float
     bhp_psi: float
     flow_gpm: float
-    tool: str
+    tool: Optional[str]
     time_s: np.ndarray
     wob_n: np.ndarray
     omega_rad_s: np.ndarray
@@ -747,8 +824,8 @@ class DrilloffTest:
 
     @property
     def dt_s(self) -> float:
-        """Sampling step [s] (the median step; uniform to 1 %)."""
-        return float(np.median(np.diff(self.time_s)))
+        """Sampling step [s]: the mean step, which DAQ jitter (up to 10 %, SPEC §5) barely moves."""
+        return float((self.time_s[-1] - self.time_s[0]) / (len(self.time_s) - 1))
 
     @property
     def steady_slice(self) -> slice:
@@ -763,6 +840,9 @@ class DrilloffTest:
 
     def operation(self) -> dict:
         """Config overrides of this test's operating point (``load_config(..., overrides=...)``)."""
+        if self.tool is None or not (math.isfinite(self.bhp_psi) and math.isfinite(self.flow_gpm)):
+            raise DataError(f"test {self.test_id!r} has no bhp_psi, flow_gpm and tool: the manifest must give "
+                            "them to simulate the test", file=self.file)
         return {
             "operation.applied_weight_n": self.applied_weight_n,
             "operation.omega_rad_s": self.imposed_omega_rad_s,
@@ -834,7 +914,8 @@ class DrilloffDataset:
             "omega_rad_s": frame["omega_rad_s"], "applied_weight_n": frame["applied_weight_n"],
             "bhp_psi": frame["bhp_psi"], "flow_gpm": frame["flow_gpm"], "tool": frame["tool"],
         })
-        return write_csv(path, out)
+        # Columns the manifest did not give are left out, not written as NaN cells.
+        return write_csv(path, out.dropna(axis=1, how="all"))
 
 
 # ---------------------------------------------------------------- time series
@@ -907,7 +988,8 @@ def _load_series(manifest: _Table, row: int, path: Path) -> dict:
 
 def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Mapping] = None,
                          calibration: TorqueCalibration = TorqueCalibration(),
-                         detection: SteadyDetection = SteadyDetection()) -> DrilloffDataset:
+                         detection: SteadyDetection = SteadyDetection(),
+                         require_operating_point: bool = True) -> DrilloffDataset:
     """Load a drill-off time-series manifest and reduce each test to its steady averages.
 
     Manifest columns: ``test_id, file, applied_weight_n, omega_rad_s, bhp_psi,
@@ -915,7 +997,12 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
     ``steady_start_s`` (empty cell: detect). Each file: uniformly sampled ``time_s,
     wob_n, omega_rad_s, bit_position_m`` (down positive, any constant offset) and
     ``tob_nm`` or ``motor_current_a`` (tob_nm wins if both); optional
-    ``head_position_m``, ``tool_deflection_m``.
+    ``head_position_m``, ``tool_deflection_m``. ``omega_rpm`` may stand for
+    ``omega_rad_s`` in the manifest and the files.
+
+    ``require_operating_point=False`` (``regress``, which reduces the records only)
+    makes ``bhp_psi, flow_gpm, tool`` optional: a test without them has NaN
+    pressure and flow and tool None, and :meth:`DrilloffTest.operation` refuses it.
 
     Steady part: from ``steady_start_s`` to the end of the record. Its start is,
     in order of precedence, the argument (a float for every test, or a mapping
@@ -934,18 +1021,20 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
       DataError: in the manifest or any series file, before anything is returned.
     """
     manifest_path = Path(manifest_path)
-    table = _read_table(manifest_path, MANIFEST_COLUMNS, what="drill-off time-series manifest")
+    table = _read_table(manifest_path, MANIFEST_COLUMNS, what="drill-off time-series manifest",
+                        optional_required=() if require_operating_point else OPERATING_COLUMNS)
     ids = _ids(table)
     weights = table.numbers("applied_weight_n")
     _nonnegative(table, "applied_weight_n", weights)
     omegas = table.numbers("omega_rad_s")
     _nonnegative(table, "omega_rad_s", omegas, strict=True)
     _omega_not_rpm(table, "omega_rad_s", omegas)
-    bhp = table.numbers("bhp_psi")
+    missing = np.full(len(ids), np.nan)
+    bhp = table.numbers("bhp_psi") if table.has("bhp_psi") else missing
     _nonnegative(table, "bhp_psi", bhp)
-    flow = table.numbers("flow_gpm")
+    flow = table.numbers("flow_gpm") if table.has("flow_gpm") else missing
     _nonnegative(table, "flow_gpm", flow)
-    tools = _choices(table, "tool", TOOLS)
+    tools = _choices(table, "tool", TOOLS) if table.has("tool") else [None] * len(ids)
     files = table.strings("file")
     for i, name in enumerate(files):
         if name == "":
@@ -1052,7 +1141,8 @@ class DropTest:
 
     @property
     def dt_s(self) -> float:
-        return float(np.median(np.diff(self.time_s)))
+        """Sampling step [s]: the mean step, which DAQ jitter (up to 10 %, SPEC §5) barely moves."""
+        return float((self.time_s[-1] - self.time_s[0]) / (len(self.time_s) - 1))
 
 
 def load_drop_tests(manifest_path) -> list:

@@ -320,12 +320,13 @@ class _Problem:
         # and each test's features are taken over its own steady window by weights.
         if self.tests:
             sample_dt = float(np.median([t.dt_s for t in self.tests]))
-            odd = [t.test_id for t in self.tests if abs(t.dt_s / sample_dt - 1) > 1e-6]
+            # 1e-3: the mean step of jittered time stamps (SPEC §5) is known to ~jitter / n
+            odd = [t.test_id for t in self.tests if abs(t.dt_s / sample_dt - 1) > 1e-3]
             if odd:
                 raise FitError(f"tests {', '.join(odd)} are sampled at another rate than the others "
                                f"({1 / sample_dt:g} Hz); fit tests of one sampling rate together")
             save_every = max(1, round(sample_dt / dt))
-            if abs(save_every * dt / sample_dt - 1) > 1e-6:
+            if abs(save_every * dt / sample_dt - 1) > 1e-3:
                 raise FitError(f"the sampling step {sample_dt:g} s is not a whole number of simulation steps "
                                f"(numerics.dt_s = {dt:g} s); choose a dt_s that divides it")
             # A record starts wherever the rig was (SPEC §5), the simulation from exact
@@ -405,13 +406,16 @@ class _Problem:
         return np.asarray(rows), np.asarray(masks)
 
     def _drop_target(self, drop):
+        # The drop is simulated on a grid of whole steps near the data's rate and read at
+        # the recorded times (linear interpolation): jittered time stamps are used as
+        # recorded, and on a uniform record the grid points are the samples.
         dt = self.config.dt_s
-        sample_dt = drop.dt_s
-        save_every = max(1, round(sample_dt / dt))
+        save_every = max(1, round(drop.dt_s / dt))
         n = len(drop.time_s)
-        n_steps = n * save_every
         pick = np.unique(np.linspace(0, n - 1, min(self.options.drop_points, n)).round().astype(int))
-        return {"drop": drop, "save_every": save_every, "n_steps": n_steps, "pick": pick,
+        grid_n = int(math.ceil(float(drop.time_s[-1]) / (save_every * dt))) + 2
+        return {"drop": drop, "save_every": save_every, "n_steps": grid_n * save_every, "pick": pick,
+                "times": jnp.asarray(drop.time_s[pick], jnp.float64),
                 "measured": np.asarray(drop.position_m)[pick]}
 
     def _initial_sigma(self):
@@ -519,9 +523,9 @@ class _Problem:
             # the manifest's weight_n, else the config's rig.weight_top_n (already in p).
             if drop.weight_n is not None:
                 p = p._replace(weight_top_n=jnp.asarray(drop.weight_n, jnp.float64))
-            _, pos = simulate_drop(p, kind=drop.kind, dt_s=self.config.dt_s, n_steps=target["n_steps"],
+            t, pos = simulate_drop(p, kind=drop.kind, dt_s=self.config.dt_s, n_steps=target["n_steps"],
                                    save_every=target["save_every"], rigid_coupling=rigid)
-            return pos[target["pick"]]
+            return jnp.interp(target["times"], t, pos)
 
         if jacobian:
             return np.asarray(f(z)), np.asarray(jax.jacfwd(f)(z))

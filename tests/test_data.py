@@ -239,7 +239,7 @@ SUMMARY_REFUSALS = [
         None,
         1,
         "tob_Nm",
-        ["unknown column", "did you mean 'tob_nm'"],
+        ["case-sensitive", "'tob_nm'"],
     ),
     ("no depth", ("test_id", "wob_n", "tob_nm"), None, 1, "depth_of_cut_mm", ["rop_mm_s and omega_rad_s"]),
     ("rop without omega", ("test_id", "wob_n", "tob_nm", "rop_mm_s"), None, 1, "omega_rad_s", ["missing"]),
@@ -537,10 +537,10 @@ SERIES_REFUSALS = [
     ),
     (
         "time jitter",
-        lambda c: c["time_s"].__setitem__(slice(100, None), c["time_s"][100:] + 2e-5),
+        lambda c: c["time_s"].__setitem__(slice(100, None), c["time_s"][100:] + 0.12 * (c["time_s"][1] - c["time_s"][0])),
         102,
         "time_s",
-        ["non-uniform", "1%"],
+        ["non-uniform", "10%"],
     ),
     ("nan wob", lambda c: c["wob_n"].__setitem__(7, np.nan), 9, "wob_n", ["finite"]),
     (
@@ -568,13 +568,6 @@ SERIES_REFUSALS = [
         ["mm"],
     ),
     ("no torque", lambda c: c.pop("tob_nm"), 1, "tob_nm", ["tob_nm or motor_current_a"]),
-    (
-        "unknown column",
-        lambda c: c.__setitem__("tool_deflection_mm", np.zeros(400)),
-        1,
-        "tool_deflection_mm",
-        ["did you mean 'tool_deflection_m'"],
-    ),
     (
         "too short",
         lambda c: [c.__setitem__(k, v[:5]) for k, v in list(c.items())],
@@ -683,7 +676,7 @@ def test_drop_weight_column(tmp_path):
     assert [d.kind for d in drops] == ["head", "string"]
     # A misspelt column is refused, with the right one suggested.
     path = write_rows(tmp_path / "m.csv", ("test_id", "file", "kind", "weight_N"), [("A", "drop0.csv", "head", "1")])
-    refused(load_drop_tests, path, file=path, line=1, column="weight_N", fragments=["did you mean 'weight_n'"])
+    refused(load_drop_tests, path, file=path, line=1, column="weight_N", fragments=["case-sensitive", "'weight_n'"])
 
 
 @pytest.mark.parametrize("bad,fragment", [
@@ -745,8 +738,8 @@ def test_drop_refusals(tmp_path):
         path,
         file=tmp_path / "drop1.csv",
         line=1,
-        column="pos_m",
-        fragments=["unknown column"],
+        column="position_m",
+        fragments=["missing column", "the file has 'pos_m'"],
     )
 
 
