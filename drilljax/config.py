@@ -1004,6 +1004,50 @@ class Config:
                     lines.append(f"{spec.key} = {_toml_value(value)}{unit}")
         return "\n".join(lines) + "\n"
 
+    def explicit_keys(self) -> tuple:
+        """The ``section.key`` names the file or the overrides set (no ``variant``/``preset``)."""
+        file_tree = self._file if self._file is not None else _nest_dotted(self.tree)
+        keys = [f"{sec}.{k}" for sec, vals in file_tree.items() if sec in SECTIONS and isinstance(vals, Mapping)
+                for k in vals]
+        keys += [k for k, _, _ in self._overrides if k not in TOP_LEVEL_KEYS]
+        return tuple(dict.fromkeys(keys))
+
+    @property
+    def preset(self) -> Optional[str]:
+        """The preset the config names (file or override), or None (the variant's default base)."""
+        file_tree = self._file if self._file is not None else {}
+        name = file_tree.get("preset")
+        for key, value, _ in self._overrides:
+            if key == "preset":
+                name = value
+        return name
+
+    def to_user_toml(self, comments=()) -> str:
+        """A TOML config of ``variant``, ``preset`` and only the keys that were set.
+
+        What the file or the overrides (``replace``, ``with_params``: a fit's values)
+        gave, nothing else: derived keys (``analysis.window_start_s``, a tool's Table 5.2
+        constants) stay derived when the result is loaded and changed. ``comments``:
+        lines written at the top (without ``#``). ``load_config`` reads it back to an
+        equal Config.
+        """
+        explicit = set(self.explicit_keys())
+        lines = [f"# {c}" for c in comments]
+        lines.append(f"variant = {self.variant}")
+        if self.preset is not None:
+            lines.append(f"preset = {_toml_value(self.preset)}")
+        for section in _sections_of(self.variant):
+            specs = [spec for spec in schema_for(self.variant) if spec.section == section
+                     and f"{section}.{spec.key}" in explicit]
+            if not specs:
+                continue
+            lines.append("")
+            lines.append(f"[{section}]")
+            for spec in specs:
+                unit = "" if spec.unit == "-" else f"  # {spec.unit}"
+                lines.append(f"{spec.key} = {_toml_value(self.tree[section][spec.key])}{unit}")
+        return "\n".join(lines) + "\n"
+
     def write_toml(self, path) -> Path:
         """Write :meth:`to_toml` to ``path`` atomically (temporary file, then rename), readable as ``open()``
         would leave it (not the temporary file's private 0600)."""

@@ -270,7 +270,7 @@ def make_dataset(tool: str, seed: int, folder: Path, size: dict, pool) -> dict:
         "generate_seconds": time.perf_counter() - t0,
     }
     write_lab_data(folder, data, record)
-    user.write_toml(folder / "rig.toml")
+    dio.write_text(folder / "rig.toml", user.to_user_toml(["the nominal rig a user starts from"]))
     return record
 
 

@@ -191,6 +191,19 @@ def plot_fit(result):
     return fig
 
 
+def _fitted_comments(result, cfg, dataset) -> list:
+    from identification.fitting import median_test
+
+    lines = ["drilljax fit: the rig config with the fitted parameters ("
+             + ", ".join(result.free) + "); a valid CONFIG for drilljax simulate"]
+    test = median_test(list(dataset) if dataset is not None else [])
+    if test is not None:
+        lines.append(f"[operation]: test {test.test_id!r}'s operating point, the median of the "
+                     f"{len(dataset)} drill-off tests by applied weight "
+                     f"({test.applied_weight_n:g} N, {test.imposed_omega_rad_s:g} rad/s)")
+    return lines
+
+
 def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, steady_start_s=None,
             settle_s=None, progress=True):
     """Load the data, start from the regression, fit, and write fit.json, fitted.toml, fit.png.
@@ -215,7 +228,7 @@ def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, stead
     payload = result.to_json_dict()
     payload["regression_start"] = {k: v for k, v in start.items()}
     png = _render_png(plot_fit(result))
-    toml = result.fitted_config.to_toml()
+    toml = result.fitted_config.to_user_toml(_fitted_comments(result, cfg, dataset))
     out_dir = Path(out_dir)
     io.write_json(out_dir / "fit.json", payload)
     io.write_text(out_dir / "fitted.toml", toml)

@@ -724,6 +724,23 @@ def _operation(test, config) -> dict:
     return ops
 
 
+def median_test(tests):
+    """The drill-off test of median applied weight (the lower middle one of an even count), or None."""
+    tests = sorted(tests, key=lambda t: t.applied_weight_n)
+    return tests[(len(tests) - 1) // 2] if tests else None
+
+
+def _fitted_config(config, fitted: dict, tests):
+    """The config with the fitted values, at the median test's operating point (a meaningful one:
+    a rig config's applied weight may be anything, e.g. the weight with no plates)."""
+    out = config.with_params({name: float(value) for name, value in fitted.items()})
+    test = median_test(tests)
+    if test is not None:
+        ops = {k: v for k, v in _operation(test, config).items() if k.startswith("operation.")}
+        out = out.replace(ops)
+    return out
+
+
 def _chaotic(spread, shrink, options: FitOptions):
     """Chaotic: moved beyond ``chaos_limit`` by the kick, and by no less than a third of that by a ten times
     smaller kick (a smooth response would move ten times less)."""
@@ -972,8 +989,7 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                             "measured_m": target["measured"], "simulated_m": sim})
     if not converged:
         warnings.append(f"not converged after {options.max_iterations} iterations per pass")
-    fitted_params = config.params._replace(**fitted)
     return FitResult(parameters=parameters, fixed=fixed, correlation=corr, free=free, loss_history=history,
                      converged=converged, iterations=it1 + it2, tests=tests, drops=drop_rows,
-                     warnings=warnings, fitted_config=config.with_params(fitted_params),
+                     warnings=warnings, fitted_config=_fitted_config(config, fitted, problem.tests),
                      drop_curves=drop_curves, excluded=excluded, rough_tests=rough_tests)

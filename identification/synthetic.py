@@ -185,5 +185,6 @@ def make_lab_dataset(config, out_dir, *, applied_weights_n, duration_s: float = 
     io.write_csv(out / "drilloff.csv", pd.DataFrame(manifest))
     io.write_csv(out / "drops.csv", pd.DataFrame(drops))
     io.write_json(out / "truth.json", truth)
-    config.write_toml(out / "rig.toml")
+    # only what was set (and the preset): derived keys such as the analysis window stay derived
+    io.write_text(out / "rig.toml", config.to_user_toml(["the rig these data were made with (drilljax synth)"]))
     return truth

@@ -1,6 +1,7 @@
 """The command line: outputs, overrides, refusals, and nothing written on failure."""
 
 import json
+import tomllib
 
 import pandas as pd
 import pytest
@@ -111,9 +112,15 @@ def test_synth_regress_fit_and_the_fitted_config_simulates(tmp_path, capsys):
     assert set(fit["parameters"]) == {"epsilon_pa", "sigma_pa", "rack_pinion_ns_m"}
     assert all(v["stderr"] > 0 for v in fit["parameters"].values())
     assert (out / "fit.png").stat().st_size > 10_000
+    # fitted.toml: the preset, the fitted values and the median test's operating point, nothing derived
+    fitted = tomllib.loads((out / "fitted.toml").read_text())
+    assert fitted["preset"] == "lab-double-strong" and "analysis" not in fitted and "numerics" not in fitted
+    assert set(fitted["rock"]) == {"epsilon_pa", "sigma_pa"} and set(fitted["rig"]) == {"rack_pinion_ns_m"}
+    assert fitted["operation"]["applied_weight_n"] == 1800.0  # of 1400, 1800, 2200 N
+    assert "median" in (out / "fitted.toml").read_text()
     capsys.readouterr()
     assert main(["simulate", str(out / "fitted.toml"), "--out", str(tmp_path / "s"), "--quiet",
-                 "--set", "numerics.duration_s=0.2", "--set", "analysis.window_start_s=0.1"]) == 0
+                 "--set", "numerics.duration_s=0.2"]) == 0  # the window follows the duration
 
 
 def test_fit_refuses_a_negative_settle_time_before_compute(tmp_path, capsys):

@@ -624,3 +624,20 @@ def test_reference_example_loads():
     example = md.split("```toml\n", 1)[1].split("```", 1)[0]
     cfg = load_config(tomllib.loads(example))
     assert cfg.tool == "custom" and cfg.params.tool_stiffness_n_m == 4.0e5
+
+
+def test_user_toml_writes_only_what_was_set_and_derived_keys_follow(tmp_path):
+    cfg = load_config({"preset": "lab-single-strong", "operation": {"applied_weight_n": 1900.0}},
+                      overrides={"numerics.duration_s": 3.0})
+    cfg = cfg.with_params({"epsilon_pa": 5.5e7})
+    text = cfg.to_user_toml(["made by a test"])
+    tree = tomllib.loads(text)
+    assert text.startswith("# made by a test\n")
+    assert tree == {"variant": 2, "preset": "lab-single-strong", "operation": {"applied_weight_n": 1900.0},
+                    "numerics": {"duration_s": 3.0}, "rock": {"epsilon_pa": 5.5e7}}
+    back = load_config(write(tmp_path, text))
+    assert back == cfg
+    # the analysis window was derived (half the duration) and stays derived
+    assert back.replace({"numerics.duration_s": 2.0}).window_start_s == 1.0
+    # a complete to_toml pins it instead
+    assert load_config(tomllib.loads(cfg.to_toml())).replace({"numerics.duration_s": 2.0}).window_start_s == 1.5
