@@ -63,13 +63,15 @@ def run_regression(summary_path, config, out_dir, *, steady_start_s=None, figure
     payload = result.to_json_dict()
     payload["source"] = str(summary_path)
     payload["config"] = str(cfg.source) if cfg.source else None
+    tests = _tests_table(frame)
+    payload["tests"] = _records(tests)
     png = _render_png(plot_regression(result, frame)) if figure else None
-    # Both outputs are complete in memory before the first is written.
-    out_dir = Path(out_dir)
-    io.write_json(out_dir / "regression.json", payload)
-    if png is not None:
-        with io.atomic_path(out_dir / "regression.png") as tmp:
-            tmp.write_bytes(png)
+    # Every output is complete in memory, then written as a set (drilljax.io.output_set).
+    with io.output_set(Path(out_dir)) as tmp:
+        io.write_json(tmp / "regression.json", payload)
+        io.write_csv(tmp / "tests.csv", tests)
+        if png is not None:
+            (tmp / "regression.png").write_bytes(png)
     return result
 
 
@@ -146,49 +148,94 @@ def add_regress_command(subparsers) -> argparse.ArgumentParser:
 # ---------------------------------------------------------------- drilljax fit
 
 
-def plot_fit(result):
-    """Measured against simulated for each test, the drop-test curves and the loss history."""
+def plot_fit(result, measured=None):
+    """fit.png: measured against simulated per test, the relative residuals, the drop curves, the result.
+
+    ``measured``: the dataset's summary frame (``DrilloffDataset.summary_frame()``); with it the
+    tests the fit excluded are drawn too, as hollow red markers.
+    """
     import matplotlib.pyplot as plt
     import numpy as np
 
-    fig, axes = plt.subplots(2, 3, figsize=(14, 7.5))
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8.5))
     panels = [("wob_n", "mean WOB [N]", 1.0), ("tob_nm", "mean TOB [N·m]", 1.0), ("rop_m_s", "ROP [mm/s]", 1e3)]
     weights = [row["applied_weight_n"] for row in result.tests]
+    excluded = None
+    if measured is not None and result.excluded:
+        excluded = measured[measured["test_id"].isin(result.excluded)]
     for ax, (feat, label, scale) in zip(axes[0], panels, strict=True):
         meas = [row.get(f"measured_{feat}", np.nan) * scale for row in result.tests]
         sim = [row.get(f"simulated_{feat}", np.nan) * scale for row in result.tests]
         ax.plot(weights, meas, "o", label="measured")
         ax.plot(weights, sim, "x", ms=9, label="simulated (fitted)")
+        if excluded is not None and len(excluded):
+            ax.plot(excluded["applied_weight_n"], excluded[feat] * scale, "o", mfc="none", mec="tab:red", ms=9,
+                    label="excluded (chaotic)")
         ax.set_xlabel("total applied weight [N]")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    axes[0][0].legend()
+    axes[0][0].legend(fontsize=8)
     ax = axes[1][0]
+    for feat, label, _ in panels:
+        rel = [100 * (row[f"simulated_{feat}"] / row[f"measured_{feat}"] - 1) if f"measured_{feat}" in row
+               else np.nan for row in result.tests]
+        ax.plot(weights, rel, "o-", ms=4, label=label.split(" [")[0])
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("total applied weight [N]")
+    ax.set_ylabel("simulated / measured − 1 [%]")
+    ax.set_title("relative residuals at the fit", fontsize=10)
+    if result.tests:
+        ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    ax = axes[1][1]
     for curve in result.drop_curves:
         line, = ax.plot(curve["time_s"], np.asarray(curve["measured_m"]) * 1e3, ".", ms=3,
-                        label=f"{curve['test_id']} ({curve['kind']}) measured")
+                        label=f"{curve['test_id']} ({curve['kind']})")
         ax.plot(curve["time_s"], np.asarray(curve["simulated_m"]) * 1e3, "-", color=line.get_color(), lw=1)
     ax.set_xlabel("time since release [s]")
     ax.set_ylabel("position [mm]")
-    ax.set_title("drop tests (dots: measured, lines: fitted model)")
+    ax.set_title("drop tests: dots measured, lines fitted", fontsize=10)
     if result.drop_curves:
         ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
-    ax = axes[1][1]
-    ax.semilogy(np.arange(len(result.loss_history)), result.loss_history, "o-")
-    ax.set_xlabel("accepted iteration")
-    ax.set_ylabel("loss ½Σr²")
-    ax.set_title("loss history (sigmas re-estimated between the two passes)")
     ax.grid(alpha=0.3)
     ax = axes[1][2]
     ax.axis("off")
     lines = [f"{k}: {v['value']:.5g} ± {v['stderr']:.2g}" for k, v in result.parameters.items()]
-    lines.append("converged" if result.converged else "NOT converged")
+    lines.append(("converged" if result.converged else "NOT converged") + f" after {result.iterations} iterations")
+    if result.excluded:
+        lines.append(f"excluded: {', '.join(result.excluded)}")
     if result.rough_tests:
         lines.append(f"NOT RELIABLE: rough tests {', '.join(result.rough_tests)}")
-    ax.text(0.0, 1.0, "\n".join(lines), va="top", family="monospace", fontsize=9)
+    ax.text(0.0, 1.0, "\n".join(lines), va="top", family="monospace", fontsize=9, transform=ax.transAxes)
+    inset = ax.inset_axes([0.12, 0.0, 0.85, 0.32])
+    inset.semilogy(np.arange(len(result.loss_history)), result.loss_history, "o-", ms=3)
+    inset.set_xlabel("accepted iteration", fontsize=8)
+    inset.set_ylabel("loss ½Σr²", fontsize=8)
+    inset.tick_params(labelsize=7)
+    inset.grid(alpha=0.3)
     fig.tight_layout()
     return fig
+
+
+def _tests_table(frame, fit_rows=None, excluded=()):
+    """Per test: the steady window, the reduced (measured) averages and, for a fit, the simulated ones."""
+    import pandas as pd
+
+    table = frame.copy()
+    if fit_rows:
+        sim = pd.DataFrame(fit_rows).drop(columns=["applied_weight_n"], errors="ignore")
+        table = table.merge(sim, on="test_id", how="left")
+        table["excluded"] = table["test_id"].isin(list(excluded))
+    return table
+
+
+def _records(table) -> list:
+    import math
+
+    out = []
+    for row in table.to_dict(orient="records"):
+        out.append({k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()})
+    return out
 
 
 def _fitted_comments(result, cfg, dataset) -> list:
@@ -227,13 +274,18 @@ def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, stead
     result = fit(cfg, dataset, drops, free=free, start=start, options=options, progress=progress)
     payload = result.to_json_dict()
     payload["regression_start"] = {k: v for k, v in start.items()}
-    png = _render_png(plot_fit(result))
+    measured = dataset.summary_frame() if dataset is not None else None
+    tests = _tests_table(measured, result.tests, result.excluded) if measured is not None else None
+    if tests is not None:
+        payload["tests"] = _records(tests)
+    png = _render_png(plot_fit(result, measured))
     toml = result.fitted_config.to_user_toml(_fitted_comments(result, cfg, dataset))
-    out_dir = Path(out_dir)
-    io.write_json(out_dir / "fit.json", payload)
-    io.write_text(out_dir / "fitted.toml", toml)
-    with io.atomic_path(out_dir / "fit.png") as tmp:
-        tmp.write_bytes(png)
+    with io.output_set(Path(out_dir)) as tmp:  # all of them or none
+        io.write_json(tmp / "fit.json", payload)
+        io.write_text(tmp / "fitted.toml", toml)
+        (tmp / "fit.png").write_bytes(png)
+        if tests is not None:
+            io.write_csv(tmp / "tests.csv", tests)
     return result, reg
 
 

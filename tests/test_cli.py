@@ -103,6 +103,9 @@ def test_synth_regress_fit_and_the_fitted_config_simulates(tmp_path, capsys):
     assert main(["regress", str(data / "drilloff.csv"), "--config", str(rig), "--out", str(tmp_path / "r")]) == 0
     reg = json.loads((tmp_path / "r" / "regression.json").read_text())
     assert set(reg["parameters"]) >= {"epsilon_pa", "zeta", "sigma_pa", "gamma_mu"}
+    # the recorded reductions: each test's steady window and averages (SPEC §6)
+    assert len(reg["tests"]) == 3
+    assert all(0 <= t["steady_start_s"] < t["steady_end_s"] <= 1.0 and t["rop_m_s"] > 0 for t in reg["tests"])
     out = tmp_path / "f"
     assert main(["fit", "--drilloff", str(data / "drilloff.csv"), "--drop", str(data / "drops.csv"),
                  "--config", str(rig), "--free", "epsilon_pa,sigma_pa,rack_pinion_ns_m", "--out", str(out),
@@ -112,6 +115,10 @@ def test_synth_regress_fit_and_the_fitted_config_simulates(tmp_path, capsys):
     assert set(fit["parameters"]) == {"epsilon_pa", "sigma_pa", "rack_pinion_ns_m"}
     assert all(v["stderr"] > 0 for v in fit["parameters"].values())
     assert (out / "fit.png").stat().st_size > 10_000
+    rows = fit["tests"]
+    assert len(rows) == 3 and all(r["excluded"] is False for r in rows)
+    assert all(r["steady_start_s"] < r["steady_end_s"] and r["simulated_rop_m_s"] > 0 for r in rows)
+    assert (out / "tests.csv").read_text().splitlines()[0].startswith("test_id,")
     # fitted.toml: the preset, the fitted values and the median test's operating point, nothing derived
     fitted = tomllib.loads((out / "fitted.toml").read_text())
     assert fitted["preset"] == "lab-double-strong" and "analysis" not in fitted and "numerics" not in fitted
