@@ -241,13 +241,19 @@ SCHEMA: tuple = (
     _k("numerics", "method", "str", "-", _BOTH,
        "integrator: 'imex-euler' (bit-rock forces linearly implicit) or 'euler' (explicit, the thesis's)",
        choices=("euler", "imex-euler")),
+    # [calibration] (variant 2): motor current -> torque, thesis Appendix B eq. B.4
+    _k("calibration", "intercept_nm", "float", "N m", _V2,
+       "eq. B.4 intercept: T = intercept_nm + per_rpm_nm * rpm + per_amp_nm * i_rms"),
+    _k("calibration", "per_rpm_nm", "float", "N m/rpm", _V2, "eq. B.4 speed coefficient (per rev/min)"),
+    _k("calibration", "per_amp_nm", "float", "N m/A", _V2, "eq. B.4 current coefficient (per A RMS)", lo=0.0,
+       lo_open=True),
     # [analysis]
     _k("analysis", "window_start_s", "float", "s", _BOTH,
        "start of the analysis window of the summary metrics", lo=0.0,
        range_note="and < numerics.duration_s", default_note="numerics.duration_s / 2"),
 )
 
-SECTIONS: tuple = ("bit", "rock", "operation", "string", "rig", "contact", "numerics", "analysis")
+SECTIONS: tuple = ("bit", "rock", "operation", "string", "rig", "contact", "calibration", "numerics", "analysis")
 TOP_LEVEL_KEYS: tuple = ("variant", "preset")
 
 _BY_FULL: dict = {spec.full: spec for spec in SCHEMA}

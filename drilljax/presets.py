@@ -96,6 +96,8 @@ def _lab(tool):
             "parasitic_damping_nms_rad": 8.4,
         },
         "contact": dict(CONTACT_DEFAULTS),
+        # Appendix B eq. B.4, the thesis rig's motor: used by regress/fit on motor-current data
+        "calibration": {"intercept_nm": 59.985, "per_rpm_nm": -0.295, "per_amp_nm": 26.48},
         "numerics": {**NUMERICS_DEFAULTS, "duration_s": 4.0, "method": "imex-euler"},
     }
 

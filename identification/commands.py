@@ -25,14 +25,17 @@ EXIT_USAGE = 2
 _UNITS = {"epsilon_pa": "Pa", "zeta": "-", "sigma_pa": "Pa", "gamma_mu": "-", "E0_pa": "Pa", "beta": "-"}
 
 
-def load_summary_or_manifest(path, *, steady_start_s=None):
-    """A summary frame from a drill-off summary CSV or a time-series manifest (by its ``file`` column)."""
-    from identification.data import is_series_manifest, load_drilloff_series, load_drilloff_summary
+def load_summary_or_manifest(path, *, steady_start_s=None, calibration=None):
+    """A summary frame from a drill-off summary CSV or a time-series manifest (by its ``file`` column).
+
+    ``calibration``: the motor-current calibration (``TorqueCalibration``; default Appendix B's).
+    """
+    from identification.data import TorqueCalibration, is_series_manifest, load_drilloff_series, load_drilloff_summary
 
     if is_series_manifest(path):
         # regress reduces the records only: the operating point's bhp, flow and tool are optional
-        return load_drilloff_series(path, steady_start_s=steady_start_s,
-                                    require_operating_point=False).summary_frame()
+        return load_drilloff_series(path, steady_start_s=steady_start_s, require_operating_point=False,
+                                    calibration=calibration or TorqueCalibration()).summary_frame()
     return load_drilloff_summary(path)
 
 
@@ -55,10 +58,12 @@ def run_regression(summary_path, config, out_dir, *, steady_start_s=None, figure
     """
     from drilljax import io
     from drilljax.config import Config, load_config
+    from identification.data import TorqueCalibration
     from identification.regression import plot_regression, regress
 
     cfg = config if isinstance(config, Config) else load_config(config)
-    frame = load_summary_or_manifest(summary_path, steady_start_s=steady_start_s)
+    frame = load_summary_or_manifest(summary_path, steady_start_s=steady_start_s,
+                                     calibration=TorqueCalibration.from_config(cfg))
     result = regress(frame, cfg.params.radius_m, cfg.params.wearflat_length_m)
     payload = result.to_json_dict()
     payload["source"] = str(summary_path)
@@ -259,12 +264,13 @@ def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, stead
     """
     from drilljax import io
     from drilljax.config import Config, load_config
-    from identification.data import load_drilloff_series, load_drop_tests
+    from identification.data import TorqueCalibration, load_drilloff_series, load_drop_tests
     from identification.fitting import FitOptions, fit
     from identification.regression import regress
 
     cfg = config if isinstance(config, Config) else load_config(config)
-    dataset = load_drilloff_series(drilloff, steady_start_s=steady_start_s) if drilloff else None
+    dataset = (load_drilloff_series(drilloff, steady_start_s=steady_start_s,
+                                    calibration=TorqueCalibration.from_config(cfg)) if drilloff else None)
     drops = load_drop_tests(drop) if drop else None
     start, reg = {}, None
     if dataset is not None and len(dataset) >= 3:

@@ -547,6 +547,12 @@ class TorqueCalibration:
     per_rpm_nm: float = -0.295
     per_amp_nm: float = 26.48
 
+    @classmethod
+    def from_config(cls, config) -> "TorqueCalibration":
+        """The ``[calibration]`` section of a variant-2 ``drilljax.config.Config`` (variant 1: the defaults)."""
+        section = config.tree.get("calibration")
+        return cls() if section is None else cls(**{k: float(v) for k, v in section.items()})
+
     def torque(self, omega_rad_s, current_rms_a):
         """Eq. B.4 with rpm = Ω·60/(2π) [N m] (NumPy or JAX arrays)."""
         rpm = _array(omega_rad_s) * 60.0 / TWO_PI

@@ -327,6 +327,12 @@ def regress(summary_frame, radius_m: float, wearflat_length_m: float, *,
            else tuple(str(i) for i in range(n)))
 
     wline, tline = fit_line(d, wob), fit_line(d, tob)
+    for line, what in ((wline, "WOB"), (tline, "TOB")):
+        # eq. 5.3-5.4 divide by the slopes (epsilon = 2 m2/a^2, zeta = m1/(epsilon a)); a flat line
+        # means the data do not show cutting (a constant torque channel, a frozen sensor)
+        if not line.slope > 0:
+            raise RegressionError(f"{what} does not grow with the depth of cut (slope {line.slope:.4g}); "
+                                  f"eq. 5.1-5.4 need {what} rising with d: check the {what} channel")
     theta = np.array([wline.slope, wline.intercept, tline.slope, tline.intercept])
     cov_theta = np.zeros((4, 4))
     cov_theta[:2, :2] = wline.covariance

@@ -84,7 +84,7 @@ def _drop_weights(given, default: float, n: int) -> list:
 def make_lab_dataset(config, out_dir, *, applied_weights_n, duration_s: float = 4.0, seed: int = 0,
                      noise: SensorNoise = SensorNoise(), drop_kinds=("head", "head", "string", "string"),
                      drop_duration_s: float = 0.5, drop_weights_n=None, perturbation: float | None = None,
-                     calibration: TorqueCalibration = TorqueCalibration(), tool_label: str | None = None,
+                     calibration: TorqueCalibration | None = None, tool_label: str | None = None,
                      progress: bool = True) -> dict:
     """Simulate and write a synthetic lab dataset in the SPEC §5 formats.
 
@@ -109,6 +109,8 @@ def make_lab_dataset(config, out_dir, *, applied_weights_n, duration_s: float = 
     Returns:
       The truth record written to ``truth.json``.
     """
+    if calibration is None:  # the config's [calibration], Appendix B's coefficients by default
+        calibration = TorqueCalibration.from_config(config)
     if config.variant != 2:
         raise ValueError("synthetic lab data needs a variant-2 (lab rig) config")
     out = Path(out_dir)

@@ -58,6 +58,7 @@ def test_schema_covers_spec_keys():
                 "tool_stiffness_n_m", "tool_damping_ns_m", "rack_pinion_ns_m", "seal_ns_m",
                 "parasitic_stiffness_nm_rad", "parasitic_damping_nms_rad"},
         "contact": {"c1", "c2", "c3", "c4", "depth_of_cut"},
+        "calibration": {"intercept_nm", "per_rpm_nm", "per_amp_nm"},  # Appendix B eq. B.4 (SPEC §4)
         "numerics": {"dt_s", "duration_s", "history_cells", "perturbation", "start",
                      "save_every", "dtype", "method"},
         "analysis": {"window_start_s"},

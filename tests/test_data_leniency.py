@@ -15,6 +15,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pandas as pd
 import pytest
 from helpers import preset_config
 from hypothesis import HealthCheck, given, settings
@@ -207,3 +208,25 @@ def test_a_drop_with_jittered_time_stamps_is_fitted_at_its_recorded_times(tmp_pa
                  progress=False)
     fitted = result.parameters["rack_pinion_ns_m"]["value"]
     assert abs(fitted / truth.rack_pinion_ns_m - 1) < 2e-3, fitted
+
+
+def test_the_configs_calibration_turns_motor_current_into_torque(tmp_path):
+    # [calibration] (SPEC §4): regress reads the motor current through the config's eq. B.4.
+    from drilljax.config import load_config
+    from identification.commands import run_regression
+
+    rows = "".join(f"{i * 1e-3!r},{1500 + 100 * k},25,{0.3 + (1.5 + 0.4 * k) * 1e-6 * i!r},{1.5 + 0.1 * k}\n"
+                   for k in range(3) for i in range(400))
+    lines = rows.splitlines()
+    for k in range(3):
+        (tmp_path / f"t{k}.csv").write_text("time_s,wob_n,omega_rad_s,bit_position_m,motor_current_a\n"
+                                            + "\n".join(lines[400 * k:400 * (k + 1)]) + "\n")
+    (tmp_path / "m.csv").write_text("test_id,file,applied_weight_n,omega_rad_s\n"
+                                    + "".join(f"T{k},t{k}.csv,{1600 + 100 * k},25\n" for k in range(3)))
+    rpm = 25 * 60 / TWO_PI
+    for per_amp, intercept in ((26.48, 59.985), (30.0, 50.0)):
+        cfg = load_config({"preset": "lab-rigid", "calibration": {"per_amp_nm": per_amp, "intercept_nm": intercept}})
+        run_regression(tmp_path / "m.csv", cfg, tmp_path / f"out{per_amp}", figure=False)
+        tests = pd.read_csv(tmp_path / f"out{per_amp}" / "tests.csv")
+        current = 1.5 + 0.1 * np.arange(3)
+        np.testing.assert_allclose(tests["tob_nm"], intercept - 0.295 * rpm + per_amp * current, rtol=1e-9)  # tests.csv: 10 digits

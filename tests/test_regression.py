@@ -368,3 +368,11 @@ def test_regress_command_errors_write_nothing(tmp_path, rig_toml, capsys):
     one.write_text("test_id,wob_n,tob_nm,depth_of_cut_mm\na,1000,12,0.4\n")
     assert _run(["regress", str(one), "--config", str(rig_toml), "--out", str(out)]) == 2
     assert "at least 2" in capsys.readouterr().err and not out.exists()
+
+
+def test_a_flat_torque_line_is_refused_not_divided_by():
+    # A constant TOB channel once raised ZeroDivisionError in eq. 5.4 (zeta = m1/(epsilon a)).
+    frame = pd.DataFrame({"test_id": ["a", "b", "c"], "wob_n": [1200.0, 1500.0, 1800.0],
+                          "tob_nm": [18.0, 18.0, 18.0], "depth_of_cut_m": [3e-4, 4.5e-4, 6e-4]})
+    with pytest.raises(RegressionError, match="TOB does not grow with the depth of cut"):
+        regress(frame, 0.0156, 0.00488)
