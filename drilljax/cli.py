@@ -91,6 +91,9 @@ def _cmd_simulate(args) -> int:
         print(f"drilljax simulate: {err}", file=sys.stderr)
         return EXIT_USAGE
     out_dir = Path(args.out)
+    note = config.inheritance_note()
+    if note and not args.quiet:
+        print(note)
     try:
         summary = run_simulation(config, out_dir, quiet=args.quiet)
     except SimulationError as err:

@@ -1028,6 +1028,19 @@ class Config:
                 name = value
         return name
 
+    def inheritance_note(self) -> Optional[str]:
+        """One line naming the preset the keys the config did not set come from (None if it set all)."""
+        n_keys = len([s for s in schema_for(self.variant) if s.section])
+        n_set = len(self.explicit_keys())
+        if n_set >= n_keys:
+            return None
+        where = f" from {self.source.name}" if self.source is not None else ""
+        base = self.preset or _presets.DEFAULT_PRESET[self.variant]
+        implicit = "" if self.preset else (f" (variant {self.variant}'s default base: name another with "
+                                           f"preset = \"...\")")
+        return (f"config: {n_set} of {n_keys} keys set{where}; the other {n_keys - n_set} come from the "
+                f"preset {base!r}{implicit}")
+
     def to_user_toml(self, comments=()) -> str:
         """A TOML config of ``variant``, ``preset`` and only the keys that were set.
 

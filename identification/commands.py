@@ -300,9 +300,15 @@ def _cmd_fit(args) -> int:
     from identification.data import DataError
     from identification.fitting import FitError
 
+    from drilljax.config import load_config
+
     free = tuple(f.strip() for f in args.free.split(",") if f.strip()) if args.free else None
     try:
-        result, _ = run_fit(args.config, args.drilloff, args.drop, args.out, free=free,
+        config = load_config(args.config)
+        note = config.inheritance_note()
+        if note and not args.quiet:
+            print(note)
+        result, _ = run_fit(config, args.drilloff, args.drop, args.out, free=free,
                             steady_start_s=args.steady_start_s, settle_s=args.settle_s,
                             progress=not args.quiet)
     except (DataError, ConfigError, FitError) as err:

@@ -195,3 +195,14 @@ def test_the_simulate_plot_title_gives_the_operating_point_not_the_path(tmp_path
     assert "1600 N" in title and "single-strong" in title and "rad/s" in title
     field = operating_point_title(load_config({"preset": "table4.1-sim2"}))
     assert "76.9 kN" in field and "variant 1" in field
+
+
+def test_simulate_names_the_preset_a_minimal_config_inherits_from(tmp_path, capsys):
+    rig = _write(tmp_path, "variant = 2\n[operation]\napplied_weight_n = 1700.0\n")
+    assert main(["simulate", str(rig), "--set", "numerics.duration_s=0.05", "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert "the other 38 come from the preset 'lab-single-strong'" in out and "default base" in out
+    rig = _write(tmp_path, 'preset = "lab-rigid"\n', name="named.toml")
+    assert main(["simulate", str(rig), "--set", "numerics.duration_s=0.05", "--out", str(tmp_path / "p")]) == 0
+    out = capsys.readouterr().out
+    assert "come from the preset 'lab-rigid'" in out and "default base" not in out
