@@ -241,6 +241,14 @@ SCHEMA: tuple = (
     _k("numerics", "method", "str", "-", _BOTH,
        "integrator: 'imex-euler' (bit-rock forces linearly implicit) or 'euler' (explicit, the thesis's)",
        choices=("euler", "imex-euler")),
+    # [hydraulics] (variant 2): F_hyd = F_p + F_bhp, SPEC §3 (defaults: the thesis's Fig. 5.10 fits)
+    _k("hydraulics", "pump_off_force_n", "float", "N", _V2,
+       "F_p = pump_off_force_n * exp(pump_off_rate_per_gpm * Q): the pump-off force's scale", lo=0.0),
+    _k("hydraulics", "pump_off_rate_per_gpm", "float", "1/gpm", _V2, "F_p's growth rate with the flow Q"),
+    _k("hydraulics", "bhp_quadratic_n_per_psi2", "float", "N/psi^2", _V2,
+       "F_bhp = bhp_quadratic_n_per_psi2 P^2 + bhp_linear_n_per_psi P + bhp_constant_n (P in psi)"),
+    _k("hydraulics", "bhp_linear_n_per_psi", "float", "N/psi", _V2, "F_bhp's linear coefficient"),
+    _k("hydraulics", "bhp_constant_n", "float", "N", _V2, "F_bhp's constant term"),
     # [calibration] (variant 2): motor current -> torque, thesis Appendix B eq. B.4
     _k("calibration", "intercept_nm", "float", "N m", _V2,
        "eq. B.4 intercept: T = intercept_nm + per_rpm_nm * rpm + per_amp_nm * i_rms"),
@@ -253,7 +261,8 @@ SCHEMA: tuple = (
        range_note="and < numerics.duration_s", default_note="numerics.duration_s / 2"),
 )
 
-SECTIONS: tuple = ("bit", "rock", "operation", "string", "rig", "contact", "calibration", "numerics", "analysis")
+SECTIONS: tuple = ("bit", "rock", "operation", "string", "rig", "contact", "hydraulics", "calibration", "numerics",
+                   "analysis")
 TOP_LEVEL_KEYS: tuple = ("variant", "preset")
 
 _BY_FULL: dict = {spec.full: spec for spec in SCHEMA}

@@ -49,7 +49,7 @@ def top_weight_n(params):
 def steady_state(params, rigid_coupling: bool = False):
     """Exact steady drilling: (state, d0, V0) with the tool preloaded at equilibrium."""
     p = params
-    load = p.applied_weight_n - hydraulic_force_n(p.bhp_psi, p.flow_gpm)
+    load = p.applied_weight_n - hydraulic_force_n(p.bhp_psi, p.flow_gpm, p)
     d0, v0 = steady_depth_of_cut(p, load, p.rack_pinion_ns_m + p.seal_ns_m)
     _, tob0 = bit_rock_forces(p, d0, p.omega_rad_s, v0)
     zero = jnp.zeros_like(d0)
@@ -88,7 +88,7 @@ def derivatives(params, state: LabRigState, wob, tob, rigid_coupling: bool = Fal
     fall under the rig's own weight, ``params.weight_top_n`` (SPEC §5).
     """
     p = params
-    f_hyd = hydraulic_force_n(p.bhp_psi, p.flow_gpm) if hydraulic_force is None else hydraulic_force
+    f_hyd = hydraulic_force_n(p.bhp_psi, p.flow_gpm, p) if hydraulic_force is None else hydraulic_force
     w_top = top_weight_n(p) if top_weight is None else top_weight
     omega_rate = (
         p.parasitic_stiffness_nm_rad * state.twist

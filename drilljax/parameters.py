@@ -72,6 +72,13 @@ class LabRigParams(NamedTuple):
     # the weight W_top a drop falls under (Table 5.1's WOB_TOP); drilling's W_top is
     # applied_weight_n - weight_bottom_n.
     weight_top_n: float = 362.47
+    # [hydraulics], F_hyd = F_p + F_bhp (SPEC §3, the thesis's Fig. 5.10 fits in N):
+    # F_p = pump_off_force_n exp(pump_off_rate_per_gpm Q), F_bhp = c2 P^2 + c1 P + c0 (P in psi).
+    pump_off_force_n: float = 0.00444822
+    pump_off_rate_per_gpm: float = 0.339
+    bhp_quadratic_n_per_psi2: float = 0.003113754
+    bhp_linear_n_per_psi: float = -0.032916828
+    bhp_constant_n: float = 0.417243036
 
 
 Params = Union[FieldStringParams, LabRigParams]

@@ -64,6 +64,15 @@ def _table42(omega, epsilon, sigma):
     }
 
 
+HYDRAULICS_DEFAULTS = {  # the thesis's Fig. 5.10 fits, in N (0.001 x 4.44822 N per unit of the fits)
+    "pump_off_force_n": 0.00444822,
+    "pump_off_rate_per_gpm": 0.339,
+    "bhp_quadratic_n_per_psi2": 0.003113754,
+    "bhp_linear_n_per_psi": -0.032916828,
+    "bhp_constant_n": 0.417243036,
+}
+
+
 def _lab(tool):
     k, r = TOOL_CONSTANTS.get(tool, TOOL_CONSTANTS["rigid"])
     return {
@@ -96,6 +105,7 @@ def _lab(tool):
             "parasitic_damping_nms_rad": 8.4,
         },
         "contact": dict(CONTACT_DEFAULTS),
+        "hydraulics": dict(HYDRAULICS_DEFAULTS),
         # Appendix B eq. B.4, the thesis rig's motor: used by regress/fit on motor-current data
         "calibration": {"intercept_nm": 59.985, "per_rpm_nm": -0.295, "per_amp_nm": 26.48},
         "numerics": {**NUMERICS_DEFAULTS, "duration_s": 4.0, "method": "imex-euler"},
@@ -149,13 +159,17 @@ def applied_weight_from_plates(plates: float, head_weight_n: float = 362.47,
     return head_weight_n + plates_weight_n(plates) + bottom_weight_n
 
 
-def hydraulic_force_n(bhp_psi, flow_gpm):
+def hydraulic_force_n(bhp_psi, flow_gpm, params=None):
     """Upward hydraulic force on the bit F_hyd = F_p + F_bhp [N] (Fig. 5.10, Appendix A).
 
-    F_p = 0.001 exp(0.339 Q) 4.44822 with Q in gpm (pump-off force);
-    F_bhp = 0.001 (0.7 P^2 - 7.4 P + 93.8) 4.44822 with P in psi (bottom-hole pressure).
-    Works on floats and on JAX arrays.
+    F_p = pump_off_force_n exp(pump_off_rate_per_gpm Q), Q in gpm (pump-off force);
+    F_bhp = bhp_quadratic_n_per_psi2 P^2 + bhp_linear_n_per_psi P + bhp_constant_n, P in psi
+    (bottom-hole pressure). The coefficients come from ``params`` (``LabRigParams``, the
+    config's ``[hydraulics]``), else the thesis's fits: 0.001 exp(0.339 Q) 4.44822 and
+    0.001 (0.7 P^2 - 7.4 P + 93.8) 4.44822. Works on floats and on JAX arrays.
     """
-    pump_off = 0.001 * jnp.exp(0.339 * flow_gpm) * 4.44822
-    pressure = 0.001 * (0.7 * bhp_psi**2 - 7.4 * bhp_psi + 93.8) * 4.44822
+    h = HYDRAULICS_DEFAULTS if params is None else {k: getattr(params, k) for k in HYDRAULICS_DEFAULTS}
+    pump_off = h["pump_off_force_n"] * jnp.exp(h["pump_off_rate_per_gpm"] * flow_gpm)
+    pressure = (h["bhp_quadratic_n_per_psi2"] * bhp_psi**2 + h["bhp_linear_n_per_psi"] * bhp_psi
+                + h["bhp_constant_n"])
     return pump_off + pressure

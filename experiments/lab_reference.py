@@ -47,10 +47,13 @@ import numpy as np
 from numba import njit
 
 # Hydraulic force F_hyd = F_p + F_bhp (SPEC §3, thesis Fig. 5.10), in lbf * 4.44822 N/lbf.
+# The thesis's Fig. 5.10 fits as SPEC §3 writes them; a params dict may carry drilljax's
+# [hydraulics] coefficients (in N), which then replace them.
 HYDRAULIC_DEFAULTS = {
     "pump_off_scale": 0.001, "pump_off_rate_per_gpm": 0.339,
     "bhp_a": 0.7, "bhp_b": -7.4, "bhp_c": 93.8, "bhp_scale": 0.001,
 }
+HYDRAULICS_KEYS_N = ("pump_off_force_n", "bhp_quadratic_n_per_psi2", "bhp_linear_n_per_psi", "bhp_constant_n")
 LBF_N = 4.44822
 
 #: Starts of ``reference_run``.
@@ -63,6 +66,10 @@ def hydraulic_force_n(p: dict) -> float:
     """F_hyd [N] from ``bhp_psi`` and ``flow_gpm`` (SPEC §3)."""
     h = {**HYDRAULIC_DEFAULTS, **{k: p[k] for k in HYDRAULIC_DEFAULTS if k in p}}
     q, pr = float(p["flow_gpm"]), float(p["bhp_psi"])
+    if all(k in p for k in HYDRAULICS_KEYS_N):
+        rate = float(p.get("pump_off_rate_per_gpm", h["pump_off_rate_per_gpm"]))
+        return (float(p["pump_off_force_n"]) * math.exp(rate * q) + float(p["bhp_quadratic_n_per_psi2"]) * pr**2
+                + float(p["bhp_linear_n_per_psi"]) * pr + float(p["bhp_constant_n"]))
     pump_off = h["pump_off_scale"] * math.exp(h["pump_off_rate_per_gpm"] * q) * LBF_N
     pressure = h["bhp_scale"] * (h["bhp_a"] * pr**2 + h["bhp_b"] * pr + h["bhp_c"]) * LBF_N
     return pump_off + pressure

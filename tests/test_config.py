@@ -59,6 +59,8 @@ def test_schema_covers_spec_keys():
                 "parasitic_stiffness_nm_rad", "parasitic_damping_nms_rad"},
         "contact": {"c1", "c2", "c3", "c4", "depth_of_cut"},
         "calibration": {"intercept_nm", "per_rpm_nm", "per_amp_nm"},  # Appendix B eq. B.4 (SPEC §4)
+        "hydraulics": {"pump_off_force_n", "pump_off_rate_per_gpm", "bhp_quadratic_n_per_psi2",
+                       "bhp_linear_n_per_psi", "bhp_constant_n"},  # F_hyd of SPEC §3
         "numerics": {"dt_s", "duration_s", "history_cells", "perturbation", "start",
                      "save_every", "dtype", "method"},
         "analysis": {"window_start_s"},

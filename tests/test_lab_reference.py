@@ -106,3 +106,23 @@ def test_agrees_with_drilljax_euler():
     assert np.allclose(s["wob_n"], np.asarray(tr.wob), rtol=1e-11, atol=0)
     assert np.allclose(s["tob_nm"], np.asarray(tr.tob), rtol=1e-11, atol=0)
     assert math.isclose(s["time_s"][-1], float(tr.t[-1]), rel_tol=1e-12)
+
+
+def test_the_configs_hydraulics_reach_both_implementations():
+    # [hydraulics] (SPEC §4): doubling F_bhp's terms moves drilljax's exact steady state, and the
+    # independent reference, reading the same coefficients, agrees on the steady WOB.
+    import drilljax
+
+    cfg = drilljax.load_config({"preset": "lab-single-strong",
+                                "hydraulics": {"bhp_quadratic_n_per_psi2": 0.006227508,
+                                               "bhp_constant_n": 0.834486072}},
+                               overrides={"numerics.perturbation": 0.0, "numerics.duration_s": 0.2})
+    base = drilljax.load_config({"preset": "lab-single-strong"},
+                                overrides={"numerics.perturbation": 0.0, "numerics.duration_s": 0.2})
+    f_new = float(drilljax.hydraulic_force_n(cfg.params.bhp_psi, cfg.params.flow_gpm, cfg.params))
+    f_old = float(drilljax.hydraulic_force_n(base.params.bhp_psi, base.params.flow_gpm))
+    assert f_new - f_old == pytest.approx(0.003113754 * cfg.params.bhp_psi**2 + 0.417243036, rel=1e-12)
+    ours = drilljax.simulate(cfg.params, cfg.settings).summary
+    theirs = ref.reference_run(cfg.params._asdict(), dt_s=1e-6, duration_s=0.2, window_start_s=0.1, kick=0.0)
+    assert float(ours.wob_n) == pytest.approx(theirs["wob_n"], rel=1e-9)
+    assert float(ours.wob_n) < float(drilljax.simulate(base.params, base.settings).summary.wob_n) - 0.9 * (f_new - f_old)
