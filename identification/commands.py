@@ -110,21 +110,23 @@ def format_table(result) -> str:
 
 
 def _cmd_regress(args) -> int:
-    from drilljax.config import ConfigError
+    from drilljax.config import ConfigError, load_config
     from identification.data import DataError, SteadyStateWarning
     from identification.regression import RegressionError
 
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", SteadyStateWarning)
-            result = run_regression(args.summary, args.config, args.out, steady_start_s=args.steady_start_s)
+            config = load_config(args.config, overrides=args.set)
+            result = run_regression(args.summary, config, args.out, steady_start_s=args.steady_start_s)
     except (DataError, ConfigError, RegressionError) as err:
         print(f"drilljax regress: {err}\nNothing was written.", file=sys.stderr)
         return EXIT_USAGE
     for note in caught:
         print(f"drilljax regress: warning: {note.message}", file=sys.stderr)
-    print(f"wrote {Path(args.out) / 'regression.json'}, regression.png")
-    print(format_table(result))
+    print(f"wrote {Path(args.out) / 'regression.json'}, regression.png, tests.csv")
+    if not args.quiet:
+        print(format_table(result))
     return 0
 
 
@@ -144,8 +146,11 @@ def add_regress_command(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--config", required=True, metavar="RIG.toml",
                    help="configuration giving the bit radius and wearflat length")
     p.add_argument("--out", default="out", help="output directory (default: out)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a config key (repeatable), e.g. --set bit.wearflat_length_m=0.005")
     p.add_argument("--steady-start-s", type=float, default=None, metavar="S",
                    help="manifest only: start of the steady part [s] for every test (default: detected)")
+    p.add_argument("--quiet", action="store_true", help="print no parameter table (the files are written)")
     p.set_defaults(func=_cmd_regress)
     return p
 
@@ -296,15 +301,13 @@ def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, stead
 
 
 def _cmd_fit(args) -> int:
-    from drilljax.config import ConfigError
+    from drilljax.config import ConfigError, load_config
     from identification.data import DataError
     from identification.fitting import FitError
 
-    from drilljax.config import load_config
-
     free = tuple(f.strip() for f in args.free.split(",") if f.strip()) if args.free else None
     try:
-        config = load_config(args.config)
+        config = load_config(args.config, overrides=args.set)
         note = config.inheritance_note()
         if note and not args.quiet:
             print(note)
@@ -354,6 +357,8 @@ def add_fit_command(subparsers) -> argparse.ArgumentParser:
                    help="least simulated time before the compared stretch [s] (default: 6, the "
                         "limit-cycle settling of the Table 5.2 tools; 0 only for data simulated "
                         "from drilljax's own start)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a config key (repeatable), e.g. --set numerics.dt_s=5e-6")
     p.add_argument("--quiet", action="store_true", help="no iteration log")
     p.set_defaults(func=_cmd_fit)
     return p
@@ -379,7 +384,8 @@ def _cmd_synth(args) -> int:
         print(f"drilljax synth: --weights must be LO:HI:N (N), got {args.weights!r}", file=sys.stderr)
         return EXIT_USAGE
     try:
-        make_lab_dataset(cfg, args.out, applied_weights_n=weights, duration_s=args.duration, seed=args.seed)
+        make_lab_dataset(cfg, args.out, applied_weights_n=weights, duration_s=args.duration, seed=args.seed,
+                         progress=not args.quiet)
     except (ValueError, ConfigError) as err:
         print(f"drilljax synth: {err}", file=sys.stderr)
         return EXIT_USAGE
@@ -400,5 +406,6 @@ def add_synth_command(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=4.0, help="record length per drill-off test [s]")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="synthetic", help="output directory (default: synthetic)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_synth)
     return p

@@ -206,3 +206,17 @@ def test_simulate_names_the_preset_a_minimal_config_inherits_from(tmp_path, caps
     assert main(["simulate", str(rig), "--set", "numerics.duration_s=0.05", "--out", str(tmp_path / "p")]) == 0
     out = capsys.readouterr().out
     assert "come from the preset 'lab-rigid'" in out and "default base" not in out
+
+
+def test_every_command_takes_the_shared_options():
+    # SPEC §6: --out and --quiet everywhere, --set wherever a config is read.
+    import argparse
+
+    from drilljax.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    reads_config = {"simulate", "regress", "fit", "map", "synth", "riser"}
+    for name, parser in sub.choices.items():
+        options = {o for a in parser._actions for o in a.option_strings}
+        assert {"--out", "--quiet"} <= options, name
+        assert ("--set" in options) == (name in reads_config), name
