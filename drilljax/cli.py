@@ -8,6 +8,7 @@ and writes nothing.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 from pathlib import Path
@@ -278,6 +279,9 @@ def main(argv=None) -> int:
 
     from drilljax.io import unwritable_reason
 
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
     args = build_parser().parse_args(argv)
     if getattr(args, "out", None) is not None:
         reason = unwritable_reason(args.out)
@@ -286,14 +290,40 @@ def main(argv=None) -> int:
             return EXIT_USAGE
     shown = warnings.showwarning
     warnings.showwarning = _one_line_warning
+    previous_term = _terminate_as_interrupt()
     try:
         return args.func(args)
     except KeyboardInterrupt:
         print(f"drilljax {args.command}: interrupted; finished files are whole, unfinished ones were not written",
               file=sys.stderr)
         return EXIT_INTERRUPTED
+    except OSError as err:  # a full disk, a folder that vanished: the environment, not the input
+        if debug:
+            raise
+        print(f"drilljax {args.command}: {err.strerror or err}: {err.filename or ''}. Nothing was written.",
+              file=sys.stderr)
+        return EXIT_FAILED
+    except Exception as err:  # noqa: BLE001 - the last line of defence: one line, not a traceback
+        if debug:
+            raise
+        print(f"drilljax {args.command}: internal error: {type(err).__name__}: {err} "
+              f"(rerun with --debug for the traceback)", file=sys.stderr)
+        return EXIT_FAILED
     finally:
         warnings.showwarning = shown
+        if previous_term is not None:
+            signal.signal(signal.SIGTERM, previous_term)
+
+
+def _terminate_as_interrupt():
+    """SIGTERM raises KeyboardInterrupt, so output sets clean up as on Ctrl-C; returns the old handler."""
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread (a test runner's worker): leave it
+        return None
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -228,6 +228,8 @@ def _sniff(path: Path) -> str:
                     return DELIMITERS[int(np.argmax(counts))] if max(counts) else ","
     except UnicodeDecodeError as err:
         raise DataError(f"not a UTF-8 text file ({err.reason})", file=path) from None
+    except OSError as err:
+        raise DataError(f"cannot read the file: {err.strerror or err}", file=path) from None
     return ","
 
 
@@ -283,6 +285,8 @@ def _read_table(path: Path, columns, *, what: str, referenced_from=None, optiona
                 lines.append(reader.line_num)
     except UnicodeDecodeError as err:
         raise DataError(f"not a UTF-8 text file ({err.reason})", file=path) from None
+    except OSError as err:
+        raise DataError(f"cannot read the file: {err.strerror or err}", file=path) from None
     except csv.Error as err:
         raise DataError(f"malformed CSV: {err}", file=path) from None
     if header is None:
@@ -970,10 +974,16 @@ def _load_series(manifest: _Table, row: int, path: Path) -> dict:
     _nonnegative(table, "omega_rad_s", omega, noise=NEGATIVE_NOISE_FRACTION * max(np.abs(omega).max(), 1e-3))
     _omega_not_rpm(table, "omega_rad_s", omega, per_sample=True)
     series["wob_n"], series["omega_rad_s"] = wob, omega
+    if not np.any(wob):
+        raise table.error("every sample is 0 N: a dead load cell? (a drill-off test has weight on the bit)",
+                          0, "wob_n")
     for name in ("bit_position_m", "head_position_m"):
         if table.has(name):
             values = table.numbers(name)
             _span_check(table, name, values, POSITION_SPAN_MAX_M)
+            if name == "bit_position_m" and np.ptp(values) == 0:
+                raise table.error(f"frozen channel: every sample is {values[0]:.6g} m (the bit must advance "
+                                  "in a drill-off test)", 0, name)
             series[name] = values
     if table.has("tool_deflection_m"):
         values = table.numbers("tool_deflection_m")
@@ -1045,6 +1055,7 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
     for i, name in enumerate(files):
         if name == "":
             raise table.error("an empty file name", i, "file")
+    _distinct_files(table, manifest_path, files)
     starts = _steady_overrides(table, ids, steady_start_s)
 
     tests, notes = [], []
@@ -1093,10 +1104,38 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
             steady=SteadyWindow(float(t[index]), float(t[-1]), index, source, spread),
             averages=averages, calibration=calibration,
         ))
+    _time_units(table, tests)
     # Warn only once everything has been validated.
     for note in notes:
         warnings.warn(note, SteadyStateWarning, stacklevel=2)
     return DrilloffDataset(manifest_path, tuple(tests), calibration)
+
+
+def _distinct_files(table: _Table, folder_of: Path, files: list) -> None:
+    """Refuse the same file listed for two tests (a copy-paste slip that doubles one test's weight)."""
+    first = {}
+    for i, name in enumerate(files):
+        if name == "":
+            continue
+        key = (folder_of.parent / name).resolve()
+        if key in first:
+            raise table.error(f"{name!r} is the file of test on line {table.lines[first[key]]} too; each test "
+                              "needs its own record", i, "file")
+        first[key] = i
+
+
+def _time_units(table: _Table, tests: list) -> None:
+    """Refuse records whose depth of cut is evidently off by a unit in every test (time_s in ms)."""
+    if not tests:
+        return
+    depths = np.array([t.averages.depth_of_cut_m for t in tests])
+    wobs = np.array([t.averages.wob_n for t in tests])
+    if np.all(depths * 1e3 < DEPTH_OF_CUT_MIN_MM) and np.any(wobs >= WOB_CONTACT_N):
+        t = tests[int(np.argmax(wobs))]
+        raise DataError(
+            f"test {t.test_id!r}: the steady depth of cut is {t.averages.depth_of_cut_m * 1e3:.3g} mm per "
+            f"revolution at {t.averages.wob_n:.4g} N, and below {DEPTH_OF_CUT_MIN_MM:g} mm in every test: is "
+            f"time_s in ms (or positions not in m)?", file=t.file, line=1, column="time_s")
 
 
 def _averages(series: dict, index: int, calibration: TorqueCalibration,
@@ -1175,6 +1214,7 @@ def load_drop_tests(manifest_path) -> list:
     if table.has("weight_n"):
         weights = table.numbers("weight_n")
         _nonnegative(table, "weight_n", weights, strict=True)
+    _distinct_files(table, manifest_path, files)
     drops = []
     for i, test_id in enumerate(ids):
         if files[i] == "":
@@ -1192,6 +1232,10 @@ def load_drop_tests(manifest_path) -> list:
         if abs(position[k]) > DROP_RELEASE_POSITION_TOL_M:
             raise series.error(f"position {position[k]:.6g} m at t = {t[k]:.6g} s: the position must be 0 at "
                                f"release (subtract the release position)", k, "position_m")
+        tail = position[len(position) * 9 // 10:]
+        if np.median(tail) < -DROP_RELEASE_POSITION_TOL_M:
+            raise series.error(f"the record ends {np.median(tail):.6g} m from the release, upward: position_m is "
+                               "down positive (a drop falls)", len(position) - 1, "position_m")
         weight = None if weights is None else float(weights[i])
         drops.append(DropTest(test_id, kinds[i], path, int(table.lines[i]), t, position, weight))
     return drops

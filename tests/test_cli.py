@@ -220,3 +220,21 @@ def test_every_command_takes_the_shared_options():
         options = {o for a in parser._actions for o in a.option_strings}
         assert {"--out", "--quiet"} <= options, name
         assert ("--set" in options) == (name in reads_config), name
+
+
+@pytest.mark.parametrize("error, fragment", [(RuntimeError("boom"), "internal error: RuntimeError: boom"),
+                                             (OSError(28, "No space left on device", "x.csv"),
+                                              "No space left on device: x.csv")])
+def test_an_unexpected_error_is_one_line_and_exit_1(tmp_path, capsys, monkeypatch, error, fragment):
+    import drilljax.cli as cli
+
+    def failing_writer(*args, **kwargs):
+        raise error
+
+    monkeypatch.setattr(cli, "run_simulation", failing_writer)
+    rig = _write(tmp_path, 'preset = "lab-rigid"\n')
+    assert main(["simulate", str(rig), "--quiet", "--out", str(tmp_path / "o")]) == 1
+    err = capsys.readouterr().err
+    assert fragment in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    with pytest.raises(type(error)):
+        main(["simulate", str(rig), "--quiet", "--out", str(tmp_path / "o"), "--debug"])

@@ -230,3 +230,70 @@ def test_the_configs_calibration_turns_motor_current_into_torque(tmp_path):
         tests = pd.read_csv(tmp_path / f"out{per_amp}" / "tests.csv")
         current = 1.5 + 0.1 * np.arange(3)
         np.testing.assert_allclose(tests["tob_nm"], intercept - 0.295 * rpm + per_amp * current, rtol=1e-9)  # tests.csv: 10 digits
+
+
+# --------------------------------------------------------------------------- evident faults (issue: odd input)
+
+
+def _plain(tmp_path, columns, name="test0.csv"):
+    d = {"delimiter": ",", "newline": "\n", "bom": False, "comments": [], "extra": [], "rpm": False}
+    _render(tmp_path / name, columns, d)
+
+
+def _manifest(tmp_path, files):
+    (tmp_path / "m.csv").write_text(",".join(MANIFEST) + "\n" + "".join(
+        f"T{k},{f},{1600 + 100 * k},25,120,23.95,rigid\n" for k, f in enumerate(files)))
+    return tmp_path / "m.csv"
+
+
+def test_the_same_file_for_two_tests_is_refused(tmp_path):
+    _plain(tmp_path, _record())
+    with pytest.raises(DataError) as info:
+        load_drilloff_series(_manifest(tmp_path, ["test0.csv", "./test0.csv"]))
+    assert info.value.line == 3 and info.value.column == "file" and "line 2" in str(info.value)
+
+
+@pytest.mark.parametrize("column, value, fragment", [("bit_position_m", 0.3, "frozen channel"),
+                                                     ("wob_n", 0.0, "dead load cell")])
+def test_a_frozen_position_or_a_dead_load_cell_is_refused(tmp_path, column, value, fragment):
+    columns = _record()
+    columns[column] = np.full(400, value)
+    _plain(tmp_path, columns)
+    with pytest.raises(DataError) as info:
+        load_drilloff_series(_manifest(tmp_path, ["test0.csv"]))
+    assert info.value.column == column and fragment in str(info.value)
+
+
+def test_time_in_milliseconds_is_refused(tmp_path):
+    for k in range(3):
+        columns = _record(seed=k)
+        columns["time_s"] = columns["time_s"] * 1e3  # a DAQ's ms stamps under time_s
+        _plain(tmp_path, columns, name=f"t{k}.csv")
+    with pytest.raises(DataError) as info:
+        load_drilloff_series(_manifest(tmp_path, [f"t{k}.csv" for k in range(3)]))
+    assert info.value.column == "time_s" and "in ms" in str(info.value)
+
+
+def test_an_upward_drop_is_refused(tmp_path):
+    t = np.arange(300) * 1e-3
+    (tmp_path / "d0.csv").write_text("time_s,position_m\n" + "".join(f"{float(a)!r},{-4.9 * float(a) ** 2!r}\n" for a in t))
+    (tmp_path / "m.csv").write_text("test_id,file,kind\nS,d0.csv,string\n")
+    with pytest.raises(DataError) as info:
+        load_drop_tests(tmp_path / "m.csv")
+    assert info.value.column == "position_m" and "upward" in str(info.value)
+
+
+def test_an_unreadable_file_is_a_data_error(tmp_path, monkeypatch):
+    _plain(tmp_path, _record())
+    manifest = _manifest(tmp_path, ["test0.csv"])
+    real_open = Path.open
+
+    def guarded(self, *args, **kwargs):
+        if self.name == "test0.csv":
+            raise PermissionError(13, "Permission denied", str(self))
+        return real_open(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "open", guarded)
+    with pytest.raises(DataError) as info:
+        load_drilloff_series(manifest)
+    assert info.value.file.name == "test0.csv" and "Permission denied" in str(info.value)
