@@ -472,7 +472,11 @@ def simulate(params, settings: Settings, *, progress: bool = False, check: bool 
       settings: static ``Settings`` (sizes, steps, flags). Changing them
         recompiles; changing parameter values does not.
       progress: show a tqdm bar counting simulated seconds (eager calls only);
-        the run is then split into chunks, with the same result.
+        the run is then split into chunks. The result is bit-identical: an eager
+        call always runs the same three compiled stages (start, blocks of samples,
+        summary), in one chunk or in many, and a scan's trip count does not change
+        its compiled body. (One fused program instead gave other roundings, which a
+        chaotic run amplified to 381 kN in one WOB sample.)
       check: on an eager call, raise ``SimulationError`` at the first fault
         (non-finite state, or more than one history cell crossed in a step),
         naming its time and state. Under ``jit``/``vmap``/``jacfwd`` the caller
@@ -490,33 +494,38 @@ def simulate(params, settings: Settings, *, progress: bool = False, check: bool 
     if _is_traced(params):
         return _simulate_pure(params, settings)
     params = _as_arrays(params)
-    if not progress:
-        trajectory = _simulate_jit(params, settings)
-    else:
-        trajectory = _simulate_chunked(params, settings, chunk_samples)
+    trajectory = _simulate_chunked(params, settings, chunk_samples, progress=progress)
     if check:
         raise_on_fault(trajectory, settings)
     return trajectory
 
 
-def _simulate_chunked(params, settings: Settings, chunk_samples: int) -> Trajectory:
+def _simulate_chunked(params, settings: Settings, chunk_samples: int, *, progress: bool = True) -> Trajectory:
+    import contextlib
+
     from tqdm.auto import tqdm
 
     total = settings.n_samples
-    chunk = chunk_samples or max(1, math.ceil(total / 100))
+    if progress:
+        chunk = chunk_samples or max(1, math.ceil(total / 100))
+    else:
+        chunk = total
     carry, d0 = _init_jit(params, settings)
     pieces = []
     done = 0
     seconds_per_sample = settings.save_every * settings.dt_s
     # unit_scale turns the sample count into simulated seconds on the bar.
-    with tqdm(total=total, unit="s", unit_scale=seconds_per_sample, desc="simulate",
-              bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}<{remaining}]") as bar:
+    bar_cm = (tqdm(total=total, unit="s", unit_scale=seconds_per_sample, desc="simulate",
+                   bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}<{remaining}]")
+              if progress else contextlib.nullcontext(None))
+    with bar_cm as bar:
         while done < total:
             n = min(chunk, total - done)
             carry, samples = _blocks_jit(params, carry, d0, settings, n)
             pieces.append(samples)
             done += n
-            bar.update(n)
+            if bar is not None:
+                bar.update(n)
             if int(carry[1].fault_step) >= 0:
                 break  # stop at the chunk that faulted; raise_on_fault reports it
     samples = {k: jnp.concatenate([p[k] for p in pieces]) for k in pieces[0]}

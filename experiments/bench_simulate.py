@@ -262,7 +262,9 @@ def count_copies(hlo_text: str, cells: int) -> dict:
 def hlo_check(cells: int, dt: float, n_steps: int, hlo_dir: Path | None) -> dict:
     cfg = make_config(cells, dt, n_steps)
     params = dj_sim._as_arrays(cfg.params)
-    text = dj_sim._simulate_jit.lower(params, cfg.settings).compile().as_text()
+    # the blocks stage is the loop an eager simulate() runs (start and summary are stages of their own)
+    carry, d0 = dj_sim._init_jit(params, cfg.settings)
+    text = dj_sim._blocks_jit.lower(params, carry, d0, cfg.settings, cfg.settings.n_samples).compile().as_text()
     if hlo_dir:
         (hlo_dir / f"simulate_K{cells}.hlo.txt").write_text(text)
     return {"program": "simulate (single)", "history_cells": cells, "dt_s": dt, "n_steps": n_steps,

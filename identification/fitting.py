@@ -116,7 +116,12 @@ class FitOptions:
     window_taper: weights of every test's window in the drill-off features, the same
       on the data and the simulated side: "hann" (default) or "none" (flat). See
       :func:`identification.estimators.window_taper`.
-    drop_points: samples of each drop curve used as residuals.
+    drop_points: at most this many samples of each drop curve are residuals (default: every
+      sample of a 1 kHz record). A string drop carries the tool: k_s sets how far the bit
+      hangs below the head (W_bot/k_s), R_d how the release rings. Between the fit's two
+      minima on the 600 kN/m study data (k_s +33 %, R_d -51 % against the truth) the
+      string drop differs by 35-55 um, a 5-sigma difference over a 500-sample record with
+      0.2 mm laser noise, but 2.2 sigma over 100 samples (the earlier default).
     chaos_limit: a test whose window means move by more than this (relative) under a
       1e-6 change of the start kick, and by no less than a third of that under a
       1e-7 change, is chaotic: its means are one draw of a random variable, not a
@@ -146,7 +151,7 @@ class FitOptions:
     rough_tolerance: float = 0.3
     max_step: float = 0.1
     window_taper: str = "hann"
-    drop_points: int = 100
+    drop_points: int = 100_000
     initial_damping: float = 1e-3
     chaos_limit: float = 3e-4
     settle_s: float = 6.0

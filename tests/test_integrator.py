@@ -142,11 +142,11 @@ def test_imex_under_vmap_equals_a_loop_and_does_not_recompile():
     alone = [float(simulate(cfg.params._replace(applied_weight_n=float(w)), cfg.settings).summary.rop_m_s)
              for w in weights]
     np.testing.assert_allclose(together, alone, rtol=1e-12)
-    from drilljax.simulation import _simulate_jit
+    from drilljax.simulation import _blocks_jit
 
-    before = _simulate_jit._cache_size()
+    before = _blocks_jit._cache_size()
     simulate(cfg.params._replace(applied_weight_n=1900.0), cfg.settings)
-    assert _simulate_jit._cache_size() == before
+    assert _blocks_jit._cache_size() == before
 
 
 def test_kinematic_fields_take_the_new_velocities_symplectic_euler():

@@ -1,6 +1,7 @@
 """simulate(): steady states, identities, gradients, batching, compilation, faults."""
 
 import dataclasses
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -179,9 +180,9 @@ def test_vmap_over_8_parameter_sets_equals_a_python_loop(sim2):
 def test_second_call_with_new_values_does_not_recompile(sim2):
     cfg = sim2.replace({"numerics.duration_s": 0.37})  # a shape no other test compiles
     simulate(cfg.params, cfg.settings)
-    before = simulation._simulate_jit._cache_size()
+    before = simulation._blocks_jit._cache_size()
     simulate(cfg.params._replace(wob_n=60_000.0, epsilon_pa=55e6), cfg.settings)
-    assert simulation._simulate_jit._cache_size() == before
+    assert simulation._blocks_jit._cache_size() == before
 
 
 def test_progress_chunks_give_the_same_result(lab):
@@ -289,3 +290,16 @@ def test_the_regime_rule_follows_specs_precedence():
     assert name(stick=0.1, axial_stick=0.1) == "stick-slip"
     assert name(stick=0.1, bounce=0.1) == "stick-slip+bit-bounce"
     assert name(severity=0.049, axial_severity=0.049) == "steady"
+
+
+def test_progress_is_bit_identical_on_a_chaotic_run():
+    # The field example is chaotic (stick-slip with bit-bounce): any change of rounding shows.
+    # A fused one-program path once differed from the chunked progress path by 381 kN in WOB.
+    root = Path(__file__).resolve().parents[1]
+    cfg = drilljax.load_config(root / "examples" / "field_stick_slip.toml", overrides=["numerics.duration_s=6"])
+    quiet = simulate(cfg.params, cfg.settings, check=False)
+    shown = simulate(cfg.params, cfg.settings, progress=True, chunk_samples=37, check=False)
+    for name in ("omega", "v", "u", "wob", "tob", "depth_of_cut"):
+        np.testing.assert_array_equal(np.asarray(getattr(shown, name)), np.asarray(getattr(quiet, name)), name)
+    assert float(quiet.summary.stick_slip_severity) == float(shown.summary.stick_slip_severity)
+    assert np.ptp(np.asarray(quiet.wob)) > 1e5  # it is the chaotic case: WOB swings by > 100 kN
