@@ -26,7 +26,8 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-from drilljax.batch import simulate_batch  # noqa: E402
+from drilljax.analysis import trajectory_frame  # noqa: E402
+from drilljax.batch import batch_params, simulate_batch  # noqa: E402
 from drilljax.bit_rock import (  # noqa: E402
     backward_rotation_factor,
     bit_rock_forces,
@@ -45,6 +46,8 @@ from drilljax.presets import (  # noqa: E402
     hydraulic_force_n,
     plates_weight_n,
 )
+from drilljax.drop_test import simulate_drop  # noqa: E402
+from drilljax.maps import map_grid, stability_map  # noqa: E402
 from drilljax.simulation import (  # noqa: E402
     REGIMES,
     SimulationError,
@@ -58,6 +61,11 @@ __all__ = [
     "ConfigError",
     "load_config",
     "simulate_batch",
+    "batch_params",
+    "simulate_drop",
+    "stability_map",
+    "map_grid",
+    "trajectory_frame",
     "FieldStringParams",
     "LabRigParams",
     "PRESETS",

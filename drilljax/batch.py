@@ -82,6 +82,26 @@ def _one_simulation(settings: Settings, summary_only: bool):
     return one
 
 
+def batch_params(params, **arrays):
+    """A batch of parameter sets: the fields named in ``arrays`` vary, every other is ``params``'s.
+
+    ``batch_params(cfg.params, applied_weight_n=jnp.linspace(1400, 2200, 8))`` gives 8 sets for
+    ``simulate_batch`` (every field with the leading axis 8). The arrays are 1-D and of one length.
+    """
+    unknown = sorted(set(arrays) - set(params._fields))
+    if unknown:
+        raise ValueError(f"{type(params).__name__} has no field {', '.join(unknown)}")
+    if not arrays:
+        raise ValueError("batch_params needs at least one field to vary, e.g. applied_weight_n=[...]")
+    values = {k: jnp.asarray(v, jnp.float64) for k, v in arrays.items()}
+    lengths = {k: v.shape for k, v in values.items()}
+    if any(len(shape) != 1 for shape in lengths.values()) or len({shape[0] for shape in lengths.values()}) != 1:
+        raise ValueError(f"batch_params needs 1-D arrays of one length, got shapes {lengths}")
+    n = next(iter(values.values())).shape[0]
+    full = {k: jnp.full(n, jnp.asarray(getattr(params, k), jnp.float64)) for k in params._fields}
+    return type(params)(**{**full, **values})
+
+
 def batch_size(params) -> int:
     sizes = {np.shape(x)[0] if np.ndim(x) else None for x in jax.tree_util.tree_leaves(params)}
     if None in sizes or len(sizes) != 1:

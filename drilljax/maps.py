@@ -64,6 +64,7 @@ __all__ = [
     "MapResumeError",
     "SUMMARY_KEYS",
     "map_columns",
+    "map_grid",
     "mse_pa",
     "plot_map",
     "sidecar_path",
@@ -390,6 +391,21 @@ def _append(out_csv: Path, text: str) -> None:
 
 
 # --------------------------------------------------------------------------- the map
+
+def map_grid(frame: pd.DataFrame, metric: str):
+    """A map as a grid: (x values, y values, Z) with Z[j, i] the ``metric`` at (x[i], y[j]).
+
+    ``frame`` is what :func:`stability_map` returns or map.csv as read back; its first two
+    columns are the swept keys. ``metric`` is any numeric column (``stick_slip_severity``,
+    ``rop_m_s``, ``axial_severity``...). Cells not simulated (an interrupted map) are NaN.
+    """
+    xkey, ykey = frame.columns[0], frame.columns[1]
+    if metric not in frame.columns:
+        raise KeyError(f"{metric!r} is not a column of the map (columns: {', '.join(frame.columns[2:])})")
+    table = frame.pivot_table(index=ykey, columns=xkey, values=metric, aggfunc="first", dropna=False)
+    return (table.columns.to_numpy(dtype=float), table.index.to_numpy(dtype=float),
+            table.to_numpy(dtype=float))
+
 
 def stability_map(config: Config, x, y, *, chunk_cells: Optional[int] = None, out_csv=None,
                   progress: bool = True, devices: Optional[int] = None, strategy: Optional[str] = None,

@@ -207,7 +207,16 @@ def plot_fit(result, measured=None):
     ax.set_title("drop tests: dots measured, lines fitted", fontsize=10)
     if result.drop_curves:
         ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
+        ax.grid(alpha=0.3)
+    else:
+        ax.axis("off")
+        ax.text(0.5, 0.5, "no drop tests given", ha="center", va="center", transform=ax.transAxes)
+    if not result.tests:
+        for a in (*axes[0], axes[1][0]):
+            a.clear()
+            a.axis("off")
+        axes[0][1].text(0.5, 0.5, "no drill-off tests given (drop-only fit)", ha="center", va="center",
+                        transform=axes[0][1].transAxes)
     ax = axes[1][2]
     ax.axis("off")
     lines = [f"{k}: {v['value']:.5g} ± {v['stderr']:.2g}" for k, v in result.parameters.items()]
@@ -218,7 +227,11 @@ def plot_fit(result, measured=None):
         lines.append(f"NOT RELIABLE: rough tests {', '.join(result.rough_tests)}")
     ax.text(0.0, 1.0, "\n".join(lines), va="top", family="monospace", fontsize=9, transform=ax.transAxes)
     inset = ax.inset_axes([0.12, 0.0, 0.85, 0.32])
+    from matplotlib.ticker import LogFormatterSciNotation, MaxNLocator
+
     inset.semilogy(np.arange(len(result.loss_history)), result.loss_history, "o-", ms=3)
+    inset.xaxis.set_major_locator(MaxNLocator(integer=True))
+    inset.yaxis.set_major_formatter(LogFormatterSciNotation(labelOnlyBase=False, minor_thresholds=(2, 0.5)))
     inset.set_xlabel("accepted iteration", fontsize=8)
     inset.set_ylabel("loss ½Σr²", fontsize=8)
     inset.tick_params(labelsize=7)

@@ -525,3 +525,15 @@ def test_a_lab_map_sees_the_axial_instability_and_plots_any_metric(tmp_path, cap
     fig = plot_map(frame, "operation.omega_rad_s", "operation.applied_weight_n", metric="wob_std_n")
     labels = [ax.get_ylabel() for ax in fig.axes]
     assert "wob_std_n [N]" in labels
+
+
+def test_map_grid_pivots_a_metric_onto_the_swept_axes(table41_map):
+    from drilljax.maps import map_grid
+
+    xs, ys, z = map_grid(table41_map, "stick_slip_severity")
+    assert list(xs) == [10.0, 19.15, 21.28, 63.83] and list(ys) == [30e3, 50e3, 76.9e3, 90e3]
+    for _, row in table41_map.iterrows():
+        i, j = list(xs).index(row[OMEGA]), list(ys).index(row[WOB])
+        assert z[j, i] == row["stick_slip_severity"]
+    with pytest.raises(KeyError, match="not a column"):
+        map_grid(table41_map, "severity")

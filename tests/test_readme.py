@@ -25,3 +25,18 @@ if __name__ == "__main__":
     new = text[: text.index(START)] + reference_block() + text[text.index(END) + len(END):]
     README.write_text(new)
     print("docs/configuration.md regenerated")
+
+
+def test_the_readme_python_snippet_runs_and_gives_finite_numbers(capsys, monkeypatch):
+    import math
+    import re
+
+    root = README.parents[1]
+    text = (root / "README.md").read_text()
+    snippet = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    monkeypatch.chdir(root)
+    exec(compile(snippet, "README.md", "exec"), {})
+    printed = capsys.readouterr().out.split()
+    numbers = [float(x.strip("[],")) for x in printed if re.fullmatch(r"[\[\]\-+0-9.e,]+", x) and
+               re.search(r"\d", x)]
+    assert numbers and all(math.isfinite(x) for x in numbers)

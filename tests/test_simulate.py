@@ -303,3 +303,17 @@ def test_progress_is_bit_identical_on_a_chaotic_run():
         np.testing.assert_array_equal(np.asarray(getattr(shown, name)), np.asarray(getattr(quiet, name)), name)
     assert float(quiet.summary.stick_slip_severity) == float(shown.summary.stick_slip_severity)
     assert np.ptp(np.asarray(quiet.wob)) > 1e5  # it is the chaotic case: WOB swings by > 100 kN
+
+
+def test_batch_params_varies_the_named_fields_and_keeps_the_rest():
+    cfg = drilljax.load_config({"preset": "lab-single-strong"}, overrides={"numerics.duration_s": 0.2})
+    weights = jnp.linspace(1400.0, 2200.0, 4)
+    batch = drilljax.batch_params(cfg.params, applied_weight_n=weights, omega_rad_s=jnp.full(4, 20.0))
+    idiom = jax.tree_util.tree_map(lambda x: jnp.full(4, x), cfg.params)._replace(
+        applied_weight_n=weights, omega_rad_s=jnp.full(4, 20.0))
+    for a, b in zip(batch, idiom, strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    with pytest.raises(ValueError, match="no field wob_n"):
+        drilljax.batch_params(cfg.params, wob_n=weights)
+    with pytest.raises(ValueError, match="one length"):
+        drilljax.batch_params(cfg.params, applied_weight_n=weights, omega_rad_s=jnp.ones(3))
