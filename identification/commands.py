@@ -167,6 +167,8 @@ def plot_fit(result, measured=None):
     import matplotlib.pyplot as plt
     import numpy as np
 
+    if not result.tests:
+        return _plot_drop_fit(result)
     fig, axes = plt.subplots(2, 3, figsize=(15, 8.5))
     panels = [("wob_n", "mean WOB [N]", 1.0), ("tob_nm", "mean TOB [N·m]", 1.0), ("rop_m_s", "ROP [mm/s]", 1e3)]
     weights = [row["applied_weight_n"] for row in result.tests]
@@ -211,13 +213,35 @@ def plot_fit(result, measured=None):
     else:
         ax.axis("off")
         ax.text(0.5, 0.5, "no drop tests given", ha="center", va="center", transform=ax.transAxes)
-    if not result.tests:
-        for a in (*axes[0], axes[1][0]):
-            a.clear()
-            a.axis("off")
-        axes[0][1].text(0.5, 0.5, "no drill-off tests given (drop-only fit)", ha="center", va="center",
-                        transform=axes[0][1].transAxes)
-    ax = axes[1][2]
+    _result_panel(axes[1][2], result)
+    fig.tight_layout()
+    return fig
+
+
+def _plot_drop_fit(result):
+    """fit.png of a drop-only fit: the drop curves and the result."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, (ax, text) = plt.subplots(1, 2, figsize=(12, 4.8), gridspec_kw={"width_ratios": [1.4, 1]})
+    for curve in result.drop_curves:
+        line, = ax.plot(curve["time_s"], np.asarray(curve["measured_m"]) * 1e3, ".", ms=3,
+                        label=f"{curve['test_id']} ({curve['kind']})")
+        ax.plot(curve["time_s"], np.asarray(curve["simulated_m"]) * 1e3, "-", color=line.get_color(), lw=1)
+    ax.set_xlabel("time since release [s]")
+    ax.set_ylabel("position [mm]")
+    ax.set_title("drop tests: dots measured, lines fitted (no drill-off tests)", fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    _result_panel(text, result)
+    fig.tight_layout()
+    return fig
+
+
+def _result_panel(ax, result):
+    """The parameters, convergence and the loss history (an inset) on an axis with no frame."""
+    import numpy as np
+
     ax.axis("off")
     lines = [f"{k}: {v['value']:.5g} ± {v['stderr']:.2g}" for k, v in result.parameters.items()]
     lines.append(("converged" if result.converged else "NOT converged") + f" after {result.iterations} iterations")
@@ -229,15 +253,20 @@ def plot_fit(result, measured=None):
     inset = ax.inset_axes([0.12, 0.0, 0.85, 0.32])
     from matplotlib.ticker import LogFormatterSciNotation, MaxNLocator
 
-    inset.semilogy(np.arange(len(result.loss_history)), result.loss_history, "o-", ms=3)
+    history = np.asarray(result.loss_history)
+    split = result.second_pass_start if 0 < result.second_pass_start < len(history) else len(history)
+    # two passes, two lines: the loss is not comparable across the sigma re-estimate
+    inset.semilogy(np.arange(split), history[:split], "o-", ms=3, color="tab:blue", label="pass 1")
+    if split < len(history):
+        inset.semilogy(np.arange(split, len(history)), history[split:], "s-", ms=3, color="tab:orange",
+                       label="pass 2 (sigmas re-estimated)")
+        inset.legend(fontsize=6, loc="upper right")
     inset.xaxis.set_major_locator(MaxNLocator(integer=True))
     inset.yaxis.set_major_formatter(LogFormatterSciNotation(labelOnlyBase=False, minor_thresholds=(2, 0.5)))
     inset.set_xlabel("accepted iteration", fontsize=8)
     inset.set_ylabel("loss ½Σr²", fontsize=8)
     inset.tick_params(labelsize=7)
     inset.grid(alpha=0.3)
-    fig.tight_layout()
-    return fig
 
 
 def _tests_table(frame, fit_rows=None, excluded=()):

@@ -281,6 +281,7 @@ class FitResult:
     # disagree with the secant). With any, the optimum is one local minimum among many and the standard
     # errors, although widened by the measured wiggles, can be too small: reliable is False.
     rough_tests: list = dataclasses.field(default_factory=list)
+    second_pass_start: int = 0  # index in loss_history where the re-estimated sigmas start
 
     @property
     def reliable(self) -> bool:
@@ -294,6 +295,7 @@ class FitResult:
             "free": list(self.free),
             "correlation": {"names": list(self.free), "matrix": np.asarray(self.correlation).tolist()},
             "loss_history": self.loss_history,
+            "second_pass_start": self.second_pass_start,
             "converged": self.converged,
             "iterations": self.iterations,
             "tests": self.tests,
@@ -877,6 +879,7 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                            else ""))
     # Second pass with each residual group's sigma estimated from its residuals.
     problem.reestimate_sigma(z, len(free))
+    second_pass = len(history)  # the loss is not comparable across the re-estimate
     z, r, jac, info, converged, it2 = _levenberg_marquardt(problem, z, options, history, progress)
     converged = converged and converged1
     for attempt in range(2 if problem.tests else 0):
@@ -997,4 +1000,5 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     return FitResult(parameters=parameters, fixed=fixed, correlation=corr, free=free, loss_history=history,
                      converged=converged, iterations=it1 + it2, tests=tests, drops=drop_rows,
                      warnings=warnings, fitted_config=_fitted_config(config, fitted, problem.tests),
-                     drop_curves=drop_curves, excluded=excluded, rough_tests=rough_tests)
+                     drop_curves=drop_curves, excluded=excluded, rough_tests=rough_tests,
+                     second_pass_start=second_pass)
