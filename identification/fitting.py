@@ -122,6 +122,11 @@ class FitOptions:
       minima on the 600 kN/m study data (k_s +33 %, R_d -51 % against the truth) the
       string drop differs by 35-55 um, a 5-sigma difference over a 500-sample record with
       0.2 mm laser noise, but 2.2 sigma over 100 samples (the earlier default).
+    rough_limit: a rough test (its pathwise derivative disagrees with the secant) makes the
+      fit NOT RELIABLE when its means wiggle by more than this many residual sigmas under
+      0.1-1 % parameter changes; below it the wiggles are in the sigmas and the data, not
+      the wiggles, place the optimum (measured: the 600 kN/m study's draw 1, wiggles of
+      0.1-0.3 sigma, every parameter within 1.4 SE of the truth).
     chaos_limit: a test whose window means move by more than this (relative) under a
       1e-6 change of the start kick, and by no less than a third of that under a
       1e-7 change, is chaotic: its means are one draw of a random variable, not a
@@ -154,6 +159,7 @@ class FitOptions:
     drop_points: int = 100_000
     initial_damping: float = 1e-3
     chaos_limit: float = 3e-4
+    rough_limit: float = 0.5
     settle_s: float = 6.0
     step_correction: bool = True
 
@@ -933,7 +939,8 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
         # still have smooth means: the double-strong and soft tools' fits are accurate.)
         ratio = rough[:, :3] / old[:, :3]
         worst = [(problem.tests[i].test_id, float(ratio[i].max())) for i in range(len(problem.tests))
-                 if problem.mask[i, 0] and problem.secant_reason.get(i, "").startswith("rough")]
+                 if problem.mask[i, 0] and problem.secant_reason.get(i, "").startswith("rough")
+                 and float(ratio[i].max()) > options.rough_limit]
         rough_tests = [tid for tid, _ in worst]
         if worst:
             warnings.append("NOT RELIABLE: rough response (the forward-mode derivative disagrees with the secant; "
