@@ -799,6 +799,14 @@ def _resolve_tool(values, origins, explicit, preset_name, ctx):
     # tool "none": top and bottom move as one mass; the constants are kept but unused.
 
 
+def _memory_budget_bytes() -> int:
+    """Half of the machine's physical memory [bytes], or 0 where it cannot be read."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 2
+    except (ValueError, OSError, AttributeError):
+        return 0
+
+
 def _cross_checks(variant, values, origins, explicit, ctx):
     dt = values["numerics.dt_s"]
     duration = values["numerics.duration_s"]
@@ -838,6 +846,34 @@ def _cross_checks(variant, values, origins, explicit, ctx):
             f"operation.omega_rad_s * numerics.dt_s <= 2*pi/(bit.blades * numerics.history_cells), "
             f"but 1.5 * {_fmt(omega)} * {_fmt(dt)} = {step:.6g} rad > 2*pi/({blades} * {cells}) = "
             f"{width:.6g} rad; {fix}")
+
+    # Memory of the saved samples, checked before anything is allocated: ~12 float64 series.
+    samples = n_steps // save_every
+    need = samples * 12 * 8
+    budget = _memory_budget_bytes()
+    if budget and need > budget:
+        fit_every = math.ceil(n_steps * 12 * 8 / budget)
+        raise ctx.error(
+            f"the run would save {samples:,} samples (numerics.duration_s / (numerics.dt_s * numerics.save_every)), "
+            f"about {need / 2**30:.1f} GiB, more than half of this machine's memory ({2 * budget / 2**30:.1f} GiB); "
+            f"use numerics.save_every >= {fit_every} or a shorter numerics.duration_s")
+
+    if variant == 2:
+        # The thesis's hydraulic fits (Fig. 5.10) are exponential in the flow: far outside the
+        # lab's range they give forces no rig sees, and exp() overflows near Q = 2000 gpm.
+        f_p = values["hydraulics.pump_off_force_n"] * math.exp(min(values["hydraulics.pump_off_rate_per_gpm"]
+                                                                  * values["operation.flow_gpm"], 700.0))
+        p_bhp = values["operation.bhp_psi"]
+        f_bhp = (values["hydraulics.bhp_quadratic_n_per_psi2"] * p_bhp**2
+                 + values["hydraulics.bhp_linear_n_per_psi"] * p_bhp + values["hydraulics.bhp_constant_n"])
+        limit = 10.0 * max(values["operation.applied_weight_n"], values["rig.weight_top_n"])
+        if not abs(f_p + f_bhp) <= limit:
+            raise ctx.error(
+                f"operation.flow_gpm = {_fmt(values['operation.flow_gpm'])} gpm and operation.bhp_psi = "
+                f"{_fmt(p_bhp)} psi give a hydraulic force F_p + F_bhp = {f_p + f_bhp:.3g} N, over ten times "
+                f"the applied weight ({limit / 10:.6g} N): the [hydraulics] fits (Fig. 5.10: F_p grows as "
+                f"exp({_fmt(values['hydraulics.pump_off_rate_per_gpm'])} Q)) do not hold there; the thesis's "
+                f"rig runs at 0-30 gpm and 0-150 psi")
 
     if variant == 2 and values["operation.applied_weight_n"] < values["rig.weight_bottom_n"]:
         raise ctx.error(

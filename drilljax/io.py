@@ -132,7 +132,12 @@ def output_set(out_dir):
     try:
         yield tmp
         for item in sorted(tmp.iterdir()):
-            os.replace(item, out_dir / item.name)
+            target = out_dir / item.name
+            if item.is_dir() and target.is_dir():
+                # a folder of the set (synth's drilloff/): the previous run's goes first; os.replace
+                # cannot replace a non-empty folder
+                shutil.rmtree(target)
+            os.replace(item, target)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
         with contextlib.suppress(FileNotFoundError):

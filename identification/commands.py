@@ -21,6 +21,7 @@ import warnings
 from pathlib import Path
 
 EXIT_USAGE = 2
+EXIT_FAILED = 1
 
 _UNITS = {"epsilon_pa": "Pa", "zeta": "-", "sigma_pa": "Pa", "gamma_mu": "-", "E0_pa": "Pa", "beta": "-"}
 
@@ -415,19 +416,34 @@ def _cmd_synth(args) -> int:
     from drilljax.config import ConfigError, load_config
     from identification.synthetic import make_lab_dataset
 
+    from drilljax.simulation import SimulationError
+    from identification.data import MIN_SAMPLES
+    from identification.synthetic import SAMPLE_RATE_HZ
+
     try:
         cfg = load_config(args.config, overrides=args.set)
         lo, hi, n = args.weights.split(":")
         weights = np.linspace(float(lo), float(hi), int(n))
+        if int(n) < 1 or not np.all(np.isfinite(weights)):
+            raise ValueError
     except ConfigError as err:
         print(f"drilljax synth: {err}", file=sys.stderr)
         return EXIT_USAGE
     except ValueError:
-        print(f"drilljax synth: --weights must be LO:HI:N (N), got {args.weights!r}", file=sys.stderr)
+        print(f"drilljax synth: --weights must be LO:HI:N with N >= 1 tests, got {args.weights!r}", file=sys.stderr)
+        return EXIT_USAGE
+    shortest = 4 * MIN_SAMPLES / SAMPLE_RATE_HZ  # the loader needs MIN_SAMPLES in a steady part
+    if not args.duration >= shortest:
+        print(f"drilljax synth: --duration {args.duration:g} s is too short: the records need at least "
+              f"{shortest:g} s ({4 * MIN_SAMPLES} samples at {SAMPLE_RATE_HZ:g} Hz) for the loaders to read them",
+              file=sys.stderr)
         return EXIT_USAGE
     try:
         make_lab_dataset(cfg, args.out, applied_weights_n=weights, duration_s=args.duration, seed=args.seed,
                          progress=not args.quiet)
+    except SimulationError as err:
+        print(f"drilljax synth: {err}\nNothing was written.", file=sys.stderr)
+        return EXIT_FAILED
     except (ValueError, ConfigError) as err:
         print(f"drilljax synth: {err}", file=sys.stderr)
         return EXIT_USAGE

@@ -182,11 +182,13 @@ def make_lab_dataset(config, out_dir, *, applied_weights_n, duration_s: float = 
         "torque_calibration": dataclasses.asdict(calibration),
         "drop_weights_n": drop_weights,
     }
-    for name, frame in files.items():
-        io.write_csv(out / name, frame)
-    io.write_csv(out / "drilloff.csv", pd.DataFrame(manifest))
-    io.write_csv(out / "drops.csv", pd.DataFrame(drops))
-    io.write_json(out / "truth.json", truth)
-    # only what was set (and the preset): derived keys such as the analysis window stay derived
-    io.write_text(out / "rig.toml", config.to_user_toml(["the rig these data were made with (drilljax synth)"]))
+    with io.output_set(out) as tmp:  # the dataset is written whole or not at all
+        for name, frame in files.items():
+            (tmp / name).parent.mkdir(parents=True, exist_ok=True)
+            io.write_csv(tmp / name, frame)
+        io.write_csv(tmp / "drilloff.csv", pd.DataFrame(manifest))
+        io.write_csv(tmp / "drops.csv", pd.DataFrame(drops))
+        io.write_json(tmp / "truth.json", truth)
+        # only what was set (and the preset): derived keys such as the analysis window stay derived
+        io.write_text(tmp / "rig.toml", config.to_user_toml(["the rig these data were made with (drilljax synth)"]))
     return truth

@@ -238,3 +238,12 @@ def test_an_unexpected_error_is_one_line_and_exit_1(tmp_path, capsys, monkeypatc
     assert fragment in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     with pytest.raises(type(error)):
         main(["simulate", str(rig), "--quiet", "--out", str(tmp_path / "o"), "--debug"])
+
+
+@pytest.mark.parametrize("extra, fragment", [(["--weights", "1300:2300:0"], "N >= 1"),
+                                             (["--duration", "0.005"], "too short")])
+def test_synth_refuses_what_it_cannot_make(tmp_path, capsys, extra, fragment):
+    rig = _write(tmp_path, 'preset = "lab-double-strong"\n')
+    assert main(["synth", "--config", str(rig), "--out", str(tmp_path / "d"), *extra]) == 2
+    assert fragment in capsys.readouterr().err
+    assert not (tmp_path / "d").exists() or not any((tmp_path / "d").iterdir())

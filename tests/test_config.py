@@ -644,3 +644,15 @@ def test_user_toml_writes_only_what_was_set_and_derived_keys_follow(tmp_path):
     assert back.replace({"numerics.duration_s": 2.0}).window_start_s == 1.0
     # a complete to_toml pins it instead
     assert load_config(tomllib.loads(cfg.to_toml())).replace({"numerics.duration_s": 2.0}).window_start_s == 1.5
+
+
+def test_a_run_too_large_for_the_memory_is_refused_before_compute():
+    with pytest.raises(ConfigError, match=r"use numerics.save_every >= \d+"):
+        load_config({"preset": "table4.1-sim2"}, overrides={"numerics.duration_s": 1e6, "numerics.save_every": 1})
+
+
+@pytest.mark.parametrize("key, value", [("operation.flow_gpm", 5000.0), ("operation.bhp_psi", 1e6)])
+def test_hydraulic_fits_far_outside_the_rig_are_refused(key, value):
+    # flow 5000 gpm overflowed exp(0.339 Q) and failed after 24 s; bhp 1e6 psi drilled at -3.4e6 m/s
+    with pytest.raises(ConfigError, match="hydraulic force"):
+        load_config({"preset": "lab-single-strong"}, overrides={key: value})
