@@ -99,6 +99,7 @@ POSITION_SPAN_MAX_M = 1.0
 DEFLECTION_SPAN_MAX_M = 0.1
 DEPTH_OF_CUT_MAX_M = 0.05
 DEPTH_OF_CUT_MIN_MM = 0.01
+TIME_UNITS_DEPTH_MM = 0.001
 WOB_CONTACT_N = 100.0
 CURRENT_MAX_A = 100.0
 DEPTH_CONSISTENCY_REL_TOL = 0.05
@@ -1128,13 +1129,14 @@ def _time_units(table: _Table, tests: list) -> None:
     """Refuse records whose depth of cut is evidently off by a unit in every test (time_s in ms)."""
     if not tests:
         return
-    depths = np.array([t.averages.depth_of_cut_m for t in tests])
+    depths = np.abs([t.averages.depth_of_cut_m for t in tests])  # a noisy short window may give d < 0
     wobs = np.array([t.averages.wob_n for t in tests])
-    if np.all(depths * 1e3 < DEPTH_OF_CUT_MIN_MM) and np.any(wobs >= WOB_CONTACT_N):
+    # 1 um per turn: drilling never goes that slowly, and ms stamps give ~1000x less than the truth
+    if np.all(depths * 1e3 < TIME_UNITS_DEPTH_MM) and np.any(wobs >= WOB_CONTACT_N):
         t = tests[int(np.argmax(wobs))]
         raise DataError(
             f"test {t.test_id!r}: the steady depth of cut is {t.averages.depth_of_cut_m * 1e3:.3g} mm per "
-            f"revolution at {t.averages.wob_n:.4g} N, and below {DEPTH_OF_CUT_MIN_MM:g} mm in every test: is "
+            f"revolution at {t.averages.wob_n:.4g} N, and below {TIME_UNITS_DEPTH_MM:g} mm in every test: is "
             f"time_s in ms (or positions not in m)?", file=t.file, line=1, column="time_s")
 
 

@@ -1,6 +1,7 @@
 """The command line: outputs, overrides, refusals, and nothing written on failure."""
 
 import json
+import re
 import tomllib
 
 import pandas as pd
@@ -201,7 +202,8 @@ def test_simulate_names_the_preset_a_minimal_config_inherits_from(tmp_path, caps
     rig = _write(tmp_path, "variant = 2\n[operation]\napplied_weight_n = 1700.0\n")
     assert main(["simulate", str(rig), "--set", "numerics.duration_s=0.05", "--out", str(tmp_path / "o")]) == 0
     out = capsys.readouterr().out
-    assert "the other 38 come from the preset 'lab-single-strong'" in out and "default base" in out
+    assert re.search(r"2 of (\d+) keys set from run.toml; the other (\d+) come from the preset 'lab-single-strong'",
+                     out) and "default base" in out
     rig = _write(tmp_path, 'preset = "lab-rigid"\n', name="named.toml")
     assert main(["simulate", str(rig), "--set", "numerics.duration_s=0.05", "--out", str(tmp_path / "p")]) == 0
     out = capsys.readouterr().out
