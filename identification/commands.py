@@ -200,20 +200,7 @@ def plot_fit(result, measured=None):
     if result.tests:
         ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    ax = axes[1][1]
-    for curve in result.drop_curves:
-        line, = ax.plot(curve["time_s"], np.asarray(curve["measured_m"]) * 1e3, ".", ms=3,
-                        label=f"{curve['test_id']} ({curve['kind']})")
-        ax.plot(curve["time_s"], np.asarray(curve["simulated_m"]) * 1e3, "-", color=line.get_color(), lw=1)
-    ax.set_xlabel("time since release [s]")
-    ax.set_ylabel("position [mm]")
-    ax.set_title("drop tests: dots measured, lines fitted", fontsize=10)
-    if result.drop_curves:
-        ax.legend(fontsize=7)
-        ax.grid(alpha=0.3)
-    else:
-        ax.axis("off")
-        ax.text(0.5, 0.5, "no drop tests given", ha="center", va="center", transform=ax.transAxes)
+    _drop_panel(axes[1][1], result, "drop tests: dots measured, lines fitted")
     _result_panel(axes[1][2], result)
     fig.tight_layout()
     return fig
@@ -222,21 +209,31 @@ def plot_fit(result, measured=None):
 def _plot_drop_fit(result):
     """fit.png of a drop-only fit: the drop curves and the result."""
     import matplotlib.pyplot as plt
-    import numpy as np
 
     fig, (ax, text) = plt.subplots(1, 2, figsize=(12, 4.8), gridspec_kw={"width_ratios": [1.4, 1]})
+    _drop_panel(ax, result, "drop tests: dots measured, lines fitted (no drill-off tests)")
+    _result_panel(text, result)
+    fig.tight_layout()
+    return fig
+
+
+def _drop_panel(ax, result, title: str):
+    """The drop curves, measured (dots) and fitted (lines) [mm against s]; a note when there are none."""
+    import numpy as np
+
     for curve in result.drop_curves:
         line, = ax.plot(curve["time_s"], np.asarray(curve["measured_m"]) * 1e3, ".", ms=3,
                         label=f"{curve['test_id']} ({curve['kind']})")
         ax.plot(curve["time_s"], np.asarray(curve["simulated_m"]) * 1e3, "-", color=line.get_color(), lw=1)
     ax.set_xlabel("time since release [s]")
     ax.set_ylabel("position [mm]")
-    ax.set_title("drop tests: dots measured, lines fitted (no drill-off tests)", fontsize=10)
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    _result_panel(text, result)
-    fig.tight_layout()
-    return fig
+    ax.set_title(title, fontsize=10)
+    if result.drop_curves:
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    else:
+        ax.axis("off")
+        ax.text(0.5, 0.5, "no drop tests given", ha="center", va="center", transform=ax.transAxes)
 
 
 def _result_panel(ax, result):
@@ -414,11 +411,9 @@ def _cmd_synth(args) -> int:
     import numpy as np
 
     from drilljax.config import ConfigError, load_config
-    from identification.synthetic import make_lab_dataset
-
     from drilljax.simulation import SimulationError
     from identification.data import MIN_SAMPLES
-    from identification.synthetic import SAMPLE_RATE_HZ
+    from identification.synthetic import SAMPLE_RATE_HZ, make_lab_dataset
 
     try:
         cfg = load_config(args.config, overrides=args.set)
