@@ -588,7 +588,11 @@ class SteadyDetection:
         for the two-blade bit's blade-locked axial motion at 2x, 4x, 6x (a plain slope
         over a window of non-whole turns picks up a few percent of a stick-slip
         staircase); 0 disables.
-      outlier_fraction: after the start, this fraction of blocks may fail (spikes).
+      outlier_fraction: after the start, this fraction of blocks may fail: spikes, and the
+        beat of a modulated limit cycle (the 600 kN/m tool's axial vibration swells and
+        ebbs over ~2.7 s, and the block ROP at its swell leaves the final window's band in
+        2 of every ~11 blocks; with 0.1 half the study's records were cut to their last 3 s,
+        one beat, whose statistics then depend on the beat's phase).
       confirm_blocks: the start block and the next ``confirm_blocks - 1`` must pass.
       vibration_tol: a block is steady only if its WOB fluctuation (RMS about the
         block's fit) is within this fraction of the final window's (or within the
@@ -602,7 +606,7 @@ class SteadyDetection:
     final_fraction: float = 0.25
     target_blocks: int = 32
     harmonics: int = 6
-    outlier_fraction: float = 0.1
+    outlier_fraction: float = 0.2
     confirm_blocks: int = 3
     vibration_tol: float = 0.5
 

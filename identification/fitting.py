@@ -146,6 +146,18 @@ class FitOptions:
       biases the deflection spread by ~0.15 % on the 600 kN/m tool, which the fit would
       otherwise absorb into k_s (+5.6 %) and, through the vibration's effect on the mean
       ROP, epsilon (-1.9 %). Off for data that drilljax made at the fit's own dt.
+    phase_windows, phase_span_s: the simulated features are the average of this many windows,
+      each as long as the data's steady window, shifted evenly across phase_span_s [s] of
+      further settled simulation; their spread, times sqrt(1 + 1/phase_windows), is each
+      residual's least sigma. Why: the settled axial motion of a compliant tool is a limit
+      cycle whose amplitude beats (47-65 um over a 2.5-3 s period on the 600 kN/m tool at
+      1700 N), so the statistics of one window of a few seconds depend on where in the beat
+      it falls, that is on the unknown start: from four kicks of 1-4 % the deflection spread
+      of a 3 s window scatters by 3 % and the mean ROP by 0.17 %. One simulated window from
+      the fit's own start, the same for every test, put every test at the same phase and
+      biased them alike (ROP -0.8 %, spreads +3-6 % at the true parameters; the study's draw
+      with 3 s windows missed k_s by -12 % at 15 standard errors). One window (no average) when
+      settle_s is 0: the data come from the simulation's own start.
     """
 
     max_iterations: int = 40
@@ -162,6 +174,8 @@ class FitOptions:
     rough_limit: float = 0.5
     settle_s: float = 6.0
     step_correction: bool = True
+    phase_windows: int = 4
+    phase_span_s: float = 3.0
 
     def __post_init__(self):
         if self.window_taper not in estimators.TAPERS:
@@ -169,6 +183,9 @@ class FitOptions:
                              f"{', '.join(estimators.TAPERS)}")
         if not self.max_step > 0:
             raise ValueError(f"FitOptions.max_step = {self.max_step!r}: must be positive")
+        if self.phase_windows < 1 or (self.phase_windows > 1 and not self.phase_span_s > 0):
+            raise ValueError(f"FitOptions.phase_windows = {self.phase_windows!r}, phase_span_s = "
+                             f"{self.phase_span_s!r}: need at least one window and, for several, a positive span")
 
 
 class LMState(NamedTuple):
@@ -215,18 +232,8 @@ def _apply(base, z, reference, free: tuple):
     return base._replace(**{name: reference[i] * jnp.exp(z[i]) for i, name in enumerate(free)})
 
 
-def _features(params, settings, sensors, harmonics: int, calibration):
-    """The test's features from the simulated series sampled like the data (SPEC §6 averages).
-
-    ``sensors``: (weight, from_current): the window over the saved samples, shape
-    (n_samples,), and 1.0 where the test's TOB comes from motor current. The
-    estimators are the loaders' own (:mod:`identification.estimators`): mean WOB, TOB
-    (mean, or eq. B.4 from mean speed and RMS current), ROP (slope with angle
-    harmonics), the detrended standard deviation of the tool deflection over the
-    window, and that of the head position about its trend and 1x-3x angle harmonics (the unbalance).
-    """
-    weight, from_current = sensors
-    tr = _simulate_pure(params, settings)
+def _window_features(tr, weight, from_current, harmonics: int, calibration):
+    """The five features of one window (``weight``, shape (n_samples,)) of a simulated trajectory."""
     t, theta = tr.t, tr.theta
     wob = estimators.weighted_mean(tr.wob, weight, jnp)
     current = calibration.current_rms(tr.tob, tr.omega)
@@ -235,7 +242,30 @@ def _features(params, settings, sensors, harmonics: int, calibration):
     rop = estimators.rop_slope(t, theta, tr.u, weight, harmonics, jnp)
     deflection = estimators.vibration_std(t, tr.tool_compression, weight, jnp)
     head = estimators.vibration_std(t, tr.head_position, weight, jnp, theta, min(HEAD_HARMONICS, harmonics))
-    return jnp.stack([wob, tob, rop, deflection, head]), tr.fault.step
+    return jnp.stack([wob, tob, rop, deflection, head])
+
+
+def _features(params, settings, sensors, harmonics: int, calibration):
+    """The test's features from the simulated series sampled like the data (SPEC §6 averages).
+
+    ``sensors``: (weights, from_current): the test's windows over the saved samples,
+    shape (n_windows, n_samples), each as long as the data's steady window and shifted
+    across ``FitOptions.phase_span_s``, and 1.0 where the test's TOB comes from motor
+    current. The estimators are the loaders' own (:mod:`identification.estimators`):
+    mean WOB, TOB (mean, or eq. B.4 from mean speed and RMS current), ROP (slope with
+    angle harmonics), the detrended standard deviation of the tool deflection over the
+    window, and that of the head position about its trend and 1x-3x angle harmonics
+    (the unbalance).
+
+    Returns (features averaged over the windows, shape (5,); their standard deviation
+    over the windows, shape (5,), 0 for one window; fault step).
+    """
+    weights, from_current = sensors
+    tr = _simulate_pure(params, settings)
+    per_window = jax.vmap(lambda w: _window_features(tr, w, from_current, harmonics, calibration))(weights)
+    n = weights.shape[0]
+    spread = jnp.std(per_window, axis=0, ddof=1) if n > 1 else jnp.zeros(per_window.shape[1])
+    return jnp.mean(per_window, axis=0), spread, tr.fault.step
 
 
 def _drilloff_value(member, shared, *, settings, harmonics, calibration, free):
@@ -251,8 +281,8 @@ def _drilloff_jacobian(member, shared, *, settings, harmonics, calibration, free
     def f(zz):
         return _features(_apply(base, zz, reference, free), settings, sensors, harmonics, calibration)[0]
 
-    value, fault = _features(_apply(base, z, reference, free), settings, sensors, harmonics, calibration)
-    return value, jax.jacfwd(f)(z), fault
+    value, spread, fault = _features(_apply(base, z, reference, free), settings, sensors, harmonics, calibration)
+    return value, spread, jax.jacfwd(f)(z), fault
 
 
 @functools.lru_cache(maxsize=16)
@@ -350,7 +380,15 @@ class _Problem:
             settle = round(options.settle_s / sample_dt)
             lengths = [len(t.time_s) - t.steady.start_index for t in self.tests]
             offsets = [max(t.steady.start_index, settle) for t in self.tests]
-            n_samples = max(o + n for o, n in zip(offsets, lengths))
+            # The settled motion can be a limit cycle whose amplitude beats slowly (a
+            # 2.5-3 s modulation on the 600 kN/m tool): one window's statistics then
+            # depend on where in the beat it falls, i.e. on the start. The simulated
+            # side averages windows shifted across phase_span_s; their spread is the
+            # scatter of the data's single window (FitOptions.phase_windows).
+            self.n_windows = options.phase_windows if options.settle_s > 0 else 1
+            span = round(options.phase_span_s / sample_dt) if self.n_windows > 1 else 0
+            shifts = np.linspace(0, span, self.n_windows).round().astype(int)
+            n_samples = max(o + n for o, n in zip(offsets, lengths)) + span
             duration = n_samples * save_every * dt
             run = config.replace({"numerics.duration_s": duration, "numerics.save_every": save_every,
                                   "analysis.window_start_s": min(offsets) * sample_dt})
@@ -360,9 +398,10 @@ class _Problem:
                                                                         t.omega_rad_s[t.steady_slice]),
                                               len(t.time_s) - t.steady.start_index, SteadyDetection.harmonics)
                 for t in self.tests)
-            weight = np.zeros((len(self.tests), self.settings.n_samples))
+            weight = np.zeros((len(self.tests), self.n_windows, self.settings.n_samples))
             for i, t in enumerate(self.tests):
-                weight[i, offsets[i]:offsets[i] + lengths[i]] = self._taper(t)
+                for k, shift in enumerate(shifts):
+                    weight[i, k, offsets[i] + shift:offsets[i] + shift + lengths[i]] = self._taper(t)
             from_current = np.asarray([float(t.averages.torque_source == "motor_current_a") for t in self.tests])
             self.sensors = (jnp.asarray(weight), jnp.asarray(from_current))
             calibration = self.tests[0].calibration
@@ -376,6 +415,7 @@ class _Problem:
                               if self.tests else None)  # raw (unscaled) secant Jacobians, last computed
         self.rough_checked = False
         self.chaos = np.zeros_like(self.measured) if self.tests else None
+        self.phase = np.zeros_like(self.measured) if self.tests else None  # see _phase_scatter
         # Step-error correction of the simulated features (FitOptions.step_correction), set by
         # fit() after the first pass; zero until then.
         self.step_bias = np.zeros_like(self.measured) if self.tests else None
@@ -450,7 +490,7 @@ class _Problem:
         if not jacobian:
             n = len(self.tests)
             members = (self.base, self.sensors, jnp.broadcast_to(z, (n, z.size)))
-            value, fault = map_over_devices(self.value_fn, members, self.reference)
+            value, _, fault = map_over_devices(self.value_fn, members, self.reference)
             return np.asarray(value), None, np.asarray(fault), None
         n = len(self.tests)
         secant_name = f"secant (+-{self.options.secant_step:g} in log p)"
@@ -459,7 +499,7 @@ class _Problem:
             # half of an iteration) and difference directly.
             value, _, fault, _ = self.drilloff(z, jacobian=False)
             return value, self._secant(z, list(range(n))), fault, self._methods(secant_name)
-        value, jac, fault = map_over_devices(self.jac_fn, (self.base, self.sensors), shared)
+        value, _, jac, fault = map_over_devices(self.jac_fn, (self.base, self.sensors), shared)
         value, jac, fault = np.asarray(value), np.array(jac), np.asarray(fault)
         # Relative sensitivities d ln f/d z of the window means: order 1 for a smooth
         # response (d ln ROP/d ln eps is about -1); through a contact switch they blow up.
@@ -511,8 +551,8 @@ class _Problem:
         members_z += [members_z[-1]] * (full - used)
         index += [index[-1]] * (full - used)
         base, sensors = jax.tree_util.tree_map(lambda x: x[np.asarray(index)], (self.base, self.sensors))
-        value, _ = map_over_devices(self.value_fn, (base, sensors, jnp.asarray(np.stack(members_z))),
-                                    self.reference)
+        value, _, _ = map_over_devices(self.value_fn, (base, sensors, jnp.asarray(np.stack(members_z))),
+                                       self.reference)
         return np.asarray(value)[:used].reshape(len(tests), len(deltas), len(FEATURES))
 
     def _secant(self, z, tests):
@@ -625,16 +665,30 @@ class _Problem:
             twin = (self.base._replace(perturbation=self.base.perturbation * (1 + k) + k), *members[1:])
             return np.asarray(map_over_devices(self.value_fn, twin, self.reference)[0])
 
-        a = np.asarray(map_over_devices(self.value_fn, members, self.reference)[0])
+        a, phase, _ = map_over_devices(self.value_fn, members, self.reference)
+        a = np.asarray(a)
         b, c = kicked(kick), kicked(0.1 * kick)
         self.chaos = np.abs(a - b)
-        self.sigma["drilloff"] = np.sqrt(self.sigma["drilloff"] ** 2 + self.chaos**2)
+        self.phase = self._phase_scatter(phase)
+        self.sigma["drilloff"] = np.sqrt(self.sigma["drilloff"] ** 2 + self.chaos**2 + self.phase**2)
         scale = np.maximum(np.abs(a), 1e-300)
         big, small = (np.abs(a - b) / scale)[:, :3].max(axis=1), (np.abs(a - c) / scale)[:, :3].max(axis=1)
         return self.chaos / scale, small / np.maximum(big, 1e-300)
 
+    def _phase_scatter(self, spread):
+        """The scatter of the data's one window about the simulated mean of ``n_windows``: the windows'
+        standard deviation ``spread`` times sqrt(1 + 1/n_windows) (masked; 0 with one window)."""
+        if self.n_windows < 2:
+            return np.zeros_like(self.measured)
+        return np.where(self.mask, np.asarray(spread) * math.sqrt(1 + 1 / self.n_windows), 0.0)
+
     def reestimate_sigma(self, z, n_free: int):
-        """Each group's sigma from its own residuals at z (dof-corrected)."""
+        """Each group's sigma from its own residuals at z (dof-corrected), and no less than each
+        residual's phase scatter there (a few tests cannot estimate their own scatter)."""
+        if self.tests:
+            n = len(self.tests)
+            members = (self.base, self.sensors, jnp.broadcast_to(z, (n, z.size)))
+            self.phase = self._phase_scatter(map_over_devices(self.value_fn, members, self.reference)[1])
         r, _, info = self.residuals(z, jacobian=False)
         n_total = r.size
         correction = max(1.0 - n_free / max(n_total, 1), 0.1)
@@ -646,7 +700,7 @@ class _Problem:
                 if m.any():
                     rms = math.sqrt(np.mean(raw[m, j] ** 2) / correction)
                     floor = 1e-6 * np.mean(np.abs(self.measured[m, j]))
-                    new[m, j] = max(rms, floor)
+                    new[m, j] = np.maximum(max(rms, floor), self.phase[m, j])
             self.sigma["drilloff"] = np.sqrt(new**2 + self.chaos**2)
         for kind in ("head", "string"):
             res = [sim - t["measured"] for sim, t in zip(info["drops"], self.drop_data, strict=True)
