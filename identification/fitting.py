@@ -35,7 +35,7 @@ Jacobians: forward mode (``jax.jacfwd`` of each test's features with respect to
 z, memory independent of the simulated time). Where the bit loses contact
 (V or Omega through zero), explicit Euler steps through the c1 = -2e5 sigmoid band
 and the pathwise derivative is meaningless (non-finite or absurdly large; see the
-README). Such a test is flagged and its Jacobian is taken as a central secant over
+README). Such a test is flagged and its Jacobian is taken as a secant over
 a finite step (``FitOptions.secant_step`` in z, i.e. a few percent in the
 parameters), which averages over the fast switching. Which test used which is
 reported; nothing is silent.
@@ -101,7 +101,13 @@ class FitOptions:
     loss_resolution: converged when a step changes 1/2 chi^2 (residuals in units of
       their sigmas) by less than this, up or down: the parameters then move by ~0.1
       standard errors, statistically nothing.
-    secant_step: half-width in z of the central secant used where forward-mode
+    secant: "forward" (default): the secant Jacobian is (f(z + h e_k) - f(z))/h, p simulations per
+      test and iteration, f(z) being known; "central": (f(z + h e_k) - f(z - h e_k))/(2h), 2p. Every
+      test of the compliant tools' limit cycles needs the secant, and it is most of a fit's cost: on
+      the 600 kN/m study's draw 1, 12 Jacobians of 6 tests took 1152 of ~1400 simulations (459 s).
+      The one-sided slope's curvature error, ~h/2 relative, moves the Gauss-Newton steps, not the
+      optimum, which the residuals place.
+    secant_step: step h in z of the secant used where forward-mode
       derivatives are meaningless (0.02: +-2 % in the parameter).
     jacobian_limit: a forward-mode relative sensitivity d ln f/d z of a window mean
       (WOB, TOB, ROP) above this marks the test's derivative as meaningless.
@@ -164,6 +170,7 @@ class FitOptions:
     tolerance: float = 1e-7
     loss_resolution: float = 0.01
     secant_step: float = 0.02
+    secant: str = "forward"
     jacobian_limit: float = 1e3
     rough_tolerance: float = 0.3
     max_step: float = 0.1
@@ -181,6 +188,8 @@ class FitOptions:
         if self.window_taper not in estimators.TAPERS:
             raise ValueError(f"FitOptions.window_taper = {self.window_taper!r}: expected one of "
                              f"{', '.join(estimators.TAPERS)}")
+        if self.secant not in ("forward", "central"):
+            raise ValueError(f"FitOptions.secant = {self.secant!r}: expected 'forward' or 'central'")
         if not self.max_step > 0:
             raise ValueError(f"FitOptions.max_step = {self.max_step!r}: must be positive")
         if self.phase_windows < 1 or (self.phase_windows > 1 and not self.phase_span_s > 0):
@@ -493,12 +502,13 @@ class _Problem:
             value, _, fault = map_over_devices(self.value_fn, members, self.reference)
             return np.asarray(value), None, np.asarray(fault), None
         n = len(self.tests)
-        secant_name = f"secant (+-{self.options.secant_step:g} in log p)"
+        secant_name = (f"secant (+-{self.options.secant_step:g} in log p)" if self.options.secant == "central"
+                       else f"secant (+{self.options.secant_step:g} in log p)")
         if len(self.secant_reason) == n:
             # Every test needs the secant: skip the forward-mode pass (the costlier
             # half of an iteration) and difference directly.
             value, _, fault, _ = self.drilloff(z, jacobian=False)
-            return value, self._secant(z, list(range(n))), fault, self._methods(secant_name)
+            return value, self._secant(z, list(range(n)), value), fault, self._methods(secant_name)
         value, _, jac, fault = map_over_devices(self.jac_fn, (self.base, self.sensors), shared)
         value, jac, fault = np.asarray(value), np.array(jac), np.asarray(fault)
         # Relative sensitivities d ln f/d z of the window means: order 1 for a smooth
@@ -515,7 +525,7 @@ class _Problem:
             # previous blade's cut shifts with the parameters): exact derivatives of fine
             # wiggles, not of the trend a fit must follow.
             self.rough_checked = True
-            secant = self._secant(z, list(range(n)))
+            secant = self._secant(z, list(range(n)), value)
             for i in range(n):
                 if i in self.secant_reason:
                     continue
@@ -528,7 +538,8 @@ class _Problem:
                 jac[list(self.secant_reason)] = secant[list(self.secant_reason)]
             return value, jac, fault, self._methods(secant_name)
         if self.secant_reason:
-            jac[list(self.secant_reason)] = self._secant(z, list(self.secant_reason))
+            tests = list(self.secant_reason)
+            jac[tests] = self._secant(z, tests, value[tests])
         return value, jac, fault, self._methods(secant_name)
 
     def _methods(self, secant_name):
@@ -555,11 +566,18 @@ class _Problem:
                                        self.reference)
         return np.asarray(value)[:used].reshape(len(tests), len(deltas), len(FEATURES))
 
-    def _secant(self, z, tests):
+    def _secant(self, z, tests, value):
+        """Secant Jacobians of ``tests`` at z, shape (len(tests), len(FEATURES), p); ``value``: their
+        features at z, shape (len(tests), len(FEATURES)) (FitOptions.secant)."""
         h = self.options.secant_step
-        p = z.size
-        value = self._shifted(z, tests, np.concatenate([np.eye(p), -np.eye(p)]) * h)
-        jac = np.transpose((value[:, :p] - value[:, p:]) / (2 * h), (0, 2, 1))
+        eye = np.eye(z.size) * h
+        up = self._shifted(z, tests, eye)
+        if self.options.secant == "central":
+            down = self._shifted(z, tests, -eye)
+            jac = (up - down) / (2 * h)
+        else:
+            jac = (up - np.asarray(value)[:, None, :]) / h
+        jac = np.transpose(jac, (0, 2, 1))
         self._secant_cache[list(tests)] = jac
         return jac
 
@@ -636,7 +654,9 @@ class _Problem:
         raw = self._secant_cache  # unscaled, unmasked secant Jacobians
         for step in steps:
             deltas = np.concatenate([np.eye(p), -np.eye(p)]) * step
-            shifted = self._shifted(z, secant, deltas)  # (len(secant), 2p, len(FEATURES))
+            # in two batches of p, the secant's own batch shape (one compilation)
+            shifted = np.concatenate([self._shifted(z, secant, deltas[:p]), self._shifted(z, secant, deltas[p:])],
+                                     axis=1)  # (len(secant), 2p, len(FEATURES))
             for j, i in enumerate(secant):
                 predicted = value[i][None, :] + deltas @ raw[i].T
                 out[i] = np.maximum(out[i], np.sqrt(np.mean((shifted[j] - predicted) ** 2, axis=0)))
@@ -1046,8 +1066,8 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
         if secant:
             warnings.append(f"tests {', '.join(secant)}: forward-mode derivatives are not the trend a fit needs "
                             "(non-finite where explicit Euler steps through the friction band as V passes zero, "
-                            "or rough: see each test's 'jacobian'); their Jacobians are central secants over "
-                            f"+-{options.secant_step:g} in log p")
+                            "or rough: see each test's 'jacobian'); their Jacobians are "
+                            f"{options.secant} secants over {options.secant_step:g} in log p")
     drop_rows, drop_curves = [], []
     for sim, target in zip(info["drops"], problem.drop_data, strict=True):
         d = target["drop"]

@@ -1,5 +1,6 @@
 """Synthetic lab data and the fit through the simulator."""
 
+import dataclasses
 import json
 import warnings
 
@@ -221,12 +222,13 @@ def test_a_forward_derivative_that_disagrees_with_the_secant_marks_the_test_roug
     value, jac, _, methods = problem.drilloff(z, jacobian=True)
     smooth = [i for i, m in enumerate(methods) if m == "forward-mode"]
     assert smooth, methods  # sigma: the friction line, smooth wherever the bit keeps contact
-    np.testing.assert_allclose(jac[smooth, :3, 0], problem._secant(z, smooth)[:, :3, 0], rtol=0.05, atol=1e-9)
+    np.testing.assert_allclose(jac[smooth, :3, 0], problem._secant(z, smooth, value[smooth])[:, :3, 0], rtol=0.05,
+                               atol=1e-9)
 
     # A secant three times the forward-mode derivative: the response is "rough".
     fresh = _Problem(true, ds, None, ("sigma_pa",), SAME_START, {"sigma_pa": true.params.sigma_pa})
     real = fresh._secant
-    fresh._secant = lambda zz, tests: 3.0 * real(zz, tests)
+    fresh._secant = lambda zz, tests, value: 3.0 * real(zz, tests, value)
     _, jac, _, methods = fresh.drilloff(z, jacobian=True)
     for i in smooth:
         assert methods[i].startswith("secant") and "rough response" in methods[i]
@@ -236,6 +238,28 @@ def test_a_forward_derivative_that_disagrees_with_the_secant_marks_the_test_roug
     _, jac2, _, methods2 = fresh.drilloff(z, jacobian=True)
     assert methods2 == methods
     np.testing.assert_allclose(jac2, jac)
+
+
+def test_the_forward_secant_agrees_with_the_central_one_to_its_order(small_dataset):
+    # The default one-sided secant (p simulations per test) against the central one (2p): on a
+    # smooth response they differ by the curvature term, ~h/2 relative (h = 0.02).
+    out, true, _ = small_dataset
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(out / "drilloff.csv")
+    free = ("epsilon_pa", "sigma_pa")
+    start = {name: getattr(true.params, name) for name in free}
+    z = jax.numpy.zeros(2)
+    jacs = {}
+    for scheme in ("forward", "central"):
+        problem = _Problem(true, ds, None, free, dataclasses.replace(SAME_START, secant=scheme), start)
+        value, _, _, _ = problem.drilloff(z, jacobian=False)
+        jacs[scheme] = problem._secant(z, list(range(len(ds))), value)[:, :3]
+    scale = np.abs(jacs["central"]).max()
+    assert np.abs(jacs["forward"] - jacs["central"]).max() < 0.03 * scale
+    assert np.abs(jacs["forward"] - jacs["central"]).max() > 0  # two different schemes
+    with pytest.raises(ValueError, match="FitOptions.secant"):
+        dataclasses.replace(SAME_START, secant="backward")
 
 
 def test_the_shipped_examples_statistics_are_reproduced_at_the_truth():
