@@ -18,7 +18,14 @@ if "xla_cpu_small_while_loop_byte_threshold" not in os.environ.get("XLA_FLAGS", 
 # (drilljax.batch). Set XLA_FLAGS yourself before importing drilljax to choose
 # another count; DRILLJAX_CPU_DEVICES=1 keeps JAX's default single CPU device.
 if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
-    _n = int(os.environ.get("DRILLJAX_CPU_DEVICES", os.cpu_count() or 1))
+    _value = os.environ.get("DRILLJAX_CPU_DEVICES", "")
+    try:
+        _n = int(_value) if _value.strip() else (os.cpu_count() or 1)
+        if _n < 1:
+            raise ValueError
+    except ValueError:
+        raise SystemExit(f"drilljax: DRILLJAX_CPU_DEVICES = {_value!r}: expected a whole number of CPU devices "
+                         "(1 or more); unset it to use one per core") from None
     if _n > 1:
         os.environ["XLA_FLAGS"] += f" --xla_force_host_platform_device_count={_n}"
 

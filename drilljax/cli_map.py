@@ -119,6 +119,10 @@ def _cmd_map(args) -> int:
     if args.chunk_cells is not None and args.chunk_cells < 1:
         print(f"drilljax map: --chunk-cells {args.chunk_cells} must be >= 1", file=sys.stderr)
         return EXIT_USAGE
+    problem = _distributed_argument_problem(args)
+    if problem:
+        print(f"drilljax map: {problem}", file=sys.stderr)
+        return EXIT_USAGE
     try:
         config = load_config(args.config, overrides=args.set)
         validate_grid(config, x, y)  # every refusal before the distributed runtime starts
@@ -141,6 +145,19 @@ def _cmd_map(args) -> int:
     for regime, count in counts.items():
         print(f"  {regime:<24} {count:6d} cells")
     return 0
+
+
+def _distributed_argument_problem(args) -> str:
+    """What is wrong with the multi-host arguments, or "" (checked before anything starts)."""
+    given = [name for name in ("coordinator", "num_processes", "process_id") if getattr(args, name) is not None]
+    if given and not args.distributed:
+        return f"--{given[0].replace('_', '-')} needs --distributed"
+    n, i = args.num_processes, args.process_id
+    if n is not None and n < 1:
+        return f"--num-processes {n}: must be >= 1"
+    if i is not None and (i < 0 or (n is not None and i >= n)):
+        return f"--process-id {i}: must be in 0..{n - 1 if n is not None else 'N-1'} (--num-processes {n})"
+    return ""
 
 
 def _initialize_distributed(args) -> None:

@@ -601,7 +601,15 @@ def _read_toml(path: Path) -> dict:
     ctx = _Context(path)
     try:
         with open(path, "rb") as fh:
-            return tomllib.load(fh)
+            raw = fh.read()
+        if raw.startswith(b"\xef\xbb\xbf"):
+            # Windows editors save "UTF-8 with BOM"; TOML forbids it, tomllib says only
+            # "Invalid statement". Name it rather than guess.
+            raise ctx.error("invalid TOML: the file starts with a UTF-8 byte-order mark (BOM), which TOML "
+                            "does not allow; save it as plain UTF-8 (\"UTF-8 without BOM\")")
+        return tomllib.loads(raw.decode("utf-8"))
+    except RecursionError:
+        raise ctx.error("invalid TOML: arrays or tables nested too deeply to read") from None
     except FileNotFoundError:
         raise ctx.error("config file not found") from None
     except OSError as exc:

@@ -190,6 +190,12 @@ class _Table:
     def numbers(self, column: str) -> np.ndarray:
         """The column as float64; non-numeric, empty, NaN and inf cells are refused."""
         raw = self.cells[column]
+        # Python's float() reads "1_567.0" as 1567 (digit grouping in code, not in data):
+        # a cell like that is a typo or another program's format, so it is refused.
+        grouped = next((i for i, text in enumerate(raw) if "_" in text), None)
+        if grouped is not None:
+            raise self.error(f"{raw[grouped]!r}: '_' is not part of a number here; write digits only "
+                             "(e.g. 1567.0)", grouped, column)
         try:
             values = np.array(raw, dtype=np.float64)
         except ValueError:
@@ -945,6 +951,8 @@ def _steady_overrides(table: _Table, ids: list, steady_start_s) -> list:
             if text == "":
                 continue  # empty: detect automatically
             try:
+                if "_" in text:
+                    raise ValueError
                 value = float(text)
             except ValueError:
                 raise table.error(f"non-numeric value {text!r}; a time in s or an empty cell is expected",

@@ -232,6 +232,17 @@ def test_invalid_toml_names_file_and_line(tmp_path):
     refused(path, None, "broken.toml", "invalid TOML", "line 3")
 
 
+def test_a_byte_order_mark_is_named(tmp_path):
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbfvariant = 1\n")  # Windows "UTF-8 with BOM"
+    refused(path, None, "bom.toml", "byte-order mark")
+
+
+def test_deeply_nested_arrays_are_refused_not_a_recursion_error(tmp_path):
+    path = write(tmp_path, "variant = 1\nx = " + "[" * 5000 + "]" * 5000 + "\n", "deep.toml")
+    refused(path, None, "deep.toml", "nested too deeply")
+
+
 def test_missing_file(tmp_path):
     refused(tmp_path / "nope.toml", None, "nope.toml", "not found")
 

@@ -129,7 +129,7 @@ def test_a_record_in_any_common_dialect_loads_to_the_plain_records_numbers(d):
 
 @PROPERTY
 @given(d=dialects(), row=st.integers(0, 399), column=st.sampled_from(["wob_n", "omega_rad_s", "tob_nm"]),
-       text=st.sampled_from(["abc", "", "nan", "1,5"]))
+       text=st.sampled_from(["abc", "", "nan", "1,5", "1_567.0"]))
 def test_a_bad_cell_is_located_in_any_dialect(d, row, column, text):
     if d["delimiter"] == "," and text == "1,5":
         text = "1;5"  # a decimal comma in a comma file splits the row: another refusal
@@ -145,6 +145,8 @@ def test_a_bad_cell_is_located_in_any_dialect(d, row, column, text):
     assert err.column == ("omega_rpm" if (d["rpm"] and column == "omega_rad_s") else column), str(err)
     if text == "1,5":
         assert "decimal comma" in str(err)
+    if text == "1_567.0":  # float() would read 1567: refused, not guessed
+        assert "'_'" in str(err)
 
 
 @pytest.mark.parametrize("jitter, accepted", [(0.09, True), (0.12, False)])

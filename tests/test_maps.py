@@ -537,3 +537,31 @@ def test_map_grid_pivots_a_metric_onto_the_swept_axes(table41_map):
         assert z[j, i] == row["stick_slip_severity"]
     with pytest.raises(KeyError, match="not a column"):
         map_grid(table41_map, "severity")
+
+
+@pytest.mark.parametrize("extra, fragment", [
+    (["--distributed", "--num-processes", "2", "--process-id", "5"], "--process-id 5: must be in 0..1"),
+    (["--distributed", "--num-processes", "0"], "--num-processes 0"),
+    (["--process-id", "0"], "needs --distributed"),
+])
+def test_bad_multi_host_arguments_are_refused_before_anything_starts(tmp_path, capsys, extra, fragment):
+    from drilljax.cli import main
+
+    cfg = tmp_path / "run.toml"
+    cfg.write_text('preset = "table4.1-sim2"\n[numerics]\nduration_s = 0.5\n')
+    code = main(["map", str(cfg), "--x", "operation.wob_n=30000:90000:3", "--y", "operation.omega_rad_s=10:20:2",
+                 "--out", str(tmp_path / "m"), *extra])
+    assert code == 2
+    assert fragment in capsys.readouterr().err
+    assert not (tmp_path / "m").exists()
+
+
+@pytest.mark.parametrize("value", ["abc", "0", "-2"])
+def test_a_bad_cpu_device_count_is_one_line_at_import(value):
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    env["DRILLJAX_CPU_DEVICES"] = value
+    done = subprocess.run([sys.executable, "-c", "import drilljax"], env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode != 0
+    assert f"DRILLJAX_CPU_DEVICES = {value!r}" in done.stderr
+    assert "Traceback" not in done.stderr
