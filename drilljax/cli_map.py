@@ -86,22 +86,25 @@ def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, tit
     # Validate before creating anything, so a refused map leaves no directory behind.
     validate_grid(config, x, y)
     writer = jax.process_index() == 0  # multi-host: process 0 writes, the others compute
-    if writer:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    frame = stability_map(config, x, y, chunk_cells=chunk_cells, out_csv=out_dir / "map.csv",
-                          progress=not quiet)
     if not writer:
-        return frame
-    where = Path(config.source).name if config.source else f"variant {config.variant}"
-    fig = plot_map(frame, x[0], y[0], title=title or f"{where}: {config.duration_s:g} s per cell, "
-                   f"window from {config.window_start_s:g} s", metric=metric)
-    io.save_figure(out_dir / "map.png", fig)
-    plotting.close(fig)
+        return stability_map(config, x, y, chunk_cells=chunk_cells, out_csv=out_dir / "map.csv",
+                             progress=not quiet)
+    # One writer per folder for the whole run: the CSV grows chunk by chunk, and two maps
+    # appending to one file interleave their rows (io.OutputBusy names the holder).
+    with io.folder_lock(out_dir):
+        frame = stability_map(config, x, y, chunk_cells=chunk_cells, out_csv=out_dir / "map.csv",
+                              progress=not quiet)
+        where = Path(config.source).name if config.source else f"variant {config.variant}"
+        fig = plot_map(frame, x[0], y[0], title=title or f"{where}: {config.duration_s:g} s per cell, "
+                       f"window from {config.window_start_s:g} s", metric=metric)
+        io.save_figure(out_dir / "map.png", fig)
+        plotting.close(fig)
     return frame
 
 
 def _cmd_map(args) -> int:
     from drilljax.config import ConfigError, load_config
+    from drilljax.io import OutputBusy
     from drilljax.maps import MapResumeError, validate_grid
 
     try:
@@ -130,7 +133,7 @@ def _cmd_map(args) -> int:
             _initialize_distributed(args)
         frame = run_map(config, x, y, Path(args.out), quiet=args.quiet, chunk_cells=args.chunk_cells,
                         metric=args.metric)
-    except (ConfigError, MapResumeError) as err:
+    except (ConfigError, MapResumeError, OutputBusy) as err:
         print(f"drilljax map: {err}", file=sys.stderr)
         return EXIT_USAGE
     out = Path(args.out)

@@ -95,17 +95,10 @@ class OutputBusy(RuntimeError):
 
 
 @contextlib.contextmanager
-def output_set(out_dir):
-    """Write a command's outputs as a set (SPEC §5): one writer per folder, all or nothing.
-
-    Yields a temporary folder beside ``out_dir``; write every output there. On success
-    each file is renamed into ``out_dir`` (atomic per file); on any error nothing is, and
-    the temporary folder is removed. ``out_dir/.drilljax.lock`` (created exclusively,
-    holding the writer's pid) keeps a second writer out; a lock whose process is gone is
-    taken over.
-    """
-    import shutil
-
+def folder_lock(out_dir):
+    """Hold ``out_dir/.drilljax.lock`` (created exclusively, holding this process's pid) while the
+    block runs: one writer per output folder. A lock whose process is gone (killed) is taken
+    over; a live one raises ``OutputBusy`` naming its pid. The folder is created."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     lock = out_dir / ".drilljax.lock"
@@ -123,22 +116,40 @@ def output_set(out_dir):
                 continue
             except PermissionError:
                 pass
-            raise OutputBusy(f"{out_dir}: another drilljax process (pid {pid}) is writing there") from None
+            raise OutputBusy(f"{out_dir}: another drilljax process (pid {pid}) is writing there; wait for it "
+                             f"or choose another --out (if no such process runs, remove {lock})") from None
     else:
         raise OutputBusy(f"{out_dir}: cannot take the lock {lock}")
     with os.fdopen(fd, "w") as fh:
         fh.write(str(os.getpid()))
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
     try:
-        yield tmp
-        for item in sorted(tmp.iterdir()):
-            target = out_dir / item.name
-            if item.is_dir() and target.is_dir():
-                # a folder of the set (synth's drilloff/): the previous run's goes first; os.replace
-                # cannot replace a non-empty folder
-                shutil.rmtree(target)
-            os.replace(item, target)
+        yield out_dir
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
         with contextlib.suppress(FileNotFoundError):
             lock.unlink()
+
+
+@contextlib.contextmanager
+def output_set(out_dir):
+    """Write a command's outputs as a set (SPEC §5): one writer per folder, all or nothing.
+
+    Yields a temporary folder beside ``out_dir``; write every output there. On success
+    each file is renamed into ``out_dir`` (atomic per file); on any error nothing is, and
+    the temporary folder is removed. The folder is locked meanwhile (:func:`folder_lock`).
+    """
+    import shutil
+
+    out_dir = Path(out_dir)
+    with folder_lock(out_dir):
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+        try:
+            yield tmp
+            for item in sorted(tmp.iterdir()):
+                target = out_dir / item.name
+                if item.is_dir() and target.is_dir():
+                    # a folder of the set (synth's drilloff/): the previous run's goes first; os.replace
+                    # cannot replace a non-empty folder
+                    shutil.rmtree(target)
+                os.replace(item, target)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)

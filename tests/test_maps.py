@@ -10,6 +10,7 @@ import sys
 import textwrap
 
 import numpy as np
+import pandas as pd
 import pytest
 from helpers import preset_config
 
@@ -565,3 +566,29 @@ def test_a_bad_cpu_device_count_is_one_line_at_import(value):
     assert done.returncode != 0
     assert f"DRILLJAX_CPU_DEVICES = {value!r}" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+def test_a_second_map_into_a_folder_being_written_is_refused_and_a_dead_writers_lock_taken_over(tmp_path, capsys):
+    # Two maps appending to one map.csv interleaved their chunks (18 rows for 9 cells).
+    from drilljax.cli import main
+
+    cfg = tmp_path / "run.toml"
+    cfg.write_text('preset = "table4.1-sim2"\n[numerics]\nduration_s = 0.2\n')
+    out = tmp_path / "m"
+    out.mkdir()
+    args = ["map", str(cfg), "--x", "operation.wob_n=30000:90000:3", "--y", "operation.omega_rad_s=10:20:2",
+            "--out", str(out), "--quiet"]
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (out / ".drilljax.lock").write_text(str(holder.pid))  # a live writer
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert f"pid {holder.pid}" in err and "writing there" in err
+        assert not (out / "map.csv").exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    # the writer is gone (killed): its lock is stale and taken over
+    assert main(args) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["map.csv", "map.meta.json", "map.png"]
+    assert len(pd.read_csv(out / "map.csv")) == 6
