@@ -540,10 +540,15 @@ def raise_on_fault(trajectory: Trajectory, settings: Settings) -> None:
         return
     time_s = step_index * settings.dt_s
     state = {k: float(v) for k, v in fault.state._asdict().items()}
-    # The last sample before the fault is finite: sample k holds step k * save_every.
+    # Sample k holds step k * save_every, the faulted step's own sample included; the forces
+    # of a sample can be non-finite one step before its state is. Report the last sample
+    # before the fault in which every field is finite.
+    names = ("t", "theta", "omega", "u", "v", "depth_of_cut", "wob", "tob")
+    columns = np.stack([np.asarray(getattr(trajectory, name), dtype=np.float64) for name in names])
     k = min(step_index // settings.save_every, trajectory.t.shape[0] - 1)
-    good = {name: float(getattr(trajectory, name)[k]) for name in
-            ("t", "theta", "omega", "u", "v", "depth_of_cut", "wob", "tob")}
+    finite = np.flatnonzero(np.all(np.isfinite(columns[:, :k + 1]), axis=0))
+    good = ({name: float(columns[i, finite[-1]]) for i, name in enumerate(names)} if finite.size
+            else {"none": math.nan})
     bad = [k for k, v in state.items() if not np.isfinite(v)]
     what = FAULTS[int(fault.code)]
     fmt = lambda d: ", ".join(f"{k}={v:.6g}" for k, v in d.items())  # noqa: E731
@@ -554,7 +559,8 @@ def raise_on_fault(trajectory: Trajectory, settings: Settings) -> None:
     )
     raise SimulationError(
         f"simulation faulted at t = {time_s:.6g} s (step {step_index}): {what}{detail}. "
-        f"State after the step: {fmt(state)}. Last finite sample: {fmt(good)}.{hint}"
+        f"State after the step: {fmt(state)}. "
+        + (f"Last finite sample: {fmt(good)}." if finite.size else "No sample before it is finite.") + hint
     )
 
 

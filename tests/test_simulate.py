@@ -204,15 +204,19 @@ def test_nonfinite_state_stops_with_time_and_state(sim2):
     assert msg.startswith("simulation faulted at t = 0 s (step 0): non-finite state")
     # theta and U still advance with the finite Omega(0), V(0); the rates are what went NaN.
     assert "(non-finite: omega, twist, v)" in msg
-    assert "Last finite sample: t=0" in msg and "reduce numerics.dt_s" in msg
+    # Sample 0's TOB is already NaN (sigma): it is not reported as a finite sample ("wob=nan").
+    assert "No sample before it is finite" in msg and "Last finite sample" not in msg
+    assert "reduce numerics.dt_s" in msg
 
 
 def test_runaway_stops_a_progress_run_at_its_first_chunk(sim2):
     # An absurd weight (1e306 N on a 1.2 kg string) runs away within the first step.
     p = sim2.params._replace(mass_kg=1.2, wob_n=1e306)
     settings = sim2.replace({"numerics.duration_s": 5.0}).settings
-    with pytest.raises(SimulationError, match=r"faulted at t = 1e-05 s \(step 1\)"):
+    with pytest.raises(SimulationError, match=r"faulted at t = 1e-05 s \(step 1\)") as err:
         simulate(p, settings, progress=True, chunk_samples=10)
+    sample = str(err.value).split("Last finite sample: ")[1].split(". ")[0]
+    assert sample.startswith("t=0,") and "nan" not in sample and "inf" not in sample
 
 
 def test_multi_cell_crossing_is_refused_at_run_time(sim2):
