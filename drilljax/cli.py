@@ -55,35 +55,41 @@ def operating_point_title(config) -> str:
 def run_simulation(config, out_dir: Path, *, quiet: bool = False, title: str | None = None) -> dict:
     """Simulate a validated Config and write timeseries.csv, summary.json and plot.png.
 
-    The simulation runs before anything is written, and each file is written
-    atomically, so a fault leaves ``out_dir`` as it was.
+    The simulation runs before anything is written, and the files are written as a set
+    (``drilljax.io.output_set``), so a fault or an interruption leaves ``out_dir`` as it was.
     """
     from drilljax import io, plotting
     from drilljax.analysis import trajectory_frame
     from drilljax.simulation import simulate, summary_dict
 
-    trajectory = simulate(config.params, config.settings, progress=not quiet)
-    summary = summary_dict(trajectory.summary)
     out_dir = Path(out_dir)
-    io.write_csv(out_dir / "timeseries.csv", trajectory_frame(trajectory))
-    io.write_json(
-        out_dir / "summary.json",
-        {**summary, "variant": config.variant, "duration_s": config.duration_s,
-         "window_start_s": config.window_start_s},
-    )
-    fig = plotting.plot_trajectory(
-        trajectory,
-        omega0_rad_s=float(config.params.omega_rad_s),
-        window_start_s=config.window_start_s,
-        title=title or operating_point_title(config),
-    )
-    io.save_figure(out_dir / "plot.png", fig)
-    plotting.close(fig)
+    with io.folder_lock(out_dir):  # a second writer is refused before the compute, not after
+        trajectory = simulate(config.params, config.settings, progress=not quiet)
+        summary = summary_dict(trajectory.summary)
+        fig = plotting.plot_trajectory(
+            trajectory,
+            omega0_rad_s=float(config.params.omega_rad_s),
+            window_start_s=config.window_start_s,
+            title=title or operating_point_title(config),
+        )
+        try:
+            # A set: an interruption leaves the previous run's three files or this run's, never a mix.
+            with io.output_set(out_dir) as tmp:
+                io.write_csv(tmp / "timeseries.csv", trajectory_frame(trajectory))
+                io.write_json(
+                    tmp / "summary.json",
+                    {**summary, "variant": config.variant, "duration_s": config.duration_s,
+                     "window_start_s": config.window_start_s},
+                )
+                io.save_figure(tmp / "plot.png", fig)
+        finally:
+            plotting.close(fig)
     return summary
 
 
 def _cmd_simulate(args) -> int:
     from drilljax.config import ConfigError, load_config
+    from drilljax.io import OutputBusy
     from drilljax.simulation import SimulationError
 
     try:
@@ -100,6 +106,9 @@ def _cmd_simulate(args) -> int:
     except SimulationError as err:
         print(f"drilljax simulate: {err}\nNothing was written.", file=sys.stderr)
         return EXIT_FAILED
+    except OutputBusy as err:
+        print(f"drilljax simulate: {err}\nNothing was computed.", file=sys.stderr)
+        return EXIT_USAGE
     if not args.quiet:
         print(f"wrote {out_dir}/timeseries.csv, summary.json, plot.png")
     _print_summary(summary)

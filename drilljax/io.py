@@ -14,12 +14,17 @@ import tempfile
 from pathlib import Path
 
 
+# In the names of this module's temporary files and folders, so that a later run can tell
+# its own debris (left by SIGKILL or a power cut) from a user's files.
+TEMP_MARK = "drilljax-tmp-"
+
+
 @contextlib.contextmanager
 def atomic_path(path, suffix: str | None = None):
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix, dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{TEMP_MARK}", suffix=suffix or path.suffix, dir=path.parent)
     os.close(fd)
     # mkstemp makes the file private (0600); give it the permissions open() would.
     umask = os.umask(0)
@@ -94,13 +99,22 @@ class OutputBusy(RuntimeError):
     """Another writer holds the output folder."""
 
 
+_HELD: set = set()  # output folders whose lock this process holds
+
+
 @contextlib.contextmanager
 def folder_lock(out_dir):
     """Hold ``out_dir/.drilljax.lock`` (created exclusively, holding this process's pid) while the
     block runs: one writer per output folder. A lock whose process is gone (killed) is taken
-    over; a live one raises ``OutputBusy`` naming its pid. The folder is created."""
+    over; a live one raises ``OutputBusy`` naming its pid. The folder is created. Re-entrant
+    within a process. On taking it, a killed writer's temporary files are removed."""
     out_dir = Path(out_dir)
+    created = not out_dir.exists()
     out_dir.mkdir(parents=True, exist_ok=True)
+    key = out_dir.resolve()
+    if key in _HELD:  # this process holds it already (a command locks before its compute)
+        yield out_dir
+        return
     lock = out_dir / ".drilljax.lock"
     for _ in range(2):
         try:
@@ -122,11 +136,29 @@ def folder_lock(out_dir):
         raise OutputBusy(f"{out_dir}: cannot take the lock {lock}")
     with os.fdopen(fd, "w") as fh:
         fh.write(str(os.getpid()))
+    _remove_debris(out_dir)
+    _HELD.add(key)
     try:
         yield out_dir
     finally:
+        _HELD.discard(key)
         with contextlib.suppress(FileNotFoundError):
             lock.unlink()
+        if created:
+            with contextlib.suppress(OSError):  # a failed first run leaves no empty folder behind
+                out_dir.rmdir()
+
+
+def _remove_debris(out_dir: Path) -> None:
+    """Remove what a killed writer of ``out_dir`` left: temporary files inside it and its output sets'
+    temporary folders beside it (only the lock holder, the caller, makes either)."""
+    import shutil
+
+    for item in out_dir.glob(f".*.{TEMP_MARK}*"):
+        with contextlib.suppress(OSError):
+            item.unlink()
+    for item in out_dir.parent.glob(f".{out_dir.name}.{TEMP_MARK}*"):
+        shutil.rmtree(item, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -141,7 +173,7 @@ def output_set(out_dir):
 
     out_dir = Path(out_dir)
     with folder_lock(out_dir):
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.{TEMP_MARK}", dir=out_dir.parent))
         try:
             yield tmp
             for item in sorted(tmp.iterdir()):

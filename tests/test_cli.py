@@ -249,3 +249,37 @@ def test_synth_refuses_what_it_cannot_make(tmp_path, capsys, extra, fragment):
     assert main(["synth", "--config", str(rig), "--out", str(tmp_path / "d"), *extra]) == 2
     assert fragment in capsys.readouterr().err
     assert not (tmp_path / "d").exists() or not any((tmp_path / "d").iterdir())
+
+
+def test_a_killed_writers_debris_is_removed_and_simulate_writes_a_set(tmp_path, capsys):
+    # SIGKILL during a write left a hidden .timeseries.csv.*.csv (31 MB) in the folder and a
+    # temporary set folder beside it, never cleaned up.
+    from drilljax.io import TEMP_MARK
+
+    path = _write(tmp_path, 'preset = "table4.1-sim2"\n[numerics]\nduration_s = 0.05\n')
+    out = tmp_path / "out"
+    out.mkdir()
+    stale_file = out / f".timeseries.csv.{TEMP_MARK}x1.csv"
+    stale_file.write_text("half a file")
+    stale_set = tmp_path / f".out.{TEMP_MARK}x2"
+    stale_set.mkdir()
+    (stale_set / "summary.json").write_text("{")
+    mine = out / "notes.txt"  # a user's own file stays
+    mine.write_text("mine")
+    assert main(["simulate", str(path), "--out", str(out), "--quiet"]) == 0
+    assert not stale_file.exists() and not stale_set.exists() and mine.exists()
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "plot.png", "summary.json", "timeseries.csv"]
+    assert not list(tmp_path.glob(f".*{TEMP_MARK}*"))
+
+
+def test_simulate_into_a_folder_another_writer_holds_is_refused_before_compute(tmp_path, capsys):
+    import os
+
+    path = _write(tmp_path, 'preset = "table4.1-sim2"\n[numerics]\nduration_s = 0.05\n')
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / ".drilljax.lock").write_text(str(os.getppid()))  # a live process
+    assert main(["simulate", str(path), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert f"pid {os.getppid()}" in err and "Nothing was computed" in err
+    assert sorted(p.name for p in out.iterdir()) == [".drilljax.lock"]
