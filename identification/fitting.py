@@ -22,8 +22,10 @@ rig's own weights (SPEC §5: W_top the drop's manifest ``weight_n`` if given, el
 ``rig.weight_top_n``; never the drilling load ``operation.applied_weight_n``). The
 simulated features come from the simulated series sampled like the data (the same
 sampling step, WOB and current averaged over each sample interval as a DAQ does; each
-test's data are compared over their own steady window, the simulation over as long a
-stretch after ``FitOptions.settle_s`` of settling, so that neither start matters; Hann-
+test's data are compared over their own steady window, the simulation over windows as long
+after ``FitOptions.settle_s`` of settling, averaged over ``FitOptions.phase_windows`` shifted
+across ``phase_span_s`` (the limit cycle's amplitude beats slowly), so that neither start
+matters, their scatter flooring each residual's sigma; Hann-
 weighted on both sides so that the phase of a limit cycle at the window's edges does not
 leak into the features: ``FitOptions.window_taper``; the "measured" values in the report
 are therefore these weighted averages, not the loader's flat ones) and reduced by the
@@ -49,8 +51,9 @@ happens above ``friction_band_dt_limit_s`` the message says the chaos may be an
 integration artifact (it is on the rigid tool).
 
 Standard errors come from the Gauss-Newton J^T J at the optimum, with each
-residual group's sigma re-estimated from its own residuals, so
-cov(z) = s^2 (J^T J)^-1 and stderr(p) = p stderr(z).
+residual group's sigma re-estimated from its own residuals (and no less than each drill-off
+residual's beat-phase scatter, the part of the data's error that the sensor noise does not
+show), so cov(z) = s^2 (J^T J)^-1 and stderr(p) = p stderr(z).
 """
 
 from __future__ import annotations
