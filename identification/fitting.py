@@ -733,7 +733,11 @@ class _Problem:
                 self.sigma[kind] = max(math.sqrt(np.mean(allres**2) / correction), 1e-9)
 
 
-def _levenberg_marquardt(problem: _Problem, z, options: FitOptions, history: list, progress: bool):
+def _levenberg_marquardt(problem: _Problem, z, options: FitOptions, history: list, progress: bool,
+                         label: str = "", first: int = 1):
+    """One Levenberg-Marquardt pass from z. ``label`` heads its log, whose steps are numbered from
+    ``first`` (the passes of one fit continue one count). Returns (z, r, jac, info, converged,
+    steps)."""
     opt = scale_by_levenberg_marquardt(options.initial_damping, options.max_step)
     state = opt.init(z)
     r, jac, info = problem.residuals(z, jacobian=True)
@@ -741,9 +745,15 @@ def _levenberg_marquardt(problem: _Problem, z, options: FitOptions, history: lis
     history.append(loss)
     improved = True
     converged = False
-    iterations = 0
-    for it in range(options.max_iterations):
-        iterations = it + 1
+    tried = 0  # steps tried (the count the log and FitResult.iterations give)
+    reason = f"{options.max_iterations} steps"
+
+    def say(text):
+        if progress:
+            print(text, flush=True)
+
+    say(f"{label}: loss {loss:.6g} (1/2 chi^2)")
+    for _ in range(options.max_iterations):
         grad = jnp.asarray(jac.T @ r)
         hess = jnp.asarray(jac.T @ jac)
         step, state = opt.update(grad, state, z, hessian=hess, improved=improved)
@@ -753,15 +763,15 @@ def _levenberg_marquardt(problem: _Problem, z, options: FitOptions, history: lis
         # With unit sigmas, a predicted gain of 1e-3 in 1/2 chi^2 moves the parameters by
         # ~0.05 standard errors: statistically nothing.
         if improved and predicted < max(options.tolerance * loss, 1e-3):
-            converged = True
+            converged, reason = True, "the predicted gain is below the tolerance"
             break
         z_try = optax.apply_updates(z, step)
+        tried += 1
         r_try, _, _ = problem.residuals(z_try, jacobian=False)
         loss_try = 0.5 * float(r_try @ r_try)
-        if progress:
-            print(f"  iteration {iterations}: loss {loss:.6g} -> {loss_try:.6g} "
-                  f"(damping {float(state.damping):.2g})", flush=True)
         improved = bool(np.isfinite(loss_try) and loss_try < loss)
+        say(f"  step {first + tried - 1}: loss {loss:.6g} -> {loss_try:.6g}, "
+            + ("accepted" if improved else f"rejected (the loss would rise), damping now {float(state.damping):.2g}"))
         if improved:
             decrease = (loss - loss_try) / max(loss, 1e-300)
             significant = loss - loss_try >= options.loss_resolution
@@ -772,24 +782,26 @@ def _levenberg_marquardt(problem: _Problem, z, options: FitOptions, history: lis
                 # rather than creep, which costs a Jacobian per step.
                 r, jac, info = problem.residuals(z, jacobian=True)
                 history.append(0.5 * float(r @ r))
-                converged = True
+                converged, reason = True, f"a gain below {options.loss_resolution:g} in 1/2 chi^2"
                 break
             r, jac, info = problem.residuals(z, jacobian=True)
             loss = 0.5 * float(r @ r)
             history.append(loss)
             if decrease < options.tolerance and float(jnp.max(jnp.abs(step))) < 1e3 * options.tolerance:
-                converged = True
+                converged, reason = True, "the relative decrease and the step are below the tolerance"
                 break
         elif abs(loss_try - loss) < options.loss_resolution:
             # The step changes 1/2 chi^2 by a statistically insignificant amount either
             # way: the loss is flat (or rough) at this scale, the minimum is reached.
-            converged = True
+            converged, reason = True, f"a rejected step within {options.loss_resolution:g} of the loss: flat there"
             break
         elif float(state.damping) > 1e6:
             # No direction lowers the loss any more: the minimum within round-off.
-            converged = True
+            converged, reason = True, "no direction lowers the loss (damping above 1e6)"
             break
-    return z, r, jac, info, converged, iterations
+    say(f"  {'converged' if converged else 'NOT converged'} at loss {0.5 * float(r @ r):.6g} after {tried} "
+        f"step{'s' if tried != 1 else ''}: {reason}")
+    return z, r, jac, info, converged, tried
 
 
 def _spread_standard_error(spread, noise_var, n_effective):
@@ -924,6 +936,12 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
             z = z_config
             warnings.append(f"started from the config's values (loss {losses[1]:.4g}), which fit the data better "
                             f"than the given start (loss {losses[0]:.4g})")
+        if progress:
+            chosen = "the config's values" if losses[1] < losses[0] else "the given start (e.g. the regression)"
+            print(f"start: {chosen}, of the given start (loss {losses[0]:.6g}) and the config's values "
+                  f"(loss {losses[1]:.6g}) the one that fits the data better", flush=True)
+    elif progress:
+        print("start: the config's values", flush=True)
     z_start = np.asarray(z)
     chaos = problem.measure_chaos(z)
     excluded = []
@@ -950,7 +968,8 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                     f"by up to {spread.max():.1e} under a 1e-6 change of the start kick), leaving {kept}: too "
                     "few to fit the rock parameters. Use longer records, other weights or tool, or the "
                     "regression (drilljax regress)." + _friction_band_advice(config))
-    z, r, jac, info, converged1, it1 = _levenberg_marquardt(problem, z, options, history, progress)
+    z, r, jac, info, converged1, it1 = _levenberg_marquardt(problem, z, options, history, progress,
+                                                             "pass 1 (initial residual sigmas)")
     if options.step_correction and problem.tests:
         # The data are the dt -> 0 limit: take the integrator's step error out of the simulated
         # features (near the optimum, where it is evaluated once) before the second pass.
@@ -963,7 +982,9 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     # Second pass with each residual group's sigma estimated from its residuals.
     problem.reestimate_sigma(z, len(free))
     second_pass = len(history)  # the loss is not comparable across the re-estimate
-    z, r, jac, info, converged, it2 = _levenberg_marquardt(problem, z, options, history, progress)
+    z, r, jac, info, converged, it2 = _levenberg_marquardt(
+        problem, z, options, history, progress, "pass 2 (each residual group's sigma from its residuals; the loss "
+        "is on another scale)", first=it1 + 1)
     converged = converged and converged1
     for attempt in range(2 if problem.tests else 0):
         # The optimum may sit where the response of some tests is chaotic although the start
@@ -991,7 +1012,8 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                         f"chaotic there (window means move by up to {spread[chaotic].max():.1e} under a 1e-6 "
                         "change of the start kick)" + _friction_band_advice(config))
         problem.reestimate_sigma(z, len(free))
-        z, r, jac, info, converged_again, it3 = _levenberg_marquardt(problem, z, options, history, progress)
+        z, r, jac, info, converged_again, it3 = _levenberg_marquardt(
+            problem, z, options, history, progress, f"pass again without {', '.join(late)}", first=it1 + it2 + 1)
         converged = converged and converged_again
         it2 += it3
 

@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import re
 import warnings
 
 import jax
@@ -337,3 +338,20 @@ def test_the_step_error_estimate_matches_a_finer_step(small_dataset):
     m = problem.mask
     assert np.all(np.abs(e[m] - reference[m]) <= 0.2 * np.abs(reference[m]) + 1e-7 * np.abs(coarse[m]))
     assert np.abs(reference[m] / coarse[m]).max() > 1e-5  # there is an error to estimate
+
+
+def test_the_fit_log_numbers_steps_once_and_says_where_it_started_and_why_it_stopped(small_dataset, capsys):
+    # The log showed "iteration 1" once per pass, called a loss going 5.06 -> 10 -> 8.25 "converged"
+    # without a word on the rejected step, and named no start.
+    out, true, _ = small_dataset
+    drops = load_drop_tests(out / "drops.csv")
+    cfg = true.replace({"rig.rack_pinion_ns_m": 1.3 * true.params.rack_pinion_ns_m})
+    fit(cfg, None, drops, free=("rack_pinion_ns_m",), options=SAME_START, progress=True)
+    log = capsys.readouterr().out
+    assert log.startswith("start: the config's values")
+    assert "pass 1 (initial residual sigmas)" in log and "pass 2 (each residual group's sigma" in log
+    steps = [int(n) for n in re.findall(r"^  step (\d+):", log, re.M)]
+    assert steps == list(range(1, len(steps) + 1)) and steps  # one count over both passes
+    assert all(("accepted" in line) or ("rejected (the loss would rise)" in line)
+               for line in log.splitlines() if line.startswith("  step "))
+    assert log.count("converged at loss") == 2 and re.search(r"converged at loss \S+ after \d+ steps?: \w", log)
