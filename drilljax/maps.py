@@ -540,7 +540,10 @@ def stability_map(config: Config, x, y, *, chunk_cells: Optional[int] = None, ou
                 _append(out_path, text)
             else:
                 texts.append(text)
-            bar.update(stop - start)
+            if stop < n_cells:
+                bar.update(stop - start)
+            else:  # the bar's close draws the final line; an update would draw it too (twice in a log)
+                bar.n = n_cells
             start = stop
             if on_chunk is not None:
                 on_chunk(start, n_cells)

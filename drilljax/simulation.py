@@ -525,7 +525,10 @@ def _simulate_chunked(params, settings: Settings, chunk_samples: int, *, progres
             pieces.append(samples)
             done += n
             if bar is not None:
-                bar.update(n)
+                if done < total:
+                    bar.update(n)
+                else:  # drawn once, by the bar's close (an update would draw the 100 % line too)
+                    bar.n = total
             if int(carry[1].fault_step) >= 0:
                 break  # stop at the chunk that faulted; raise_on_fault reports it
     samples = {k: jnp.concatenate([p[k] for p in pieces]) for k in pieces[0]}

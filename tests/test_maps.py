@@ -592,3 +592,17 @@ def test_a_second_map_into_a_folder_being_written_is_refused_and_a_dead_writers_
     assert main(args) == 0
     assert sorted(p.name for p in out.iterdir()) == ["map.csv", "map.meta.json", "map.png"]
     assert len(pd.read_csv(out / "map.csv")) == 6
+
+
+def test_the_map_and_simulate_bars_print_their_last_line_once(tmp_path, capsys):
+    # In a log (no terminal to overwrite the line) the 100 % line appeared twice.
+    from drilljax.cli import main
+
+    cfg = tmp_path / "run.toml"
+    cfg.write_text('preset = "table4.1-sim2"\n[numerics]\nduration_s = 0.2\n')
+    assert main(["map", str(cfg), "--x", "operation.wob_n=30000:90000:3", "--y", "operation.omega_rad_s=10:20:2",
+                 "--out", str(tmp_path / "m")]) == 0
+    assert main(["simulate", str(cfg), "--out", str(tmp_path / "s")]) == 0
+    lines = capsys.readouterr().err.replace("\r", "\n").splitlines()
+    assert sum("map: 100%" in line for line in lines) == 1
+    assert sum("simulate: 100%" in line for line in lines) == 1
