@@ -321,3 +321,22 @@ def test_batch_params_varies_the_named_fields_and_keeps_the_rest():
         drilljax.batch_params(cfg.params, wob_n=weights)
     with pytest.raises(ValueError, match="one length"):
         drilljax.batch_params(cfg.params, applied_weight_n=weights, omega_rad_s=jnp.ones(3))
+
+
+def test_the_lab_plot_shows_the_axial_motion_in_lab_units_and_the_field_plot_omega(lab, sim2):
+    # The lab plot showed Omega (imposed, a flat line) on a 0-25 scale behind the legend, WOB in kN
+    # with ticks like 1.5418, and neither the tool deflection nor the head's velocity.
+    from drilljax import plotting
+
+    for cfg, expected in ((lab, ["velocity [mm/s]", "d [mm/rev]", "tool deflection x [µm]", "WOB [N]", "TOB [N·m]"]),
+                          (sim2, ["Ω [rad/s]", "V [mm/s]", "d [mm/rev]", "WOB [kN]", "TOB [N·m]"])):
+        short = cfg.replace({"numerics.duration_s": 0.2})
+        tr = simulate(short.params, short.settings)
+        fig = plotting.plot_trajectory(tr, omega0_rad_s=float(short.params.omega_rad_s), window_start_s=0.1)
+        assert [ax.get_ylabel() for ax in fig.axes] == expected
+        if cfg is lab:
+            assert [line.get_label() for line in fig.axes[0].get_lines()][:2] == ["bit V", "head V_top"]
+        for ax in fig.axes:
+            fig.canvas.draw()
+            assert ax.yaxis.get_offset_text().get_text() == ""  # plain tick labels, no offset
+        plotting.close(fig)
