@@ -144,52 +144,14 @@ DEMO_CASES = (
 )
 
 
-DEMO_DATA = Path(__file__).resolve().parents[1] / "data" / "examples"
+def _plugins(group: str) -> list:
+    """The installed entry points of ``group``, loaded, by name: ``drilljax.commands`` (each
+    ``register(subparsers)`` adds commands) and ``drilljax.demo`` (each ``stage(out, quiet, quick)``
+    runs a part of the demo). ``identification`` provides both (pyproject.toml), so that this
+    package never imports the one built on it."""
+    from importlib.metadata import entry_points
 
-
-def _demo_identification(out: Path, quiet: bool, quick: bool = False) -> None:
-    """Regress and fit the shipped lab-like dataset; print truth, regression and fit side by side.
-
-    ``quick``: the drill-off regression and a fit of the drop tests alone (R_rp, R_seal: seconds);
-    the full demo fits every parameter the data inform through the simulator (about 6 minutes on 2 cores).
-    """
-    import json
-    import warnings
-
-    from drilljax.config import load_config
-    from identification.commands import run_fit, run_regression
-
-    if not (DEMO_DATA / "drilloff.csv").exists():
-        print(f"\n(no shipped dataset at {DEMO_DATA}; skipping identification)")
-        return
-    rig = load_config(DEMO_DATA / "rig.toml")
-    truth = json.loads((DEMO_DATA / "truth.json").read_text())["parameters"]
-    print(f"\n== Identification on {DEMO_DATA} (lab-like data from an independent reference: the truth is known)")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        reg = run_regression(DEMO_DATA / "drilloff.csv", rig, out / "regress")
-        if quick:
-            print("  (--quick: the drop tests alone; the full demo also fits the drill-off tests "
-                  "through the simulator)")
-            fitted, _ = run_fit(rig, None, DEMO_DATA / "drops.csv", out / "fit", progress=False)
-        else:
-            fitted, _ = run_fit(rig, DEMO_DATA / "drilloff.csv", DEMO_DATA / "drops.csv", out / "fit",
-                                progress=not quiet)
-    print(f"  {'parameter':<20} {'true':>12} {'regression':>12} {'fit':>12} {'fit stderr':>11}")
-    rock = [n for n in ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu") if n in reg.parameters]
-    for name in dict.fromkeys([*rock, *fitted.parameters]):
-        r = reg.parameters[name].value if name in reg.parameters else float("nan")
-        est = fitted.parameters.get(name, {"value": float("nan"), "stderr": float("nan")})
-        print(f"  {name:<20} {truth[name]:>12.6g} {r:>12.6g} {est['value']:>12.6g} {est['stderr']:>11.3g}")
-    print("  fit converged" if fitted.converged else "  fit NOT converged")
-    if fitted.rough_tests:
-        print(f"  fit NOT RELIABLE: tests {', '.join(fitted.rough_tests)} are rough in the parameters "
-              f"(see {out / 'fit'}/fit.json warnings)")
-    if not quick:
-        for name in ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu"):
-            print(f"  {name}: regression {100 * (reg.parameters[name].value / truth[name] - 1):+.2f} %, fit "
-                  f"{100 * (fitted.parameters[name]['value'] / truth[name] - 1):+.2f} % from the truth")
-    print(f"  wrote {out / 'regress'}/regression.*, {out / 'fit'}/fit.json, fitted.toml, fit.png")
+    return [ep.load() for ep in sorted(entry_points(group=group), key=lambda ep: ep.name)]
 
 
 def _demo_map(out: Path, quiet: bool, quick: bool = False) -> None:
@@ -220,7 +182,11 @@ def _cmd_demo(args) -> int:
         summary = run_simulation(config, out / name, quiet=args.quiet, title=title)
         _print_summary(summary)
     if not args.no_identification:
-        _demo_identification(out, args.quiet, args.quick)
+        stages = _plugins("drilljax.demo")
+        if not stages:
+            print("\n(the identification package is not installed: skipping the regression and fit)")
+        for stage in stages:
+            stage(out, args.quiet, args.quick)
     if not args.no_map:
         _demo_map(out, args.quiet, args.quick)
     print(f"\ndemo finished in {time.perf_counter() - started:.1f} s; outputs under {out}/")
@@ -243,14 +209,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_simulate)
 
-    from identification.commands import add_fit_command, add_regress_command, add_synth_command
-
-    add_regress_command(sub)
-    add_fit_command(sub)
-    add_synth_command(sub)
-    from identification.cuttings_command import add_cuttings_command  # SPEC §7; heavy imports stay in its handler
-
-    add_cuttings_command(sub)
+    for register in _plugins("drilljax.commands"):  # regress, fit, synth, cuttings (identification)
+        register(sub)
     p = sub.add_parser("riser", help="marine riser of Appendix C (SPEC §8)")
     p.add_argument("config", help="riser TOML configuration (SPEC §8; kind = \"riser\")")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -272,7 +232,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-map", action="store_true", help="skip the stability map")
     p.add_argument("--quick", action="store_true",
                    help="about a minute: shorter field runs, a 3 x 3 map, and of the identification the "
-                        "regression and the drop tests only (the full demo: about 6 minutes on 2 cores)")
+                        "regression and the drop tests only (the full demo: about 12 minutes on 2 cores)")
     p.set_defaults(func=_cmd_demo)
     return parser
 

@@ -462,3 +462,64 @@ def add_synth_command(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_synth)
     return p
+
+
+# ------------------------------------------------------------------ drilljax's plugin hooks (pyproject.toml)
+
+DEMO_DATA = Path(__file__).resolve().parents[1] / "data" / "examples"
+
+
+def register(subparsers) -> None:
+    """Add regress, fit, synth and cuttings to the ``drilljax`` command line (entry point
+    ``drilljax.commands``)."""
+    from identification.cuttings_command import add_cuttings_command  # SPEC §7; heavy imports stay in its handler
+
+    add_regress_command(subparsers)
+    add_fit_command(subparsers)
+    add_synth_command(subparsers)
+    add_cuttings_command(subparsers)
+
+
+def demo_stage(out: Path, quiet: bool, quick: bool = False) -> None:
+    """Regress and fit the shipped lab-like dataset; print truth, regression and fit side by side.
+
+    ``quick``: the drill-off regression and a fit of the drop tests alone (R_rp, R_seal: seconds);
+    the full demo fits every parameter the data inform through the simulator (about 10 minutes on
+    2 cores). Registered as the ``drilljax.demo`` entry point: ``drilljax demo`` calls it.
+    """
+    import json
+    import warnings
+
+    from drilljax.config import load_config
+
+    if not (DEMO_DATA / "drilloff.csv").exists():
+        print(f"\n(no shipped dataset at {DEMO_DATA}; skipping identification)")
+        return
+    rig = load_config(DEMO_DATA / "rig.toml")
+    truth = json.loads((DEMO_DATA / "truth.json").read_text())["parameters"]
+    print(f"\n== Identification on {DEMO_DATA} (lab-like data from an independent reference: the truth is known)")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reg = run_regression(DEMO_DATA / "drilloff.csv", rig, out / "regress")
+        if quick:
+            print("  (--quick: the drop tests alone; the full demo also fits the drill-off tests "
+                  "through the simulator)")
+            fitted, _ = run_fit(rig, None, DEMO_DATA / "drops.csv", out / "fit", progress=False)
+        else:
+            fitted, _ = run_fit(rig, DEMO_DATA / "drilloff.csv", DEMO_DATA / "drops.csv", out / "fit",
+                                progress=not quiet)
+    print(f"  {'parameter':<20} {'true':>12} {'regression':>12} {'fit':>12} {'fit stderr':>11}")
+    rock = [n for n in ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu") if n in reg.parameters]
+    for name in dict.fromkeys([*rock, *fitted.parameters]):
+        r = reg.parameters[name].value if name in reg.parameters else float("nan")
+        est = fitted.parameters.get(name, {"value": float("nan"), "stderr": float("nan")})
+        print(f"  {name:<20} {truth[name]:>12.6g} {r:>12.6g} {est['value']:>12.6g} {est['stderr']:>11.3g}")
+    print("  fit converged" if fitted.converged else "  fit NOT converged")
+    if fitted.rough_tests:
+        print(f"  fit NOT RELIABLE: tests {', '.join(fitted.rough_tests)} are rough in the parameters "
+              f"(see {out / 'fit'}/fit.json warnings)")
+    if not quick:
+        for name in ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu"):
+            print(f"  {name}: regression {100 * (reg.parameters[name].value / truth[name] - 1):+.2f} %, fit "
+                  f"{100 * (fitted.parameters[name]['value'] / truth[name] - 1):+.2f} % from the truth")
+    print(f"  wrote {out / 'regress'}/regression.*, {out / 'fit'}/fit.json, fitted.toml, fit.png")

@@ -1,0 +1,48 @@
+"""The package layout's one rule: imports point down. identification uses drilljax, never the reverse;
+the command line reaches identification's commands through entry points (pyproject.toml)."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _imported_modules(path: Path) -> set:
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+    return names
+
+
+def test_drilljax_never_imports_identification():
+    # drilljax/cli.py imported identification.commands for regress, fit, synth and the demo.
+    offenders = {str(p.relative_to(ROOT)): sorted(m for m in _imported_modules(p) if m.split(".")[0] == "identification")
+                 for p in (ROOT / "drilljax").rglob("*.py")}
+    assert not {k: v for k, v in offenders.items() if v}
+
+
+def test_the_command_line_finds_identifications_commands_through_entry_points():
+    from drilljax.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    assert {"simulate", "map", "riser", "demo", "regress", "fit", "synth", "cuttings"} <= set(sub.choices)
+
+
+def test_importing_drilljax_and_simulating_loads_no_identification_module():
+    script = textwrap.dedent("""
+        import sys
+        import drilljax
+        cfg = drilljax.load_config({"preset": "lab-single-strong"}, {"numerics.duration_s": 0.01})
+        drilljax.simulate(cfg.params, cfg.settings)
+        print(sorted(m for m in sys.modules if m.split(".")[0] == "identification"))
+    """)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, check=True)
+    assert done.stdout.strip().splitlines()[-1] == "[]"
