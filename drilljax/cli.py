@@ -193,6 +193,27 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+def add_config_argument(parser: argparse.ArgumentParser, help_text: str) -> None:
+    """The config as SPEC §6 writes it for this command (positional) or as ``--config``, the way
+    regress, fit and synth take it; :func:`main` checks that exactly one is given."""
+    parser.add_argument("config", nargs="?", default=None, help=f"{help_text}; or give it as --config")
+    parser.add_argument("--config", dest="config_option", default=None, metavar="CONFIG",
+                        help="the same, as an option (as regress, fit and synth take it)")
+
+
+def _resolve_config(args) -> str:
+    """Merge the positional config and ``--config`` into ``args.config``; a usage problem or ""."""
+    if not hasattr(args, "config_option"):
+        return ""
+    given = [c for c in (args.config, args.config_option) if c is not None]
+    if not given:
+        return "the config is required: drilljax {0} CONFIG.toml (or --config CONFIG.toml)".format(args.command)
+    if len(given) == 2 and given[0] != given[1]:
+        return f"two configs given ({given[0]} and --config {given[1]}); give one"
+    args.config = given[0]
+    return ""
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="drilljax",
@@ -202,7 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("simulate", help="simulate one configuration")
-    p.add_argument("config", help="TOML configuration (SPEC §4)")
+    add_config_argument(p, "TOML configuration (SPEC §4)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a config key (repeatable), e.g. --set numerics.duration_s=5")
     p.add_argument("--out", default="out", help="output directory (default: out)")
@@ -212,7 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
     for register in _plugins("drilljax.commands"):  # regress, fit, synth, cuttings (identification)
         register(sub)
     p = sub.add_parser("riser", help="marine riser of Appendix C (SPEC §8)")
-    p.add_argument("config", help="riser TOML configuration (SPEC §8; kind = \"riser\")")
+    add_config_argument(p, "riser TOML configuration (SPEC §8; kind = \"riser\")")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a config key (repeatable), e.g. --set riser.top_tension_factor=1.6")
     p.add_argument("--out", default="out", help="output directory (default: out)")
@@ -252,6 +273,10 @@ def main(argv=None) -> int:
     debug = "--debug" in argv
     argv = [a for a in argv if a != "--debug"]
     args = build_parser().parse_args(argv)
+    problem = _resolve_config(args)
+    if problem:
+        print(f"drilljax {args.command}: {problem}", file=sys.stderr)
+        return EXIT_USAGE
     if getattr(args, "out", None) is not None:
         reason = unwritable_reason(args.out)
         if reason:

@@ -184,7 +184,9 @@ def add_map_command(subparsers) -> argparse.ArgumentParser:
         "map", help="stability map over two config keys (map.csv, map.png)",
         description="Simulate every cell of a grid over two physical parameters and label its regime "
                     "(SPEC §6). Values are in the key's SI unit. A rerun resumes an interrupted map.")
-    p.add_argument("config", help="TOML configuration (SPEC §4)")
+    from drilljax.cli import add_config_argument
+
+    add_config_argument(p, "TOML configuration (SPEC §4)")
     p.add_argument("--x", required=True, metavar="KEY=LO:HI:N",
                    help="x axis: config key and linspace(LO, HI, N), e.g. operation.omega_rad_s=5:25:41")
     p.add_argument("--y", required=True, metavar="KEY=LO:HI:N",

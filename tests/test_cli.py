@@ -222,6 +222,24 @@ def test_every_command_takes_the_shared_options():
         options = {o for a in parser._actions for o in a.option_strings}
         assert {"--out", "--quiet"} <= options, name
         assert ("--set" in options) == (name in reads_config), name
+        # one way that works on every command that reads a config (simulate, map and riser also
+        # take it positionally, as SPEC §6 writes them)
+        assert ("--config" in options) == (name in reads_config), name
+
+
+@pytest.mark.parametrize("how, code, fragment", [
+    (["--config", "{cfg}"], 0, ""),
+    (["{cfg}", "--config", "{cfg}"], 0, ""),
+    (["{cfg}", "--config", "{other}"], 2, "two configs given"),
+    ([], 2, "the config is required"),
+])
+def test_simulate_takes_its_config_positionally_or_as_config(tmp_path, capsys, how, code, fragment):
+    cfg = _write(tmp_path, 'preset = "table4.1-sim2"\n[numerics]\nduration_s = 0.05\n')
+    other = _write(tmp_path, 'preset = "table4.1-sim2"\n', "other.toml")
+    argv = [a.format(cfg=cfg, other=other) for a in how]
+    assert main(["simulate", *argv, "--out", str(tmp_path / "o"), "--quiet"]) == code
+    assert fragment in capsys.readouterr().err
+    assert (tmp_path / "o" / "summary.json").exists() == (code == 0)
 
 
 @pytest.mark.parametrize("error, fragment", [(RuntimeError("boom"), "internal error: RuntimeError: boom"),
