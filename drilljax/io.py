@@ -13,7 +13,6 @@ import os
 import tempfile
 from pathlib import Path
 
-
 # In the names of this module's temporary files and folders, so that a later run can tell
 # its own debris (left by SIGKILL or a power cut) from a user's files.
 TEMP_MARK = "drilljax-tmp-"

@@ -113,7 +113,7 @@ def main(argv=None) -> int:
     ax1.set_title("lab-rigid, 1500 N: mean ROP against dt")
     ax1.legend(loc="lower left")
     ax1b = ax1.twinx()
-    for (method, g), m in zip(table.groupby("method", sort=False), ("s", "^")):
+    for (_, g), m in zip(table.groupby("method", sort=False), ("s", "^")):
         ax1b.loglog(g.dt_s, g.twin_relative_spread, m + ":", color="C3")
     ax1b.set_ylabel("twin-run spread (kick × (1+1e-5)) [-]; ■ euler, ▲ imex", color="C3")
     for (integ, w), g in rough.groupby(["integrator", "applied_weight_n"], sort=False):

@@ -217,7 +217,8 @@ def plot(acc: pd.DataFrame):
     for ax, (case, group) in zip(axes, acc.groupby("case", sort=False)):
         for method, g in group[group.method != "reference"].groupby("method"):
             ax.loglog(g.dt_s, 100 * g.err_rop_m_s.abs().clip(lower=1e-6), "o-", label=f"{method}: |ROP error|")
-            ax.loglog(g.dt_s, 100 * g.err_tob_nm.abs().clip(lower=1e-6), "s--", alpha=0.6, label=f"{method}: |TOB error|")
+            ax.loglog(g.dt_s, 100 * g.err_tob_nm.abs().clip(lower=1e-6), "s--", alpha=0.6,
+                      label=f"{method}: |TOB error|")
         ax.axhline(100 * TOLERANCE, color="k", lw=0.8, ls=":", label="0.3 %")
         ax.set_title(case)
         ax.set_xlabel("time step dt [s]")

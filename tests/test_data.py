@@ -537,7 +537,8 @@ SERIES_REFUSALS = [
     ),
     (
         "time jitter",
-        lambda c: c["time_s"].__setitem__(slice(100, None), c["time_s"][100:] + 0.12 * (c["time_s"][1] - c["time_s"][0])),
+        lambda c: c["time_s"].__setitem__(slice(100, None),
+                                            c["time_s"][100:] + 0.12 * (c["time_s"][1] - c["time_s"][0])),
         102,
         "time_s",
         ["non-uniform", "10%"],

@@ -203,7 +203,8 @@ def test_a_drop_with_jittered_time_stamps_is_fitted_at_its_recorded_times(tmp_pa
     rng = np.random.default_rng(3)
     t = np.arange(300) * 1e-3 + np.r_[0.0, rng.uniform(-4e-5, 4e-5, 299)]
     x = np.interp(t, np.asarray(t_fine), np.asarray(x_fine))
-    (tmp_path / "d0.csv").write_text("time_s;position_m\r\n" + "".join(f"{float(a)!r};{float(b)!r}\r\n" for a, b in zip(t, x)))
+    rows = "".join(f"{float(a)!r};{float(b)!r}\r\n" for a, b in zip(t, x))
+    (tmp_path / "d0.csv").write_text("time_s;position_m\r\n" + rows)
     (tmp_path / "m.csv").write_text("# drops\ntest_id;file;kind\nH;d0.csv;head\n")
     drops = load_drop_tests(tmp_path / "m.csv")
     result = fit(cfg, None, drops, free=("rack_pinion_ns_m",), options=FitOptions(max_iterations=20),
@@ -231,7 +232,8 @@ def test_the_configs_calibration_turns_motor_current_into_torque(tmp_path):
         run_regression(tmp_path / "m.csv", cfg, tmp_path / f"out{per_amp}", figure=False)
         tests = pd.read_csv(tmp_path / f"out{per_amp}" / "tests.csv")
         current = 1.5 + 0.1 * np.arange(3)
-        np.testing.assert_allclose(tests["tob_nm"], intercept - 0.295 * rpm + per_amp * current, rtol=1e-9)  # tests.csv: 10 digits
+        # tests.csv holds 10 digits
+        np.testing.assert_allclose(tests["tob_nm"], intercept - 0.295 * rpm + per_amp * current, rtol=1e-9)
 
 
 # --------------------------------------------------------------------------- evident faults (issue: odd input)
@@ -278,7 +280,8 @@ def test_time_in_milliseconds_is_refused(tmp_path):
 
 def test_an_upward_drop_is_refused(tmp_path):
     t = np.arange(300) * 1e-3
-    (tmp_path / "d0.csv").write_text("time_s,position_m\n" + "".join(f"{float(a)!r},{-4.9 * float(a) ** 2!r}\n" for a in t))
+    rows = "".join(f"{float(a)!r},{-4.9 * float(a) ** 2!r}\n" for a in t)
+    (tmp_path / "d0.csv").write_text("time_s,position_m\n" + rows)
     (tmp_path / "m.csv").write_text("test_id,file,kind\nS,d0.csv,string\n")
     with pytest.raises(DataError) as info:
         load_drop_tests(tmp_path / "m.csv")

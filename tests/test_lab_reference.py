@@ -125,4 +125,5 @@ def test_the_configs_hydraulics_reach_both_implementations():
     ours = drilljax.simulate(cfg.params, cfg.settings).summary
     theirs = ref.reference_run(cfg.params._asdict(), dt_s=1e-6, duration_s=0.2, window_start_s=0.1, kick=0.0)
     assert float(ours.wob_n) == pytest.approx(theirs["wob_n"], rel=1e-9)
-    assert float(ours.wob_n) < float(drilljax.simulate(base.params, base.settings).summary.wob_n) - 0.9 * (f_new - f_old)
+    before = float(drilljax.simulate(base.params, base.settings).summary.wob_n)
+    assert float(ours.wob_n) < before - 0.9 * (f_new - f_old)

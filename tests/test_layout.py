@@ -24,7 +24,8 @@ def _imported_modules(path: Path) -> set:
 
 def test_drilljax_never_imports_identification():
     # drilljax/cli.py imported identification.commands for regress, fit, synth and the demo.
-    offenders = {str(p.relative_to(ROOT)): sorted(m for m in _imported_modules(p) if m.split(".")[0] == "identification")
+    offenders = {str(p.relative_to(ROOT)): sorted(m for m in _imported_modules(p)
+                                                   if m.split(".")[0] == "identification")
                  for p in (ROOT / "drilljax").rglob("*.py")}
     assert not {k: v for k, v in offenders.items() if v}
 
@@ -46,3 +47,12 @@ def test_importing_drilljax_and_simulating_loads_no_identification_module():
     """)
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, check=True)
     assert done.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_the_code_passes_ruff():
+    # pyproject.toml's [tool.ruff] rules; CI runs only the test command, so lint is a test.
+    ruff = Path(sys.executable).with_name("ruff")
+    command = [str(ruff)] if ruff.exists() else [sys.executable, "-m", "ruff"]
+    done = subprocess.run([*command, "check", "--output-format", "concise", "drilljax", "identification", "tests",
+                           "experiments"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
