@@ -15,9 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-EXIT_USAGE = 2
-EXIT_FAILED = 1
-EXIT_INTERRUPTED = 130
+# The one table of exit statuses (SPEC §6), used by every command, here and in identification.
+EXIT_OK = 0
+EXIT_FAILED = 1  # a run that faulted, or an unexpected error
+EXIT_USAGE = 2  # bad input: a config, CSV or argument, named; or a busy output folder
+EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM
 
 
 def _version() -> str:

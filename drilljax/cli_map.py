@@ -20,7 +20,7 @@ import math
 import sys
 from pathlib import Path
 
-EXIT_USAGE = 2
+from drilljax.cli import EXIT_USAGE
 
 
 class AxisError(ValueError):

@@ -20,8 +20,7 @@ import sys
 import warnings
 from pathlib import Path
 
-EXIT_USAGE = 2
-EXIT_FAILED = 1
+from drilljax.cli import EXIT_FAILED, EXIT_USAGE
 
 _UNITS = {"epsilon_pa": "Pa", "zeta": "-", "sigma_pa": "Pa", "gamma_mu": "-", "E0_pa": "Pa", "beta": "-"}
 

@@ -19,8 +19,8 @@ import sys
 import warnings
 from pathlib import Path
 
-EXIT_USAGE = 2
-EXIT_FAILED = 1
+from drilljax.cli import EXIT_USAGE
+
 OUTPUTS = ("cuttings.csv", "cuttings.json", "psd.png", "rosin_rammler.png", "bar_psd.png", "trends.png")
 
 
