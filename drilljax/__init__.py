@@ -46,7 +46,7 @@ from drilljax.bit_rock import (  # noqa: E402
     steady_depth_of_cut,
 )
 from drilljax.config import Config, ConfigError, load_config  # noqa: E402
-from drilljax.drop_test import simulate_drop  # noqa: E402
+from drilljax.drops import simulate_drop  # noqa: E402
 from drilljax.maps import map_grid, stability_map  # noqa: E402
 from drilljax.parameters import FieldStringParams, LabRigParams, Settings  # noqa: E402
 from drilljax.presets import (  # noqa: E402

@@ -58,14 +58,14 @@ def run_simulation(config, out_dir: Path, *, quiet: bool = False, title: str | N
     """Simulate a validated Config and write timeseries.csv, summary.json and plot.png.
 
     The simulation runs before anything is written, and the files are written as a set
-    (``drilljax.io.output_set``), so a fault or an interruption leaves ``out_dir`` as it was.
+    (``drilljax.outputs.output_set``), so a fault or an interruption leaves ``out_dir`` as it was.
     """
-    from drilljax import io, plotting
+    from drilljax import outputs, plotting
     from drilljax.analysis import trajectory_frame
     from drilljax.simulation import simulate, summary_dict
 
     out_dir = Path(out_dir)
-    with io.folder_lock(out_dir):  # a second writer is refused before the compute, not after
+    with outputs.folder_lock(out_dir):  # a second writer is refused before the compute, not after
         trajectory = simulate(config.params, config.settings, progress=not quiet)
         summary = summary_dict(trajectory.summary)
         fig = plotting.plot_trajectory(
@@ -76,14 +76,14 @@ def run_simulation(config, out_dir: Path, *, quiet: bool = False, title: str | N
         )
         try:
             # A set: an interruption leaves the previous run's three files or this run's, never a mix.
-            with io.output_set(out_dir) as tmp:
-                io.write_csv(tmp / "timeseries.csv", trajectory_frame(trajectory))
-                io.write_json(
+            with outputs.output_set(out_dir) as tmp:
+                outputs.write_csv(tmp / "timeseries.csv", trajectory_frame(trajectory))
+                outputs.write_json(
                     tmp / "summary.json",
                     {**summary, "variant": config.variant, "duration_s": config.duration_s,
                      "window_start_s": config.window_start_s},
                 )
-                io.save_figure(tmp / "plot.png", fig)
+                outputs.save_figure(tmp / "plot.png", fig)
         finally:
             plotting.close(fig)
     return summary
@@ -91,7 +91,7 @@ def run_simulation(config, out_dir: Path, *, quiet: bool = False, title: str | N
 
 def _cmd_simulate(args) -> int:
     from drilljax.config import ConfigError, load_config
-    from drilljax.io import OutputBusy
+    from drilljax.outputs import OutputBusy
     from drilljax.simulation import SimulationError
 
     try:
@@ -120,7 +120,7 @@ def _cmd_simulate(args) -> int:
 def _cmd_riser(args) -> int:
     """``drilljax riser``: the marine riser of Appendix C (SPEC §8)."""
     from drilljax.config import ConfigError
-    from drilljax.io import OutputBusy
+    from drilljax.outputs import OutputBusy
     from drilljax.riser import RiserError, load_riser_config, run_riser
 
     try:
@@ -269,7 +269,7 @@ def main(argv=None) -> int:
     """Parse, check the output folder, run; exit codes: 0 done, 1 a run faulted, 2 usage, 130 interrupted."""
     import warnings
 
-    from drilljax.io import unwritable_reason
+    from drilljax.outputs import unwritable_reason
 
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv

@@ -79,7 +79,7 @@ def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, tit
     """
     import jax
 
-    from drilljax import io, plotting
+    from drilljax import outputs, plotting
     from drilljax.maps import plot_map, stability_map, validate_grid
 
     out_dir = Path(out_dir)
@@ -90,22 +90,22 @@ def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, tit
         return stability_map(config, x, y, chunk_cells=chunk_cells, out_csv=out_dir / "map.csv",
                              progress=not quiet)
     # One writer per folder for the whole run: the CSV grows chunk by chunk, and two maps
-    # appending to one file interleave their rows (io.OutputBusy names the holder).
-    with io.folder_lock(out_dir):
+    # appending to one file interleave their rows (outputs.OutputBusy names the holder).
+    with outputs.folder_lock(out_dir):
         frame = stability_map(config, x, y, chunk_cells=chunk_cells, out_csv=out_dir / "map.csv",
                               progress=not quiet)
         where = Path(config.source).name if config.source else f"variant {config.variant}"
         fig = plot_map(frame, x[0], y[0], title=title or f"{where}: {config.duration_s:g} s per cell, "
                        f"window from {config.window_start_s:g} s", metric=metric)
-        io.save_figure(out_dir / "map.png", fig)
+        outputs.save_figure(out_dir / "map.png", fig)
         plotting.close(fig)
     return frame
 
 
 def _cmd_map(args) -> int:
     from drilljax.config import ConfigError, load_config
-    from drilljax.io import OutputBusy
     from drilljax.maps import MapResumeError, validate_grid
+    from drilljax.outputs import OutputBusy
 
     try:
         x = parse_axis(args.x, "--x")

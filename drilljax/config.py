@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any, Optional
 
 from drilljax import presets as _presets
-from drilljax.io import write_text
+from drilljax.outputs import write_text
 from drilljax.parameters import FieldStringParams, LabRigParams, Params, Settings, params_class
 
 __all__ = [

@@ -375,7 +375,7 @@ def _prepare_output(out_csv: Path, record: dict, columns: list, xs, ys) -> int:
                 fh.flush()
                 os.fsync(fh.fileno())
         return len(rows)
-    from drilljax import io as dj_io
+    from drilljax import outputs as dj_io
 
     dj_io.write_json(meta, record)
     dj_io.write_text(out_csv, header)

@@ -1,7 +1,7 @@
 """Shared helpers of the thesis-reproduction scripts (experiments/fig4_*.py, fig5_*.py, table4_3.py).
 
 Every script has ``main(argv=None)``, takes ``--quick`` (tiny sizes, for CI) and ``--out DIR``
-(default ``results/``), writes its CSV and PNG files there atomically (``drilljax.io``) and
+(default ``results/``), writes its CSV and PNG files there atomically (``drilljax.outputs``) and
 records its wall time in ``DIR/runtimes.csv``. Numbers quoted in ``results/README.md`` come
 from these CSV files only.
 """
@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from drilljax import io as dio
+from drilljax import outputs as dio
 from drilljax.config import load_config
 from drilljax.simulation import REGIMES
 

@@ -28,7 +28,7 @@ from pathlib import Path
 import pandas as pd
 
 import drilljax  # noqa: F401  (float64 and the XLA flags before any JAX code)
-from drilljax import io as dio
+from drilljax import outputs as dio
 from drilljax.config import load_config
 from identification.data import load_drilloff_series, load_drop_tests
 from identification.fitting import ROCK_PARAMETERS, default_free, fit

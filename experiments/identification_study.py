@@ -76,7 +76,7 @@ import numpy as np
 import pandas as pd
 
 import drilljax
-import drilljax.io as dio
+import drilljax.outputs as dio
 from identification.data import TorqueCalibration, load_drilloff_series
 from identification.regression import regress
 from identification.synthetic import SAMPLE_RATE_HZ, SensorNoise
@@ -233,7 +233,7 @@ def write_lab_data(folder: Path, data: dict, record: dict, decimals: dict | None
     """Write ``simulate_lab_data``'s files, the two manifests and ``truth.json`` under ``folder``.
 
     ``decimals`` ({column: n}): round those columns of the series files to n decimals
-    before writing (default: none, every value as ``drilljax.io.write_csv`` writes it).
+    before writing (default: none, every value as ``drilljax.outputs.write_csv`` writes it).
     """
     for name, frame in data["files"].items():
         if decimals:

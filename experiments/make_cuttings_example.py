@@ -34,7 +34,7 @@ import pandas as pd
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from drilljax import io  # noqa: E402
+from drilljax import outputs  # noqa: E402
 from identification.cuttings import rosin_rammler_retained  # noqa: E402
 
 SIEVES_UM = (2360.0, 1180.0, 850.0, 425.0, 300.0, 100.0)
@@ -86,9 +86,9 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=15)
     args = p.parse_args(argv)
     sieves, samples, truth = make(args.seed)
-    io.write_csv(args.out / "sieves.csv", sieves)
-    io.write_csv(args.out / "samples.csv", samples)
-    io.write_csv(args.out / "truth.csv", truth)
+    outputs.write_csv(args.out / "sieves.csv", sieves)
+    outputs.write_csv(args.out / "samples.csv", samples)
+    outputs.write_csv(args.out / "truth.csv", truth)
     print(f"wrote {args.out}/sieves.csv ({len(samples)} samples x {len(SIEVES_UM) + 1} fractions), "
           "samples.csv, truth.csv")
     return 0

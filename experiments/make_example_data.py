@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 import drilljax
-import drilljax.io as dio
+import drilljax.outputs as dio
 from identification.data import TorqueCalibration
 from identification.synthetic import SAMPLE_RATE_HZ, SensorNoise
 

@@ -56,7 +56,7 @@ def run_regression(summary_path, config, out_dir, *, steady_start_s=None, figure
     Raises:
       DataError, ConfigError, RegressionError (all ValueError) before anything is written.
     """
-    from drilljax import io
+    from drilljax import outputs
     from drilljax.config import Config, load_config
     from identification.data import TorqueCalibration
     from identification.regression import plot_regression, regress
@@ -71,10 +71,10 @@ def run_regression(summary_path, config, out_dir, *, steady_start_s=None, figure
     tests = _tests_table(frame)
     payload["tests"] = _records(tests)
     png = _render_png(plot_regression(result, frame)) if figure else None
-    # Every output is complete in memory, then written as a set (drilljax.io.output_set).
-    with io.output_set(Path(out_dir)) as tmp:
-        io.write_json(tmp / "regression.json", payload)
-        io.write_csv(tmp / "tests.csv", tests)
+    # Every output is complete in memory, then written as a set (drilljax.outputs.output_set).
+    with outputs.output_set(Path(out_dir)) as tmp:
+        outputs.write_json(tmp / "regression.json", payload)
+        outputs.write_csv(tmp / "tests.csv", tests)
         if png is not None:
             (tmp / "regression.png").write_bytes(png)
     return result
@@ -306,7 +306,7 @@ def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, stead
 
     Returns (FitResult, RegressionResult or None).
     """
-    from drilljax import io
+    from drilljax import outputs
     from drilljax.config import Config, load_config
     from identification.data import TorqueCalibration, load_drilloff_series, load_drop_tests
     from identification.fitting import FitOptions, fit
@@ -330,12 +330,12 @@ def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, stead
         payload["tests"] = _records(tests)
     png = _render_png(plot_fit(result, measured))
     toml = result.fitted_config.to_user_toml(_fitted_comments(result, cfg, dataset))
-    with io.output_set(Path(out_dir)) as tmp:  # all of them or none
-        io.write_json(tmp / "fit.json", payload)
-        io.write_text(tmp / "fitted.toml", toml)
+    with outputs.output_set(Path(out_dir)) as tmp:  # all of them or none
+        outputs.write_json(tmp / "fit.json", payload)
+        outputs.write_text(tmp / "fitted.toml", toml)
         (tmp / "fit.png").write_bytes(png)
         if tests is not None:
-            io.write_csv(tmp / "tests.csv", tests)
+            outputs.write_csv(tmp / "tests.csv", tests)
     return result, reg
 
 

@@ -4,7 +4,7 @@
 
 Writes ``cuttings.csv`` (one row per sample), ``cuttings.json`` and ``psd.png``,
 ``rosin_rammler.png``, ``bar_psd.png``, ``trends.png`` to DIR (default ``out``). The
-files are written as a set (``drilljax.io.output_set``): all of them into a temporary folder
+files are written as a set (``drilljax.outputs.output_set``): all of them into a temporary folder
 beside DIR, then renamed into DIR, one writer per folder (a second one is refused). A bad file: the
 message (file, line, column) on stderr, exit status 2, nothing written. Warnings are one
 line each, ``warning: …``.
@@ -28,11 +28,11 @@ def run_cuttings(sieves_path, samples_path=None, out_dir="out", *, dpi: int = 12
     """Load, analyse, draw, and write the SPEC §7 output set under ``out_dir``.
 
     Returns the :class:`identification.cuttings.CuttingsResult`. Raises DataError (bad
-    input) before anything is written; ``drilljax.io.OutputBusy`` or OSError for the folder.
+    input) before anything is written; ``drilljax.outputs.OutputBusy`` or OSError for the folder.
     """
     import matplotlib.pyplot as plt
 
-    from drilljax import io
+    from drilljax import outputs
     from identification import cuttings_plots as plots
     from identification.cuttings import analyse
 
@@ -42,14 +42,14 @@ def run_cuttings(sieves_path, samples_path=None, out_dir="out", *, dpi: int = 12
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise NotADirectoryError(f"{out_dir} exists and is not a folder")
-    with io.output_set(out_dir) as tmp:  # the lock is taken before the figures are drawn
-        io.write_csv(tmp / "cuttings.csv", table)
-        io.write_json(tmp / "cuttings.json", payload)
+    with outputs.output_set(out_dir) as tmp:  # the lock is taken before the figures are drawn
+        outputs.write_csv(tmp / "cuttings.csv", table)
+        outputs.write_json(tmp / "cuttings.json", payload)
         for name, draw in (("psd.png", plots.plot_psd), ("rosin_rammler.png", plots.plot_rosin_rammler),
                            ("bar_psd.png", plots.plot_bar_psd), ("trends.png", plots.plot_trends)):
             fig = draw(result)
             try:
-                io.save_figure(tmp / name, fig, dpi=dpi)
+                outputs.save_figure(tmp / name, fig, dpi=dpi)
             finally:
                 plt.close(fig)
     return result
@@ -70,7 +70,7 @@ def format_table(result) -> str:
 
 
 def _cmd_cuttings(args) -> int:
-    from drilljax.io import OutputBusy
+    from drilljax.outputs import OutputBusy
     from identification.cuttings import CuttingsWarning
     from identification.data import DataError
 

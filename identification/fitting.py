@@ -3,7 +3,7 @@
 Every drill-off test is simulated with the variant-2 rig model at its own applied
 weight, speed, pressure and flow (one compiled function for the whole dataset,
 sharded over devices), and every drop test with the same equations
-(``drilljax.drop_test``). One joint weighted least-squares loss
+(``drilljax.drops``). One joint weighted least-squares loss
 
     L(z) = 1/2 sum_i r_i(z)^2,   r_i = (simulated_i - measured_i) / sigma_i
 
@@ -69,7 +69,7 @@ import numpy as np
 import optax
 
 from drilljax.batch import map_over_devices
-from drilljax.drop_test import simulate_drop
+from drilljax.drops import simulate_drop
 from drilljax.lab_rig import friction_band_dt_limit_s
 from drilljax.simulation import _simulate_pure
 from identification import estimators

@@ -227,7 +227,7 @@ class RegressionResult:
         return zeta * eps, eps
 
     def to_json_dict(self) -> dict:
-        """The SPEC §6 ``regression.json`` layout (NaN/inf become null when written by drilljax.io)."""
+        """The SPEC §6 ``regression.json`` layout (NaN/inf become null when written by drilljax.outputs)."""
         w, t = self.wob_line, self.tob_line
         s_cut, e_cut = self.cutting_point
         return {

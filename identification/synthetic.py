@@ -32,9 +32,9 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from drilljax import io
+from drilljax import outputs
 from drilljax.batch import simulate_batch
-from drilljax.drop_test import simulate_drop
+from drilljax.drops import simulate_drop
 from identification.data import TorqueCalibration
 
 SAMPLE_RATE_HZ = 1000.0
@@ -182,13 +182,14 @@ def make_lab_dataset(config, out_dir, *, applied_weights_n, duration_s: float = 
         "torque_calibration": dataclasses.asdict(calibration),
         "drop_weights_n": drop_weights,
     }
-    with io.output_set(out) as tmp:  # the dataset is written whole or not at all
+    with outputs.output_set(out) as tmp:  # the dataset is written whole or not at all
         for name, frame in files.items():
             (tmp / name).parent.mkdir(parents=True, exist_ok=True)
-            io.write_csv(tmp / name, frame)
-        io.write_csv(tmp / "drilloff.csv", pd.DataFrame(manifest))
-        io.write_csv(tmp / "drops.csv", pd.DataFrame(drops))
-        io.write_json(tmp / "truth.json", truth)
+            outputs.write_csv(tmp / name, frame)
+        outputs.write_csv(tmp / "drilloff.csv", pd.DataFrame(manifest))
+        outputs.write_csv(tmp / "drops.csv", pd.DataFrame(drops))
+        outputs.write_json(tmp / "truth.json", truth)
         # only what was set (and the preset): derived keys such as the analysis window stay derived
-        io.write_text(tmp / "rig.toml", config.to_user_toml(["the rig these data were made with (drilljax synth)"]))
+        outputs.write_text(tmp / "rig.toml",
+                           config.to_user_toml(["the rig these data were made with (drilljax synth)"]))
     return truth

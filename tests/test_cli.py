@@ -272,7 +272,7 @@ def test_synth_refuses_what_it_cannot_make(tmp_path, capsys, extra, fragment):
 def test_a_killed_writers_debris_is_removed_and_simulate_writes_a_set(tmp_path, capsys):
     # SIGKILL during a write left a hidden .timeseries.csv.*.csv (31 MB) in the folder and a
     # temporary set folder beside it, never cleaned up.
-    from drilljax.io import TEMP_MARK
+    from drilljax.outputs import TEMP_MARK
 
     path = _write(tmp_path, 'preset = "table4.1-sim2"\n[numerics]\nduration_s = 0.05\n')
     out = tmp_path / "out"

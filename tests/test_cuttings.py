@@ -334,7 +334,7 @@ def test_cli_quiet_no_samples_warning_is_one_line(tmp_path, capsys):
 
 
 def test_output_folder_busy_or_a_file_exit_2(tmp_path, capsys):
-    # One writer per output folder (drilljax.io.output_set's lock): a second is refused, exit 2,
+    # One writer per output folder (drilljax.outputs.output_set's lock): a second is refused, exit 2,
     # nothing written; an --out that is a file is refused by name.
     import os
 

@@ -12,7 +12,7 @@ import pytest
 from helpers import preset_config
 
 from drilljax import lab_rig
-from drilljax.drop_test import simulate_drop
+from drilljax.drops import simulate_drop
 from identification.data import load_drop_tests
 from identification.fitting import FitOptions, _Problem, drop_weight_n, fit
 

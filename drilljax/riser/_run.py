@@ -171,19 +171,19 @@ PLOTS = ("axial_stress.png", "lateral_displacement.png", "shape.png", "stress_at
 
 
 def write_outputs(result: dict, out_dir: Path, title: str = "") -> list[str]:
-    """timeseries.csv, summary.json and the plots, as a set (drilljax.io.output_set)."""
-    from drilljax import io
+    """timeseries.csv, summary.json and the plots, as a set (drilljax.outputs.output_set)."""
+    from drilljax import outputs
     from drilljax.riser import _plots
 
     names = ["timeseries.csv", "summary.json", *PLOTS]
     figures = _plots.figures(result, title)
     if "free_y_mid" in result:
         names.append("free_response.png")
-    with io.output_set(out_dir) as tmp:
-        io.write_csv(tmp / "timeseries.csv", timeseries_frame(result))
-        io.write_json(tmp / "summary.json", result["summary"])
+    with outputs.output_set(out_dir) as tmp:
+        outputs.write_csv(tmp / "timeseries.csv", timeseries_frame(result))
+        outputs.write_json(tmp / "summary.json", result["summary"])
         for name, fig in figures.items():
-            io.save_figure(tmp / name, fig)
+            outputs.save_figure(tmp / name, fig)
             _plots.close(fig)
     return names
 
