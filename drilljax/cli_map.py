@@ -56,6 +56,10 @@ def parse_axis(text: str, flag: str = "--x") -> tuple:
         raise AxisError(f"{flag} {text!r}: N must be an integer number of values, got {parts[2]!r}") from None
     if n < 1:
         raise AxisError(f"{flag} {text!r}: N = {n} must be >= 1")
+    from drilljax.maps import MAX_AXIS_VALUES
+
+    if n > MAX_AXIS_VALUES:
+        raise AxisError(f"{flag} {text!r}: N = {n:,} values, more than {MAX_AXIS_VALUES:,}; sweep a coarser grid")
     if n == 1 and lo != hi:
         raise AxisError(f"{flag} {text!r}: N = 1 needs LO = HI (one value), got {lo:g} and {hi:g}")
     if n > 1 and lo == hi:

@@ -167,6 +167,11 @@ def _sweep_base(config: Config, keys: Sequence[str]) -> Config:
     return config
 
 
+# Sane sizes, checked before anything: a 1e8-value axis spent minutes in the per-value checks.
+MAX_AXIS_VALUES = 10_000
+MAX_MAP_CELLS = 1_000_000
+
+
 def validate_grid(config: Config, x, y) -> tuple:
     """Check a map's axes before any compute; returns ``(base, (xkey, xs, xfield), (ykey, ys, yfield))``.
 
@@ -186,6 +191,14 @@ def validate_grid(config: Config, x, y) -> tuple:
         raise ConfigError(f"map x and y are both {xkey}: sweep two different keys")
     xs = _as_values(xkey, xvals, "x")
     ys = _as_values(ykey, yvals, "y")
+    for axis, values in (("x", xs), ("y", ys)):
+        if values.size > MAX_AXIS_VALUES:
+            raise ConfigError(f"map {axis} has {values.size:,} values, more than {MAX_AXIS_VALUES:,}: every value is "
+                              "checked before the compute and every cell simulated; sweep a coarser grid")
+    if xs.size * ys.size > MAX_MAP_CELLS:
+        raise ConfigError(f"map of {xs.size:,} x {ys.size:,} = {xs.size * ys.size:,} cells, more than "
+                          f"{MAX_MAP_CELLS:,} (days of compute at the thesis's sizes); sweep a coarser grid or "
+                          "split it into maps")
     base = _sweep_base(config, (xkey, ykey))
 
     def check(overrides: dict, what: str):

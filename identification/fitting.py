@@ -417,7 +417,7 @@ class _Problem:
             from_current = np.asarray([float(t.averages.torque_source == "motor_current_a") for t in self.tests])
             self.sensors = (jnp.asarray(weight), jnp.asarray(from_current))
             calibration = self.tests[0].calibration
-            bases = [config.replace(_operation(t, config)).params for t in self.tests]
+            bases = [_test_config(config, t, getattr(dataset, "manifest", None)).params for t in self.tests]
             self.base = jax.tree_util.tree_map(lambda *xs: jnp.asarray(xs, jnp.float64), *bases)
             self.measured, self.mask = self._measured_features()
             self.value_fn, self.jac_fn = _drilloff_functions(self.settings, self.harmonics, calibration, self.free)
@@ -814,6 +814,30 @@ def _spread_standard_error(spread, noise_var, n_effective):
     """
     se_var = math.sqrt((4.0 * spread**2 * noise_var + 2.0 * noise_var**2) / n_effective)
     return se_var / (2.0 * spread + math.sqrt(se_var))
+
+
+_MANIFEST_COLUMN = {"operation.applied_weight_n": "applied_weight_n", "operation.omega_rad_s": "omega_rad_s",
+                    "operation.bhp_psi": "bhp_psi", "operation.flow_gpm": "flow_gpm", "rig.tool": "tool"}
+
+
+def _test_config(config, test, manifest=None):
+    """The config at the test's operating point. A manifest value the rig cannot take is reported at
+    the manifest's line and column, not as the config's (the config did not set it)."""
+    from drilljax.config import ConfigError
+
+    ops = _operation(test, config)
+    try:
+        return config.replace(ops)
+    except ConfigError as err:
+        text = str(err)
+        key = next((k for k in ops if k in text), None)
+        if key is None:
+            raise
+        where = f"{manifest}, line {test.manifest_line}" if manifest else f"manifest line {test.manifest_line}"
+        reason = text.split(" is out of range: ", 1)[-1] if " is out of range: " in text else text
+        value = f"{ops[key]:g}" if isinstance(ops[key], (int, float)) else repr(ops[key])
+        raise FitError(f"{where}, column '{_MANIFEST_COLUMN.get(key, key)}': test {test.test_id}'s "
+                       f"{key.split('.')[-1]} = {value} cannot be simulated with this rig: {reason}") from None
 
 
 def _operation(test, config) -> dict:

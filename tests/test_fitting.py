@@ -355,3 +355,27 @@ def test_the_fit_log_numbers_steps_once_and_says_where_it_started_and_why_it_sto
     assert all(("accepted" in line) or ("rejected (the loss would rise)" in line)
                for line in log.splitlines() if line.startswith("  step "))
     assert log.count("converged at loss") == 2 and re.search(r"converged at loss \S+ after \d+ steps?: \w", log)
+
+
+def test_a_manifest_value_the_rig_cannot_take_is_blamed_on_the_manifest_line(small_dataset, tmp_path):
+    # It was reported as "rig.toml: operation.applied_weight_n = 50 N (from replace(...))".
+    import shutil
+
+    out, true, _ = small_dataset
+    folder = tmp_path / "data"
+    shutil.copytree(out, folder)
+    manifest = folder / "drilloff.csv"
+    lines = manifest.read_text().splitlines()
+    header = lines[0].split(",")
+    row = lines[2].split(",")
+    row[header.index("applied_weight_n")] = "50"
+    lines[2] = ",".join(row)
+    manifest.write_text("\n".join(lines) + "\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(manifest)
+    with pytest.raises(FitError) as err:
+        fit(true, ds, None, free=("epsilon_pa",), options=SAME_START, progress=False)
+    message = str(err.value)
+    assert f"{manifest}, line 3, column 'applied_weight_n'" in message and "= 50 " in message
+    assert "replace(" not in message and "rig.weight_bottom_n" in message

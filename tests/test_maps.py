@@ -16,7 +16,7 @@ from helpers import preset_config
 
 from drilljax import simulate, summary_dict
 from drilljax.cli_map import add_map_command, parse_axis
-from drilljax.config import ConfigError
+from drilljax.config import ConfigError, load_config
 from drilljax.maps import (
     SUMMARY_KEYS,
     MapResumeError,
@@ -418,6 +418,8 @@ def test_parse_axis():
     ("operation.wobn=1:2:3", "did you mean operation.wob_n"),
     ("numerics.history_cells=512:1024:2", "static setting"),
     ("operation.wob_n=-10:10:3", "operation.wob_n = -10 N .*out of range"),
+    # a 1e8-value axis spent minutes in the per-value checks
+    ("operation.wob_n=30000:90000:100000000", "more than 10,000"),
 ])
 def test_cli_refuses_bad_arguments_before_compute(tmp_path, capsys, x, message):
     cfg = tmp_path / "run.toml"
@@ -606,3 +608,12 @@ def test_the_map_and_simulate_bars_print_their_last_line_once(tmp_path, capsys):
     lines = capsys.readouterr().err.replace("\r", "\n").splitlines()
     assert sum("map: 100%" in line for line in lines) == 1
     assert sum("simulate: 100%" in line for line in lines) == 1
+
+
+def test_a_map_of_more_than_a_million_cells_is_refused_before_the_per_value_checks():
+    from drilljax.maps import validate_grid
+
+    cfg = load_config({"preset": "table4.1-sim2"})
+    with pytest.raises(ConfigError, match="2,000 x 1,000 = 2,000,000 cells, more than 1,000,000"):
+        validate_grid(cfg, ("operation.wob_n", np.linspace(3e4, 9e4, 2000)),
+                      ("operation.omega_rad_s", np.linspace(5, 20, 1000)))
