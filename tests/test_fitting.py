@@ -379,3 +379,33 @@ def test_a_manifest_value_the_rig_cannot_take_is_blamed_on_the_manifest_line(sma
     message = str(err.value)
     assert f"{manifest}, line 3, column 'applied_weight_n'" in message and "= 50 " in message
     assert "replace(" not in message and "rig.weight_bottom_n" in message
+
+
+def test_the_beat_of_the_limit_cycle_is_in_the_sigmas(tmp_path):
+    # The 600 kN/m tool's axial limit cycle beats (amplitude 47-65 um over ~2.7 s). A 3 s window's
+    # spread then depends on the start; one simulated window, the same start for every test, biased
+    # every test alike (the study's draw 3: k_s -12 % at 15 SE). The fit's windows averaged over the
+    # beat carry that scatter as each residual's least sigma; two records from other starts differ
+    # by no more than it allows.
+    # the study's draw 3 (its truth.json), where the beat was found
+    cfg = preset_config("lab-double-strong", rig__tool="custom", rig__tool_stiffness_n_m=600e3,
+                        rig__tool_damping_ns_m=2200.0, rock__epsilon_pa=109144355.4, rock__zeta=0.74594106,
+                        rock__sigma_pa=11039206.4, rock__gamma_mu=1.95732393, rig__rack_pinion_ns_m=179.218,
+                        rig__seal_ns_m=678.312)
+    measured = []
+    for kick, folder in ((0.012, tmp_path / "a"), (0.03, tmp_path / "b")):
+        make_lab_dataset(cfg, folder, applied_weights_n=[1700.0], duration_s=12.0, perturbation=kick,
+                         noise=SensorNoise.none(), progress=False, drop_kinds=())
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ds = load_drilloff_series(folder / "drilloff.csv", steady_start_s=9.0)
+        problem = _Problem(cfg, ds, None, ("epsilon_pa",), FitOptions(), {"epsilon_pa": cfg.params.epsilon_pa})
+        measured.append(problem.measured[0])
+    problem.measure_chaos(jax.numpy.zeros(1))  # sets the phase scatter at the start
+    scatter = problem.phase[0]
+    assert scatter[3] > 0.005 * measured[0][3]  # the beat moves a 3 s window's deflection spread
+    assert np.all(np.abs(measured[0] - measured[1]) <= 3.0 * np.sqrt(2.0) * scatter)
+    single = _Problem(cfg, ds, None, ("epsilon_pa",), dataclasses.replace(FitOptions(), phase_windows=1),
+                      {"epsilon_pa": cfg.params.epsilon_pa})
+    single.measure_chaos(jax.numpy.zeros(1))
+    assert np.all(single.phase == 0.0)  # one window has no scatter to offer: the old fit's sigmas
