@@ -12,13 +12,18 @@ import jax
 import jax.numpy as jnp
 
 
+def contact_argument(x, c1, c2):
+    """w = -(c1 x + c2), the argument of S(x) = sigmoid(w) [-]."""
+    return -(c1 * x + c2)
+
+
 def contact_sigmoid(x, c1, c2):
     """S(x) = 1 / (1 + exp(c1 x + c2)), eq. 3.8-3.10 [-].
 
     Written as ``sigmoid(-(c1 x + c2))`` so that it never overflows: with
     c1 = -2e5 the exponent reaches 1e3 for a depth of cut of a few mm.
     """
-    return jax.nn.sigmoid(-(c1 * x + c2))
+    return jax.nn.sigmoid(contact_argument(x, c1, c2))
 
 
 def backward_rotation_factor(omega, c3, c4):
@@ -26,7 +31,7 @@ def backward_rotation_factor(omega, c3, c4):
     return jnp.tanh(c3 * omega + c4)
 
 
-def bit_rock_forces(params, depth_of_cut, omega, v):
+def bit_rock_forces(params, depth_of_cut, omega, v, hv=None):
     """Weight and torque on bit, eq. 3.3-3.4 with the contact cases eq. 3.8-3.11.
 
         Hd = S(d), Hw = S(Omega), Hv = S(V), Hw2 = F(Omega)
@@ -39,6 +44,8 @@ def bit_rock_forces(params, depth_of_cut, omega, v):
       depth_of_cut: d per revolution [m] (n times the depth per blade).
       omega: bit angular velocity [rad/s].
       v: bit axial velocity [m/s], down positive.
+      hv: the velocity switch Hv in place of S(v) (the ``imex-switch`` integrator
+        splits the forces about it); default S(v).
 
     Returns:
       (wob_n, tob_nm), each with the broadcast shape of the inputs.
@@ -47,7 +54,7 @@ def bit_rock_forces(params, depth_of_cut, omega, v):
     a, l = p.radius_m, p.wearflat_length_m
     hd = contact_sigmoid(depth_of_cut, p.c1, p.c2)
     hw = contact_sigmoid(omega, p.c1, p.c2)
-    hv = contact_sigmoid(v, p.c1, p.c2)
+    hv = contact_sigmoid(v, p.c1, p.c2) if hv is None else hv
     hw2 = backward_rotation_factor(omega, p.c3, p.c4)
     cutting = p.epsilon_pa * a * depth_of_cut * hd * hw  # eps a d Hd Hw
     friction = a * l * p.sigma_pa * hv * hd  # a l sigma Hv Hd

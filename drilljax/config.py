@@ -239,8 +239,9 @@ SCHEMA: tuple = (
        "floating-point type; only 'float64' is accepted (see rules)",
        choices=("float64", "float32")),
     _k("numerics", "method", "str", "-", _BOTH,
-       "integrator: 'imex-euler' (bit-rock forces linearly implicit) or 'euler' (explicit, the thesis's)",
-       choices=("euler", "imex-euler")),
+       "integrator: 'imex-euler' (bit-rock forces linearly implicit), 'imex-switch' (the same, with the "
+       "wearflat switch S(V) solved at the step's end) or 'euler' (explicit, the thesis's)",
+       choices=("euler", "imex-euler", "imex-switch")),
     # [hydraulics] (variant 2): F_hyd = F_p + F_bhp, SPEC §3 (defaults: the thesis's Fig. 5.10 fits)
     _k("hydraulics", "pump_off_force_n", "float", "N", _V2,
        "F_p = pump_off_force_n * exp(pump_off_rate_per_gpm * Q): the pump-off force's scale", lo=0.0),
@@ -1244,7 +1245,10 @@ def config_reference_markdown() -> str:
         f"- **dtype.** `numerics.dtype = \"float32\"` is refused: {FLOAT32_REASON}.",
         "- **method.** `\"imex-euler\"` (the lab presets' default) takes the bit-rock forces "
         "linearly implicitly and the rig's springs and masses explicitly; `\"euler\"` (the field "
-        "presets' default) is the thesis's explicit Euler. See docs/integration.md.",
+        "presets' default) is the thesis's explicit Euler. `\"imex-switch\"` is imex-euler with the "
+        "wearflat friction's velocity switch S(V) solved at the step's end by a bracketed Newton "
+        "iteration: it removes imex-euler's integration-induced chaos where V passes through zero, "
+        "at about 4x the cost of an Euler step. See docs/integration.md.",
         "- **Refusals.** Unknown sections and keys (with the closest valid key suggested), keys "
         "of the other variant (e.g. `operation.wob_n` in a variant-2 config), wrong types (a "
         "boolean is not a number; a quoted number is a string), non-finite numbers, out-of-range "

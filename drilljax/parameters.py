@@ -85,7 +85,7 @@ Params = Union[FieldStringParams, LabRigParams]
 
 DEPTH_OF_CUT_SEMANTICS = ("surface", "delay")
 STARTS = ("steady", "rest")
-METHODS = ("euler", "imex-euler")
+METHODS = ("euler", "imex-euler", "imex-switch")
 DTYPES = ("float64", "float32")
 
 

@@ -84,7 +84,8 @@ def accuracy(quick: bool):
     duration, window = (1.0, 0.5) if quick else (12.0, 8.0)
     ref_dts = (1e-6, 5e-7) if quick else (1e-7, 5e-8)
     sweeps = {"euler": (1e-5,) if quick else (1e-5, 5e-6, 2.5e-6, 1e-6, 5e-7),
-              "imex-euler": (1e-5,) if quick else (4e-5, 2e-5, 1e-5, 5e-6)}
+              "imex-euler": (1e-5,) if quick else (4e-5, 2e-5, 1e-5, 5e-6),
+              "imex-switch": (1e-5,) if quick else (4e-5, 2e-5, 1e-5, 5e-6)}
     sample_dt = 1e-4
     rows = []
     for case, (preset, overrides) in CASES.items():
@@ -125,7 +126,7 @@ def ns_per_step(quick: bool) -> pd.DataFrame:
     duration = 0.5 if quick else 4.0
     for label, preset in (("lab rig", "lab-single-strong"), ("field string", "table4.1-sim2")):
         cfg = config(preset, {"numerics.duration_s": duration})
-        for method in ("euler", "imex-euler"):
+        for method in ("euler", "imex-euler", "imex-switch"):
             c = cfg.replace({"numerics.method": method})
             simulate(c.params, c.settings)
             walls = []
@@ -142,7 +143,7 @@ def ns_per_step(quick: bool) -> pd.DataFrame:
     return frame
 
 
-TWIN_SCHEMES = (("imex-euler", 1e-5), ("imex-euler", 2.5e-6), ("euler", 2.5e-7))
+TWIN_SCHEMES = (("imex-euler", 1e-5), ("imex-switch", 1e-5), ("imex-euler", 2.5e-6), ("euler", 2.5e-7))
 
 
 def twins(quick: bool) -> pd.DataFrame:
@@ -154,7 +155,7 @@ def twins(quick: bool) -> pd.DataFrame:
     Explicit Euler at 2.5e-7 s is below the friction-band limit (~3.9e-7 s).
     """
     duration, window = (1.0, 0.5) if quick else (12.0, 8.0)
-    schemes = TWIN_SCHEMES[:1] if quick else TWIN_SCHEMES
+    schemes = TWIN_SCHEMES[:2] if quick else TWIN_SCHEMES
     sets = {"rigid": ("lab-rigid", {}, (1200.0, 1900.0) if quick else (1200.0, 1350.0, 1500.0, 1650.0, 1800.0, 1900.0)),
             "150 kN/m": ("lab-single-strong", {"rig.tool": "custom", "rig.tool_stiffness_n_m": 150e3,
                                                "rig.tool_damping_ns_m": 1500.0},
@@ -189,7 +190,7 @@ def field(quick: bool) -> pd.DataFrame:
     rows = []
     refs = {m: _field_run(cfg, m, ref_dt) for m in ("euler", "imex-euler")}
     limit = refs["euler"]
-    for method in ("euler", "imex-euler"):
+    for method in ("euler", "imex-euler", "imex-switch"):
         for dt in ((1e-5,) if quick else (1e-5, 5e-6, 2.5e-6)):
             r = _field_run(cfg, method, dt)
             rows.append({"method": method, "dt_s": dt, **r,
