@@ -68,6 +68,10 @@ F(x) = (WOB, TOB) of eq. 3.3-3.11 are a closure over the angular history.
     the kick. Tangents: the converged s is cut from differentiation and one
     differentiable Newton step follows, which gives the implicit-function-theorem
     derivative (jvp, jacfwd and grad all work; the loop itself carries none).
+    Cost: ~5x an Euler step on the CPU (docs/integration.md), so imex-euler stays the
+    lab default. Still linearised: S(d) (bit bounce) and S(Omega), F(Omega) (a stick);
+    and G's theta column, the history's slope, jumps at every cell boundary, so on a
+    limit cycle the tangent of a window mean is ~5 % off its central differences.
 
 Why this scheme (measured in ``experiments/stiff_integration.py``): the stiffness
 sits only in the two contact forces; the rig's own elements are mild at the
