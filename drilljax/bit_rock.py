@@ -31,7 +31,7 @@ def backward_rotation_factor(omega, c3, c4):
     return jnp.tanh(c3 * omega + c4)
 
 
-def bit_rock_forces(params, depth_of_cut, omega, v, hv=None):
+def bit_rock_forces(params, depth_of_cut, omega, v):
     """Weight and torque on bit, eq. 3.3-3.4 with the contact cases eq. 3.8-3.11.
 
         Hd = S(d), Hw = S(Omega), Hv = S(V), Hw2 = F(Omega)
@@ -44,8 +44,6 @@ def bit_rock_forces(params, depth_of_cut, omega, v, hv=None):
       depth_of_cut: d per revolution [m] (n times the depth per blade).
       omega: bit angular velocity [rad/s].
       v: bit axial velocity [m/s], down positive.
-      hv: the velocity switch Hv in place of S(v) (the ``imex-switch`` integrator
-        splits the forces about it); default S(v).
 
     Returns:
       (wob_n, tob_nm), each with the broadcast shape of the inputs.
@@ -54,13 +52,29 @@ def bit_rock_forces(params, depth_of_cut, omega, v, hv=None):
     a, l = p.radius_m, p.wearflat_length_m
     hd = contact_sigmoid(depth_of_cut, p.c1, p.c2)
     hw = contact_sigmoid(omega, p.c1, p.c2)
-    hv = contact_sigmoid(v, p.c1, p.c2) if hv is None else hv
+    hv = contact_sigmoid(v, p.c1, p.c2)
     hw2 = backward_rotation_factor(omega, p.c3, p.c4)
     cutting = p.epsilon_pa * a * depth_of_cut * hd * hw  # eps a d Hd Hw
     friction = a * l * p.sigma_pa * hv * hd  # a l sigma Hv Hd
     wob = p.zeta * cutting + friction
     tob = 0.5 * a * cutting + 0.5 * a * p.gamma_mu * friction * hw2
     return wob, tob
+
+
+def bit_rock_split(params, depth_of_cut, omega, v):
+    """The forces of ``bit_rock_forces`` split about the velocity switch Hv = S(V).
+
+    Returns ((WOB, TOB) with Hv = 0, (WOB, TOB) per unit Hv): bit_rock_forces equals
+    A + S(v) B to round-off. The ``imex-switch`` integrator takes S(v) at the step's end.
+    """
+    p = params
+    a, l = p.radius_m, p.wearflat_length_m
+    hd = contact_sigmoid(depth_of_cut, p.c1, p.c2)
+    hw = contact_sigmoid(omega, p.c1, p.c2)
+    hw2 = backward_rotation_factor(omega, p.c3, p.c4)
+    cutting = p.epsilon_pa * a * depth_of_cut * hd * hw
+    friction = a * l * p.sigma_pa * hd
+    return (p.zeta * cutting, 0.5 * a * cutting), (friction, 0.5 * a * p.gamma_mu * friction * hw2)
 
 
 class StaticLines(NamedTuple):

@@ -42,36 +42,35 @@ F(x) = (WOB, TOB) of eq. 3.3-3.11 are a closure over the angular history.
     depth of cut's reference and costs ROP accuracy (-0.3 % at 1e-5 s, measured).
 
 ``"imex-switch"`` (imex-euler with the wearflat switch solved at the step's end)
-    The same step, except that the friction's velocity switch Hv = S(V) of eq. 3.8
-    is taken at the end velocity V+ exactly, not linearised about V. Write the
-    forces as F(x) = A(x) + s B(x), s = S(V) (A: the cutting and all other terms,
-    B: the friction a l sigma Hd and its torque; ``switched=``). For a given s,
-    A and B are linearised as above and the step is the Woodbury solve x+(s); s is
-    then the root of
+    The same step, except that the friction's velocity switch Hv = S(V) of eq. 3.8 is
+    taken at the end velocity V+ exactly, not linearised about V. With the forces split
+    about it, F = A + s B, s = S(V) (A: the cutting terms, B: the friction a l sigma Hd
+    and its torque; ``switched=``), the end forces are
 
-        rho(w) = w - w(x+(sigmoid(w))),       s = sigmoid(w),  w = -(c1 V + c2),
+        F+ = F(x) + G~ (x+ - x) + (s+ - s) B,        G~ = G - S'(V) B dV/dx,
 
-    increasing in w (more friction, smaller V+), bracketed by the ends s = 0 and 1,
-    and solved by Newton's method with bisection whenever Newton leaves the bracket,
-    to convergence (``lax.while_loop``, at most ``SWITCH_ITERATIONS``).
-    Why: the band |V| < ~1/|c1| = 5e-6 m/s is ~60 times narrower than what friction
-    changes V by in one step at 1e-5 s (dt a l sigma / M ~ 1e-3 m/s). Linearised at
-    a V outside it, S'(V) ~ 0 and imex-euler's step is explicit in the friction: it
-    lands beyond the band, and the next step lands back, so each passage of V
-    through zero (every axial limit cycle) jitters for a few steps, and where it
-    comes out depends on the start to O(1): twin runs whose kicks differ by 1e-10
-    and by 1e-6 give window means that differ alike, 1e-5 to 1e-4 (the
-    integration-induced chaos of ``experiments/stiff_integration.py``'s twins). A
-    fixed number of plain Newton iterations does not cure it (they cycle between
-    the two saturated ends); iterated to convergence the step is backward Euler in
-    S(V), a smooth function of the start, and the twins' differences scale with
-    the kick. Tangents: the converged s is cut from differentiation and one
-    differentiable Newton step follows, which gives the implicit-function-theorem
-    derivative (jvp, jacfwd and grad all work; the loop itself carries none).
-    Cost: ~5x an Euler step on the CPU (docs/integration.md), so imex-euler stays the
-    lab default. Still linearised: S(d) (bit bounce) and S(Omega), F(Omega) (a stick);
-    and G's theta column, the history's slope, jumps at every cell boundary, so on a
-    limit cycle the tangent of a window mean is ~5 % off its central differences.
+    imex-euler's linearisation with the switch's own slope taken out of G and the switch
+    itself taken at the end. The step matrix then does not depend on s+, so the end
+    argument w+ = -(c1 V+ + c2) is affine in s+, W(s+) = W0 - kappa s+, and s+ =
+    sigmoid(w+) is the root of the scalar w + kappa sigmoid(w) = W0, increasing in w,
+    solved by Newton's method to round-off (``_switched_step``).
+    Why: the band |V| < ~1/|c1| = 5e-6 m/s is ~200 times narrower than what friction
+    changes V by in one step at 1e-5 s (dt a l sigma / M ~ 1e-3 m/s). Linearised at a V
+    outside it, S'(V) ~ 0 and imex-euler's step is explicit in the friction: it lands
+    beyond the band, the next step lands back, and each passage of V through zero (every
+    axial limit cycle) jitters for a few steps, coming out O(1)-dependent on the start:
+    twin runs whose kicks differ by 1e-10 and by 1e-6 give window means that differ alike,
+    1e-5 to 1e-4 (``experiments/stiff_integration.py``'s twins). A fixed number of plain
+    Newton iterations does not cure it (they cycle between the two saturated ends); solved
+    to round-off the step is a smooth function of the start and the twins' differences
+    scale with the kick. Tangents: the root is cut from differentiation and one
+    differentiable Newton step follows, the implicit-function-theorem derivative (jvp,
+    jacfwd and grad all work).
+    Cost: ~3x an Euler step on the CPU (docs/integration.md), against ~1.5x for
+    imex-euler, so imex-euler stays the lab default. Still linearised: S(d) (bit bounce)
+    and S(Omega), F(Omega) (a stick); and G's theta column, the history's slope, jumps at
+    every cell boundary, so on a limit cycle the tangent of a window mean is ~5 % off
+    its central differences.
 
 Why this scheme (measured in ``experiments/stiff_integration.py``): the stiffness
 sits only in the two contact forces; the rig's own elements are mild at the
@@ -93,8 +92,9 @@ import jax
 import jax.numpy as jnp
 
 METHODS = ("euler", "imex-euler", "imex-switch")
-SWITCH_ITERATIONS = 60  # bound on the switch's Newton-bisection loop; ~52 halvings exhaust a float64 bracket
-SWITCH_TOLERANCE = 1e-12  # |Newton step| in w = -(c1 V + c2), the sigmoid's argument (its band is |w| < ~4)
+SWITCH_FAST_ITERATIONS = 2  # Newton steps from the fixed-point guess (see _switched_step)
+SWITCH_ITERATIONS = 10  # Newton steps of the safe path
+SWITCH_TOLERANCE = 1e-7  # the fast path's last step, relative to 1 + |w|, below which it has converged
 
 __all__ = ["METHODS", "Switched", "step"]
 
@@ -112,18 +112,15 @@ def _axpy(alpha, x, y):
 class Switched(NamedTuple):
     """The forces split about one sigmoid switch, F(x) = A(x) + sigmoid(w(x)) B(x) (``"imex-switch"``).
 
-    split: ``split(state) -> (A, B)``, two tuples like ``forces(state)``.
+    split: ``split(state) -> (A, B)``, two tuples like ``forces(state)``, whose
+      A + sigmoid(argument(state)) B are the forces.
     argument: ``argument(state) -> w``, the switch's argument, w = -(c1 V + c2) for
-      Hv = S(V) of eq. 3.8, linear in the state; it must increase along the rates'
-      response to the forces' decrease (more friction, smaller V, smaller w).
-    linearised: the same split with whatever the forces remember of earlier steps
-      (the angular history) cut from differentiation, as ``step``'s ``linearised``;
-      its gradient at the frozen state gives G_A and G_B. Default ``split``.
+      Hv = S(V) of eq. 3.8, linear in the state; it must decrease along the rates'
+      response to more of the switched force (more friction, smaller V, smaller w).
     """
 
     split: Callable
     argument: Callable
-    linearised: Callable | None = None
 
 
 def _fields(state, names):
@@ -175,23 +172,29 @@ def step(method: str, dt_s, rates: Callable, forces: Callable, state, *, lineari
     if method not in METHODS:
         raise ValueError(f"integrator method must be one of {METHODS}, got {method!r}")
 
-    f_value = forces(state)
+    if method == "imex-switch" and switched is not None:
+        # The forces from their split, F = A + S(V) B: one evaluation of the law, not two.
+        a_forces, b_forces = switched.split(state)
+        s_start = jax.nn.sigmoid(switched.argument(state))
+        f_value = tuple(a + s_start * b for a, b in zip(a_forces, b_forces))
+    else:
+        f_value = forces(state)
     f_rate = rates(state, f_value)
     m = len(f_value)
     if m == 0:
         return _kinematic_update(dt_s, rates, f_value, state, _axpy(dt_s, f_rate, state), kinematic), f_value
     columns = _force_columns(rates, state, f_value)
-    if method == "imex-switch":
-        if switched is None:
-            raise ValueError('integrator method "imex-switch" needs switched=Switched(split, argument)')
-        new = _switched_step(dt_s, rates, state, switched, columns)
-        return _kinematic_update(dt_s, rates, f_value, state, new, kinematic), f_value
     # G = dF/dx at a state cut from differentiation (stop_gradient), parameters kept:
     # tangents then follow the same scheme applied to the continuous variational
     # equation. Differentiating G along the trajectory instead adds
     # dt^2 U (dG/dx) f, O(dt^2) but scaled by c1^2 inside the bands: 12 s tangents
     # grew to 1e100 on limit cycles that are not chaotic.
     gradients = jax.jacrev(linearised or forces)(jax.lax.stop_gradient(state))
+    if method == "imex-switch":
+        if switched is None:
+            raise ValueError('integrator method "imex-switch" needs switched=Switched(split, argument)')
+        new = _switched_step(dt_s, state, switched, (a_forces, b_forces), columns, gradients, f_rate)
+        return _kinematic_update(dt_s, rates, f_value, state, new, kinematic), f_value
     new = _axpy(1.0, _woodbury(dt_s, gradients, columns, f_rate), state)
     return _kinematic_update(dt_s, rates, f_value, state, new, kinematic), f_value
 
@@ -217,74 +220,86 @@ def _woodbury(dt_s, gradients, columns, f_rate):
     return jax.tree_util.tree_map(lambda x: dt_s * x, _axpy(dt_s, correction, f_rate))
 
 
-def _switched_step(dt_s, rates, state, switched: Switched, columns):
-    """imex-switch: the Woodbury step with the switch s = sigmoid(w) at the step's end, solved (module docstring).
+def _switched_step(dt_s, state, switched: Switched, split, columns, gradients, f_rate):
+    """imex-switch: imex-euler with the switch s = sigmoid(w) taken at the step's end, solved.
 
-    For a given s the step is x+(s) - x = dt [f_s + dt U z(s)], z(s) = (I_m - dt G_s U)^{-1} G_s f_s,
-    with G_s = G_A + s G_B and f_s = f_A + s U B. Every product of G with U or f is affine
-    in s, so the end argument W(s) = w(x) + grad(w) . (x+(s) - x) is a scalar rational
-    function of s, built once from m x m and m-vector dot products; the root-finding
-    then costs scalar arithmetic only, and the state is updated once, at the root.
+    With F = A + s B, the step's end forces are those of imex-euler with the switch's own
+    slope taken out of G and the switch itself taken at the end,
+
+        F+ = F(x) + G~ (x+ - x) + (s+ - s) B,    G~ = G - sigmoid'(w) B grad(w),
+
+    so that (I - dt U G~) (x+ - x) = dt [f + (s+ - s) U B]: the matrix does not depend on
+    s+, the step is affine in s+, and so is the end argument, W(s+) = W0 - kappa s+. The
+    root of w + kappa sigmoid(w) = W0 (increasing in w: more friction, smaller V+) lies in
+    [W0 - kappa, W0]; Newton's method with bisection whenever Newton leaves the bracket
+    finds it. The cost over imex-euler is a second right-hand side of the m x m solve and
+    a scalar loop.
     """
     m = len(columns)
-    a_forces, b_forces = switched.split(state)
-    grad_a, grad_b = jax.jacrev(switched.linearised or switched.split)(jax.lax.stop_gradient(state))
-    rate_a = rates(state, a_forces)  # f with s = 0
-    zero = tuple(jnp.zeros_like(v) for v in a_forces)
-    rate_b = jax.tree_util.tree_map(lambda x, y: x - y, rates(state, b_forces), rates(state, zero))  # U B
+    _, b_forces = split
+    w_start = switched.argument(state)
+    s_start = jax.nn.sigmoid(w_start)
     e = jax.grad(switched.argument)(jax.lax.stop_gradient(state))  # w is linear in the state
-    coefficients = (
-        [[_dot(grad_a[i], columns[j]) for j in range(m)] for i in range(m)],  # G_A U
-        [[_dot(grad_b[i], columns[j]) for j in range(m)] for i in range(m)],  # G_B U
-        [_dot(grad_a[i], rate_a) for i in range(m)],  # G_A f_A
-        [_dot(grad_a[i], rate_b) + _dot(grad_b[i], rate_a) for i in range(m)],
-        [_dot(grad_b[i], rate_b) for i in range(m)],  # G_B U B
-        _dot(e, rate_a), _dot(e, rate_b), [_dot(e, c) for c in columns], switched.argument(state),
-    )
+    slope = jax.lax.stop_gradient(s_start * (1 - s_start))
+    # G~: the switch's own slope out of G (evaluated where G is, cut from differentiation).
+    b_frozen = jax.lax.stop_gradient(b_forces)
+    reduced = [jax.tree_util.tree_map(lambda g, ei: g - slope * bi * ei, gradients[i], e)
+               for i, bi in enumerate(b_frozen)]
+    u_b = jax.tree_util.tree_map(lambda *cs: sum(bj * c for bj, c in zip(b_forces, cs)), *columns)  # U B
+    f_base = _axpy(-s_start, u_b, f_rate)  # f at s = 0
+    a = [[(1.0 if i == j else 0.0) - dt_s * _dot(reduced[i], columns[j]) for j in range(m)] for i in range(m)]
+    z_base = _solve(a, [_dot(g, f_base) for g in reduced])
+    z_b = _solve(a, [_dot(g, u_b) for g in reduced])
+    e_c = [_dot(e, c) for c in columns]
+    # W(s) = W0 - kappa s: the end argument, affine in the end switch value s.
+    w0 = w_start + dt_s * (_dot(e, f_base) + dt_s * sum(ec * zj for ec, zj in zip(e_c, z_base)))
+    kappa = -dt_s * (_dot(e, u_b) + dt_s * sum(ec * zj for ec, zj in zip(e_c, z_b)))
 
-    def z_of(s, c):
-        gu_a, gu_b, g0, g1, g2 = c[:5]
-        a = [[(1.0 if i == j else 0.0) - dt_s * (gu_a[i][j] + s * gu_b[i][j]) for j in range(m)] for i in range(m)]
-        return _solve(a, [g0[i] + s * (g1[i] + s * g2[i]) for i in range(m)])
+    def newton(w, w0, kappa):
+        s = _sigmoid(w)
+        r = w + kappa * s - w0
+        return w - r / (1 + kappa * s * (1 - s)), s
 
-    def end_argument(s, c):
-        ea, eb, ec, w_start = c[5:]
-        z = z_of(s, c)
-        return w_start + dt_s * (ea + s * eb + dt_s * sum(ecj * zj for ecj, zj in zip(ec, z)))
+    # Newton's method from the fixed-point guess W0 - kappa s(start) converges in a step or
+    # two wherever the switch moves little over the step (outside the band, or stuck in
+    # it). A step shorter than SWITCH_TOLERANCE (relative) leaves an error of its square:
+    # round-off. Otherwise (a passage through the band) a lax.cond takes the safe path:
+    # Newton on g(w) = w + kappa sigmoid(w) - W0 converges monotonically from a start
+    # between the root and the inflection w = 0 (g is convex left of 0 and concave right
+    # of it): min(0, W0) where g(0) > 0, else max(0, W0 - kappa); SWITCH_ITERATIONS steps
+    # reach round-off (measured over 2e6 random (W0, kappa), kappa up to 1e4: 10). Both
+    # paths give the root to round-off, so the choice leaves the step a smooth function
+    # of the start. On the CPU a float64 sigmoid costs ~40 ns and a lax.while_loop in the
+    # scan body ~450 ns per step; the cond costs little where the safe path is unused.
+    w0_f, kappa_f = jax.lax.stop_gradient((w0, jnp.maximum(kappa, 0.0)))
+    w = w0_f - kappa_f * jax.lax.stop_gradient(s_start)
+    for _ in range(SWITCH_FAST_ITERATIONS):
+        w_previous = w
+        w, _ = newton(w, w0_f, kappa_f)
 
-    def newton(w, c):
-        r, slope = jax.jvp(lambda v: v - end_argument(jax.nn.sigmoid(v), c), (w,), (jnp.ones_like(w),))
-        return r, w - r / slope
+    def safe_path(_):
+        start = jnp.where(jnp.zeros_like(w0_f) + 0.5 * kappa_f - w0_f > 0,
+                          jnp.minimum(0.0, w0_f), jnp.maximum(0.0, w0_f - kappa_f))
+        for _ in range(SWITCH_ITERATIONS):
+            start, _ = newton(start, w0_f, kappa_f)
+        return start
 
-    frozen = jax.lax.stop_gradient(coefficients)
-    # The bracket: the end arguments with no friction (s = 0) and with full friction (s = 1).
-    w_hi = end_argument(0.0, frozen)
-    w_lo = jnp.minimum(end_argument(1.0, frozen), w_hi)
-    # Start where the start's own switch value leads (one fixed-point step).
-    w = jnp.clip(end_argument(jax.nn.sigmoid(frozen[-1]), frozen), w_lo, w_hi)
-
-    def unfinished(carry):
-        k, _, lo, hi, step_size = carry
-        return (k < SWITCH_ITERATIONS) & (step_size > SWITCH_TOLERANCE) & (hi - lo > SWITCH_TOLERANCE)
-
-    def iterate(carry):
-        k, w, lo, hi, _ = carry
-        r, w_newton = newton(w, frozen)
-        lo = jnp.where(r <= 0, w, lo)
-        hi = jnp.where(r >= 0, w, hi)
-        w_next = jnp.where((w_newton > lo) & (w_newton < hi), w_newton, 0.5 * (lo + hi))
-        return k + 1, w_next, lo, hi, jnp.abs(w_next - w)
-
-    carry = (jnp.zeros((), jnp.int32), w, w_lo, w_hi, jnp.full_like(w, jnp.inf))
-    _, w, _, _, _ = jax.lax.while_loop(unfinished, iterate, carry)
-    # One differentiable Newton step from the converged root: the implicit-function-theorem tangent.
-    _, w = newton(jax.lax.stop_gradient(w), coefficients)
-    s = jax.nn.sigmoid(w)
-    z = z_of(s, coefficients)
-    increment = _axpy(s, rate_b, rate_a)
-    increment = jax.tree_util.tree_map(lambda f, *cs: dt_s * (f + dt_s * sum(zj * c for zj, c in zip(z, cs))),
-                                       increment, *columns)
+    converged = jnp.abs(w - w_previous) <= SWITCH_TOLERANCE * (1.0 + jnp.abs(w))
+    w = jax.lax.stop_gradient(jax.lax.cond(converged, lambda _: w, safe_path, None))
+    # One differentiable Newton step from the root: the implicit-function-theorem tangent.
+    # s at the stepped w to first order (the step is round-off in value, exact in tangent).
+    w_stepped, s_root = newton(w, w0, kappa)
+    s = s_root + s_root * (1 - s_root) * (w_stepped - w)
+    z = [zb + s * zs for zb, zs in zip(z_base, z_b)]
+    increment = jax.tree_util.tree_map(
+        lambda fb, ub, *cs: dt_s * (fb + s * ub + dt_s * sum(zj * c for zj, c in zip(z, cs))),
+        f_base, u_b, *columns)
     return _axpy(1.0, increment, state)
+
+
+def _sigmoid(w):
+    """sigmoid(w) as 0.5 + 0.5 tanh(w/2): the same function to round-off, ~25 % cheaper on the CPU."""
+    return 0.5 + 0.5 * jnp.tanh(0.5 * w)
 
 
 def _solve(a, b):

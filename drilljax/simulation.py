@@ -25,7 +25,7 @@ import numpy as np
 from jax import lax
 
 from drilljax import field_string, integrator, lab_rig
-from drilljax.bit_rock import bit_rock_forces, contact_argument
+from drilljax.bit_rock import bit_rock_forces, bit_rock_split, contact_argument
 from drilljax.history import History, advance, previous_position, resting_history, steady_history
 from drilljax.parameters import Settings
 
@@ -208,14 +208,10 @@ def step(params, state: State, *, settings: Settings, hold_depth_of_cut):
     def rates(m, f):
         return model.rates(params, m, *f)
 
-    def split(m, hist=history):  # F = A + S(V) B: the wearflat friction's velocity switch Hv apart (imex-switch)
-        d = depth_of_cut(m, hist)
-        without = bit_rock_forces(params, d, m.omega, m.v, hv=0.0)
-        full = bit_rock_forces(params, d, m.omega, m.v, hv=1.0)
-        return without, tuple(b - a for a, b in zip(without, full))
+    def split(m):  # F = A + S(V) B: the wearflat friction's velocity switch Hv apart (imex-switch)
+        return bit_rock_split(params, depth_of_cut(m), m.omega, m.v)
 
-    switched = integrator.Switched(split, lambda m: contact_argument(m.v, params.c1, params.c2),
-                                   linearised=lambda m: split(m, lax.stop_gradient(history)))
+    switched = integrator.Switched(split, lambda m: contact_argument(m.v, params.c1, params.c2))
     new_mech, (wob, tob) = integrator.step(settings.method, settings.dt_s, rates, forces, mech,
                                            linearised=linearised, kinematic=model.kinematic, switched=switched)
     history, crossings = advance(

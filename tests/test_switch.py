@@ -13,6 +13,7 @@ import pytest
 from helpers import preset_config
 
 from drilljax import integrator, simulate, simulate_batch
+from drilljax.bit_rock import bit_rock_forces, bit_rock_split, contact_sigmoid
 
 C1, C2 = -2.0e5, -1.5  # the presets' contact constants (Appendix A)
 MASS, FRICTION, DT = 8.57, 900.0, 1e-5  # the lab bottom mass [kg], a l sigma [N], the default step [s]
@@ -166,6 +167,18 @@ def test_imex_switch_tangents_match_central_differences_and_vmap_matches_a_loop(
     eps = jnp.array([0.9, 1.0, 1.1]) * x0
     together = np.asarray(jax.jit(jax.vmap(rop))(eps))
     np.testing.assert_allclose(together, [float(f(e)) for e in eps], rtol=1e-12)
+
+
+def test_the_split_recombines_to_the_bit_rock_law():
+    p = preset_config("lab-single-strong").params
+    d = jnp.array([-1e-5, 0.0, 2e-6, 4e-4])
+    omega = jnp.array([-0.5, 0.0, 3.0, 30.0])
+    v = jnp.array([-2e-5, 1e-6, 0.0, 3e-3])
+    (a_w, a_t), (b_w, b_t) = bit_rock_split(p, d, omega, v)
+    s = contact_sigmoid(v, p.c1, p.c2)
+    wob, tob = bit_rock_forces(p, d, omega, v)
+    np.testing.assert_allclose(a_w + s * b_w, wob, rtol=1e-14, atol=1e-12)
+    np.testing.assert_allclose(a_t + s * b_t, tob, rtol=1e-14, atol=1e-12)
 
 
 def test_imex_switch_needs_the_split():
