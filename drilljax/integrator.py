@@ -231,9 +231,8 @@ def _switched_step(dt_s, state, switched: Switched, split, columns, gradients, f
     so that (I - dt U G~) (x+ - x) = dt [f + (s+ - s) U B]: the matrix does not depend on
     s+, the step is affine in s+, and so is the end argument, W(s+) = W0 - kappa s+. The
     root of w + kappa sigmoid(w) = W0 (increasing in w: more friction, smaller V+) lies in
-    [W0 - kappa, W0]; Newton's method with bisection whenever Newton leaves the bracket
-    finds it. The cost over imex-euler is a second right-hand side of the m x m solve and
-    a scalar loop.
+    [W0 - kappa, W0] and is found by Newton's method (below). The cost over imex-euler is a
+    second right-hand side of the m x m solve, a few dot products and three sigmoids.
     """
     m = len(columns)
     _, b_forces = split
