@@ -34,7 +34,6 @@ import pandas as pd  # noqa: E402
 
 import drilljax  # noqa: E402
 from drilljax.lab_rig import friction_band_dt_limit_s  # noqa: E402
-from drilljax.simulation import _simulate_pure  # noqa: E402
 from experiments import common  # noqa: E402
 
 KICK = 0.01
@@ -72,7 +71,7 @@ def roughness(weights, duration, dt, steps, method="euler"):
         p, settings = cfg.params, cfg.settings
 
         def rop(z, p=p, settings=settings):
-            return _simulate_pure(p._replace(epsilon_pa=p.epsilon_pa * jnp.exp(z)), settings).summary.rop_m_s
+            return drilljax.simulate(p._replace(epsilon_pa=p.epsilon_pa * jnp.exp(z)), settings).summary.rop_m_s
 
         f = jax.jit(rop)
         r0 = float(f(0.0))

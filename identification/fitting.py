@@ -68,10 +68,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from drilljax import simulate
 from drilljax.batch import map_over_devices
 from drilljax.drops import simulate_drop
 from drilljax.lab_rig import friction_band_dt_limit_s
-from drilljax.simulation import _simulate_pure
 from identification import estimators
 from identification.data import SteadyDetection
 
@@ -273,7 +273,7 @@ def _features(params, settings, sensors, harmonics: int, calibration):
     over the windows, shape (5,), 0 for one window; fault step).
     """
     weights, from_current = sensors
-    tr = _simulate_pure(params, settings)
+    tr = simulate(params, settings, check=False)  # the fault is read below, under jit/vmap
     per_window = jax.vmap(lambda w: _window_features(tr, w, from_current, harmonics, calibration))(weights)
     n = weights.shape[0]
     spread = jnp.std(per_window, axis=0, ddof=1) if n > 1 else jnp.zeros(per_window.shape[1])
