@@ -76,6 +76,7 @@ class FieldString:
     """
 
     kinematic = ()
+    forced = (("v",), ("omega",))  # the fields whose rates WOB and TOB enter
 
     def initial_state(self, params, start: str):
         return initial_state(params, start)

@@ -66,7 +66,7 @@ F(x) = (WOB, TOB) of eq. 3.3-3.11 are a closure over the angular history.
     scale with the kick. Tangents: the root is cut from differentiation and one
     differentiable Newton step follows, the implicit-function-theorem derivative (jvp,
     jacfwd and grad all work).
-    Cost: ~3x an Euler step on the CPU (docs/integration.md), against ~1.5x for
+    Cost: ~2.3x an Euler step on the CPU (docs/integration.md), against ~1.5x for
     imex-euler, so imex-euler stays the lab default. Still linearised: S(d) (bit bounce)
     and S(Omega), F(Omega) (a stick); and G's theta column, the history's slope, jumps at
     every cell boundary, so on a limit cycle the tangent of a window mean is ~5 % off
@@ -92,7 +92,7 @@ import jax
 import jax.numpy as jnp
 
 METHODS = ("euler", "imex-euler", "imex-switch")
-SWITCH_FAST_ITERATIONS = 2  # Newton steps from the fixed-point guess (see _switched_step)
+SWITCH_FAST_ITERATIONS = 3  # Newton steps from the fixed-point guess (see _switched_step)
 SWITCH_ITERATIONS = 10  # Newton steps of the safe path
 SWITCH_TOLERANCE = 1e-7  # the fast path's last step, relative to 1 + |w|, below which it has converged
 
@@ -117,10 +117,44 @@ class Switched(NamedTuple):
     argument: ``argument(state) -> w``, the switch's argument, w = -(c1 V + c2) for
       Hv = S(V) of eq. 3.8, linear in the state; it must decrease along the rates'
       response to more of the switched force (more friction, smaller V, smaller w).
+    fields: the state fields ``argument`` depends on (static, optional): its gradient is
+      then kept sparse.
     """
 
     split: Callable
     argument: Callable
+    fields: tuple | None = None
+
+
+class _Sparse(dict):
+    """A state-shaped vector that is zero outside its keys (a column of U with ``forced``)."""
+
+
+def _sparse(column, names):
+    return _Sparse(_fields(column, names))
+
+
+def _field_items(x):
+    return x.items() if isinstance(x, dict) else x._asdict().items()
+
+
+def _sdot(a, b):
+    """_dot where either side may be _Sparse (only its keys are summed, in its order)."""
+    if isinstance(b, _Sparse):
+        a, b = b, a
+    if isinstance(a, _Sparse):
+        full = dict(_field_items(b)) if not isinstance(b, _Sparse) else b
+        return sum(v * full[k] for k, v in a.items() if k in full)
+    return _dot(a, b)
+
+
+def _sadd(dense, terms):
+    """dense + sum of (coefficient, vector) terms, where each vector may be _Sparse; dense's pytree."""
+    values = dict(_field_items(dense))
+    for coefficient, vector in terms:
+        for k, v in _field_items(vector):
+            values[k] = values[k] + coefficient * v
+    return _replace(dense, values)
 
 
 def _fields(state, names):
@@ -143,7 +177,7 @@ def _kinematic_update(dt_s, rates, f_value, state, new, kinematic):
 
 
 def step(method: str, dt_s, rates: Callable, forces: Callable, state, *, linearised: Callable | None = None,
-         kinematic: tuple = (), switched: Switched | None = None):
+         kinematic: tuple = (), switched: Switched | None = None, forced: tuple | None = None):
     """One step of ``method``: (state, forces at the step's start).
 
     Args:
@@ -162,6 +196,9 @@ def step(method: str, dt_s, rates: Callable, forces: Callable, state, *, lineari
         (static; ignored by ``"euler"``).
       switched: the forces' switch (``Switched``), needed by ``"imex-switch"``
         where there are forces.
+      forced: for each force, the names of the state fields whose rates it enters
+        (static; a rig model's ``forced``). ``"imex-switch"`` then takes U as sparse:
+        each of its dot products touches one or two fields instead of the whole state.
 
     Returns:
       (new_state, forces(state)).
@@ -193,6 +230,8 @@ def step(method: str, dt_s, rates: Callable, forces: Callable, state, *, lineari
     if method == "imex-switch":
         if switched is None:
             raise ValueError('integrator method "imex-switch" needs switched=Switched(split, argument)')
+        if forced is not None:
+            columns = [_sparse(c, names) for c, names in zip(columns, forced)]
         new = _switched_step(dt_s, state, switched, (a_forces, b_forces), columns, gradients, f_rate)
         return _kinematic_update(dt_s, rates, f_value, state, new, kinematic), f_value
     new = _axpy(1.0, _woodbury(dt_s, gradients, columns, f_rate), state)
@@ -232,27 +271,33 @@ def _switched_step(dt_s, state, switched: Switched, split, columns, gradients, f
     s+, the step is affine in s+, and so is the end argument, W(s+) = W0 - kappa s+. The
     root of w + kappa sigmoid(w) = W0 (increasing in w: more friction, smaller V+) lies in
     [W0 - kappa, W0] and is found by Newton's method (below). The cost over imex-euler is a
-    second right-hand side of the m x m solve, a few dot products and three sigmoids.
+    second right-hand side of the m x m solve, a few dot products (sparse where the model
+    names the fields its forces enter, ``forced``) and four sigmoids.
     """
     m = len(columns)
     _, b_forces = split
     w_start = switched.argument(state)
     s_start = jax.nn.sigmoid(w_start)
     e = jax.grad(switched.argument)(jax.lax.stop_gradient(state))  # w is linear in the state
+    if switched.fields is not None:
+        e = _sparse(e, switched.fields)
     slope = jax.lax.stop_gradient(s_start * (1 - s_start))
     # G~: the switch's own slope out of G (evaluated where G is, cut from differentiation).
     b_frozen = jax.lax.stop_gradient(b_forces)
-    reduced = [jax.tree_util.tree_map(lambda g, ei: g - slope * bi * ei, gradients[i], e)
-               for i, bi in enumerate(b_frozen)]
-    u_b = jax.tree_util.tree_map(lambda *cs: sum(bj * c for bj, c in zip(b_forces, cs)), *columns)  # U B
-    f_base = _axpy(-s_start, u_b, f_rate)  # f at s = 0
-    a = [[(1.0 if i == j else 0.0) - dt_s * _dot(reduced[i], columns[j]) for j in range(m)] for i in range(m)]
+    reduced = [_sadd(gradients[i], [(-slope * bi, e)]) for i, bi in enumerate(b_frozen)]
+    u_b = [(bj, c) for bj, c in zip(b_forces, columns)]  # U B, as its terms
+    f_base = _sadd(f_rate, [(-s_start * bj, c) for bj, c in u_b])  # f at s = 0
+
+    def dot_u_b(x):
+        return sum(bj * _sdot(x, c) for bj, c in u_b)
+
+    a = [[(1.0 if i == j else 0.0) - dt_s * _sdot(reduced[i], columns[j]) for j in range(m)] for i in range(m)]
     z_base = _solve(a, [_dot(g, f_base) for g in reduced])
-    z_b = _solve(a, [_dot(g, u_b) for g in reduced])
-    e_c = [_dot(e, c) for c in columns]
+    z_b = _solve(a, [dot_u_b(g) for g in reduced])
+    e_c = [_sdot(e, c) for c in columns]
     # W(s) = W0 - kappa s: the end argument, affine in the end switch value s.
-    w0 = w_start + dt_s * (_dot(e, f_base) + dt_s * sum(ec * zj for ec, zj in zip(e_c, z_base)))
-    kappa = -dt_s * (_dot(e, u_b) + dt_s * sum(ec * zj for ec, zj in zip(e_c, z_b)))
+    w0 = w_start + dt_s * (_sdot(e, f_base) + dt_s * sum(ec * zj for ec, zj in zip(e_c, z_base)))
+    kappa = -dt_s * (dot_u_b(e) + dt_s * sum(ec * zj for ec, zj in zip(e_c, z_b)))
 
     def newton(w, w0, kappa):
         s = _sigmoid(w)
@@ -290,10 +335,8 @@ def _switched_step(dt_s, state, switched: Switched, split, columns, gradients, f
     w_stepped, s_root = newton(w, w0, kappa)
     s = s_root + s_root * (1 - s_root) * (w_stepped - w)
     z = [zb + s * zs for zb, zs in zip(z_base, z_b)]
-    increment = jax.tree_util.tree_map(
-        lambda fb, ub, *cs: dt_s * (fb + s * ub + dt_s * sum(zj * c for zj, c in zip(z, cs))),
-        f_base, u_b, *columns)
-    return _axpy(1.0, increment, state)
+    rate = _sadd(f_base, [(s * bj, c) for bj, c in u_b] + [(dt_s * zj, c) for zj, c in zip(z, columns)])
+    return _axpy(dt_s, rate, state)
 
 
 def _sigmoid(w):

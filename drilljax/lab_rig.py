@@ -154,6 +154,11 @@ class LabRig:
 
     rigid_coupling: bool = False
 
+    @property
+    def forced(self):
+        """The fields whose rates WOB and TOB enter (``drilljax.integrator.step``'s ``forced``)."""
+        return (("v", "v_top") if self.rigid_coupling else ("v",)), ("omega",)
+
     def initial_state(self, params, start: str):
         return initial_state(params, start, self.rigid_coupling)
 

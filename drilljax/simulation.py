@@ -211,9 +211,10 @@ def step(params, state: State, *, settings: Settings, hold_depth_of_cut):
     def split(m):  # F = A + S(V) B: the wearflat friction's velocity switch Hv apart (imex-switch)
         return bit_rock_split(params, depth_of_cut(m), m.omega, m.v)
 
-    switched = integrator.Switched(split, lambda m: contact_argument(m.v, params.c1, params.c2))
+    switched = integrator.Switched(split, lambda m: contact_argument(m.v, params.c1, params.c2), fields=("v",))
     new_mech, (wob, tob) = integrator.step(settings.method, settings.dt_s, rates, forces, mech,
-                                           linearised=linearised, kinematic=model.kinematic, switched=switched)
+                                           linearised=linearised, kinematic=model.kinematic, switched=switched,
+                                           forced=model.forced)
     history, crossings = advance(
         history,
         mech.theta,

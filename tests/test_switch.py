@@ -185,3 +185,22 @@ def test_imex_switch_needs_the_split():
     rates, forces, _ = _friction_system(400.0)
     with pytest.raises(ValueError, match="switched"):
         integrator.step("imex-switch", DT, rates, forces, {"u": jnp.asarray(0.0), "v": jnp.asarray(1e-4)})
+
+
+@pytest.mark.parametrize("preset", ["lab-single-strong", "lab-rigid", "table4.1-sim2"])
+def test_each_rig_declares_the_fields_its_forces_enter(preset):
+    # imex-switch takes U as sparse from the model's ``forced``: a rate equation that gains a
+    # force term elsewhere must change the declaration, or the step would drop that term.
+    from drilljax.simulation import initial_state, rig_model
+
+    cfg = preset_config(preset)
+    model = rig_model(cfg.settings)
+    state, _, _ = initial_state(cfg.params, cfg.settings)
+    mech = state[0]
+    base = model.rates(cfg.params, mech, 0.0, 0.0)
+    for j, names in enumerate(model.forced):
+        unit = [0.0, 0.0]
+        unit[j] = 1.0
+        column = model.rates(cfg.params, mech, *unit)
+        moved = {k for k, v in column._asdict().items() if float(v) != float(getattr(base, k))}
+        assert moved == set(names), (j, moved, names)
