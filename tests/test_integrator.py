@@ -70,10 +70,11 @@ def test_nonlinear_step_matches_a_newton_iteration_of_backward_euler():
     assert np.isclose(float(tangent), 1 - dt * slope / (1 + dt * slope), rtol=1e-12)
 
 
+@pytest.mark.parametrize("method", ["imex-euler", "imex-switch"])
 @pytest.mark.parametrize("preset", ["table4.1-sim2", "lab-single-strong", "lab-rigid", "lab-none"])
-def test_imex_steady_state_is_exact(preset):
+def test_imex_steady_state_is_exact(preset, method):
     cfg = preset_config(preset, numerics__perturbation=0.0, numerics__duration_s=0.5,
-                        numerics__method="imex-euler")
+                        numerics__method=method)
     tr = simulate(cfg.params, cfg.settings)
     d = np.asarray(tr.depth_of_cut)
     assert np.max(np.abs(d / d[0] - 1)) < 1e-9
@@ -119,8 +120,9 @@ def test_imex_is_the_lab_default_and_euler_the_field_default():
     assert preset_config("table4.1-sim2").settings.method == "euler"
 
 
-def test_imex_tangents_stay_finite_and_match_central_differences_where_smooth():
-    cfg = preset_config("lab-double-strong", numerics__duration_s=0.6)
+@pytest.mark.parametrize("method", ["imex-euler", "imex-switch"])
+def test_imex_tangents_stay_finite_and_match_central_differences_where_smooth(method):
+    cfg = preset_config("lab-double-strong", numerics__duration_s=0.6, numerics__method=method)
 
     def rop(eps):
         return simulate(cfg.params._replace(epsilon_pa=eps), cfg.settings).summary.rop_m_s

@@ -143,27 +143,16 @@ def test_imex_switch_meets_the_dt_to_0_reference_on_the_limit_cycle():
     assert np.max(np.abs(ours / truth - 1)) < 1e-3, ours / truth - 1
 
 
-@pytest.mark.parametrize("preset", ["lab-single-strong", "lab-rigid", "table4.1-sim2"])
-def test_imex_switch_steady_state_is_exact(preset):
-    cfg = preset_config(preset, numerics__perturbation=0.0, numerics__duration_s=0.3,
-                        numerics__method="imex-switch")
-    tr = simulate(cfg.params, cfg.settings)
-    d = np.asarray(tr.depth_of_cut)
-    assert np.max(np.abs(d / d[0] - 1)) < 1e-9
-
-
-def test_imex_switch_tangents_match_central_differences_and_vmap_matches_a_loop():
+def test_imex_switch_under_vmap_matches_a_loop():
+    # The steady state and the tangents of imex-switch are tested beside imex-euler's in
+    # tests/test_integrator.py (parametrised over the method).
     cfg = preset_config("lab-double-strong", numerics__duration_s=0.6, numerics__method="imex-switch")
 
     def rop(eps):
         return simulate(cfg.params._replace(epsilon_pa=eps), cfg.settings).summary.rop_m_s
 
     x0 = cfg.params.epsilon_pa
-    tangent = float(jax.jit(jax.jacfwd(rop))(jnp.asarray(x0)))
-    h = 1e-5 * x0
     f = jax.jit(rop)
-    fd = (float(f(x0 + h)) - float(f(x0 - h))) / (2 * h)
-    assert np.isfinite(tangent) and tangent == pytest.approx(fd, rel=1e-3)
     eps = jnp.array([0.9, 1.0, 1.1]) * x0
     together = np.asarray(jax.jit(jax.vmap(rop))(eps))
     np.testing.assert_allclose(together, [float(f(e)) for e in eps], rtol=1e-12)
