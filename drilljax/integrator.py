@@ -92,7 +92,7 @@ import jax
 import jax.numpy as jnp
 
 METHODS = ("euler", "imex-euler", "imex-switch")
-SWITCH_FAST_ITERATIONS = 3  # Newton steps from the fixed-point guess (see _switched_step)
+SWITCH_FAST_ITERATIONS = 2  # Newton steps from the fixed-point guess before the convergence test (see _switched_step)
 SWITCH_ITERATIONS = 10  # Newton steps of the safe path
 SWITCH_TOLERANCE = 1e-7  # the fast path's last step, relative to 1 + |w|, below which it has converged
 
@@ -301,8 +301,7 @@ def _switched_step(dt_s, state, switched: Switched, split, columns, gradients, f
 
     def newton(w, w0, kappa):
         s = _sigmoid(w)
-        r = w + kappa * s - w0
-        return w - r / (1 + kappa * s * (1 - s)), s
+        return w + _newton_step(w, s, w0, kappa), s
 
     # Newton's method from the fixed-point guess W0 - kappa s(start) converges in a step or
     # two wherever the switch moves little over the step (outside the band, or stuck in
@@ -318,25 +317,33 @@ def _switched_step(dt_s, state, switched: Switched, split, columns, gradients, f
     w0_f, kappa_f = jax.lax.stop_gradient((w0, jnp.maximum(kappa, 0.0)))
     w = w0_f - kappa_f * jax.lax.stop_gradient(s_start)
     for _ in range(SWITCH_FAST_ITERATIONS):
-        w_previous = w
         w, _ = newton(w, w0_f, kappa_f)
+    # The switch at the last iterate: the convergence test's Newton step and, where it is
+    # converged, the differentiable step's value (one sigmoid fewer than stepping again).
+    s = _sigmoid(w)
+    converged = jnp.abs(_newton_step(w, s, w0_f, kappa_f)) <= SWITCH_TOLERANCE * (1.0 + jnp.abs(w))
 
     def safe_path(_):
         start = jnp.where(jnp.zeros_like(w0_f) + 0.5 * kappa_f - w0_f > 0,
                           jnp.minimum(0.0, w0_f), jnp.maximum(0.0, w0_f - kappa_f))
         for _ in range(SWITCH_ITERATIONS):
             start, _ = newton(start, w0_f, kappa_f)
-        return start
+        return start, _sigmoid(start)
 
-    converged = jnp.abs(w - w_previous) <= SWITCH_TOLERANCE * (1.0 + jnp.abs(w))
-    w = jax.lax.stop_gradient(jax.lax.cond(converged, lambda _: w, safe_path, None))
-    # One differentiable Newton step from the root: the implicit-function-theorem tangent.
+    w, s_root = jax.lax.stop_gradient(jax.lax.cond(converged, lambda _: (w, s), safe_path, None))
+    # One differentiable Newton step from the root: the implicit-function-theorem tangent, and
+    # the value to round-off (the step is below SWITCH_TOLERANCE, its error below its square).
     # s at the stepped w to first order (the step is round-off in value, exact in tangent).
-    w_stepped, s_root = newton(w, w0, kappa)
-    s = s_root + s_root * (1 - s_root) * (w_stepped - w)
+    dw = _newton_step(w, s_root, w0, kappa)
+    s = s_root + s_root * (1 - s_root) * dw
     z = [zb + s * zs for zb, zs in zip(z_base, z_b)]
     rate = _sadd(f_base, [(s * bj, c) for bj, c in u_b] + [(dt_s * zj, c) for zj, c in zip(z, columns)])
     return _axpy(dt_s, rate, state)
+
+
+def _newton_step(w, s, w0, kappa):
+    """Newton's step for g(w) = w + kappa sigmoid(w) - W0 at w, given s = sigmoid(w)."""
+    return -(w + kappa * s - w0) / (1 + kappa * s * (1 - s))
 
 
 def _sigmoid(w):

@@ -41,7 +41,8 @@ Each draw is then identified twice, as a lab user would:
 Writes, under ``--out`` (default results/):
 
 * ``identification_study.csv``: one row per tool x draw x fitted parameter: truth,
-  regression (rock only), fit, fit stderr, errors in %, error/SE, covered (|error| <= 2 SE),
+  regression (rock only), fit, fit stderr (the larger of the Gauss-Newton and the jackknife
+  one), errors in %, error/SE, covered (|error| <= 2 SE), the same for the Gauss-Newton SE alone,
   refusal and its reason, fit wall time;
 * ``identification_study.md``: the summary (also printed): per tool the median and max
   |error| of regression and fit, the coverage of the fit's standard errors, refusals, times;
@@ -338,6 +339,7 @@ def identify(tool: str, seed: int, folder: Path, truth: dict, options=None) -> l
         value, stderr = ((result.parameters[name]["value"], result.parameters[name]["stderr"])
                          if result is not None else (math.nan, math.nan))
         start = result.parameters[name]["start"] if result is not None else math.nan
+        gn = result.parameters[name].get("stderr_gauss_newton", stderr) if result is not None else math.nan
         t = true[name]
         r, r_se = reg_values.get(name, (math.nan, math.nan))
         err = value - t
@@ -348,6 +350,8 @@ def identify(tool: str, seed: int, folder: Path, truth: dict, options=None) -> l
             "fit": value, "fit_stderr": stderr, "fit_error_pct": 100 * (value / t - 1),
             "fit_error_in_stderr": err / stderr if stderr and np.isfinite(stderr) else math.nan,
             "covered": bool(abs(err) <= 2 * stderr) if np.isfinite(err) and np.isfinite(stderr) else False,
+            "fit_stderr_gauss_newton": gn,
+            "covered_gauss_newton": bool(abs(err) <= 2 * gn) if np.isfinite(err) and np.isfinite(gn) else False,
             "refused": bool(refusal), "refusal": refusal,
             "converged": bool(result.converged) if result is not None else False,
             "reliable": bool(result.reliable) if result is not None else False,
@@ -381,7 +385,7 @@ def summary_markdown(frame: pd.DataFrame, size: dict, wall_s: float, partial: bo
                 else f"Whole study: {wall_s / 60:.1f} min." if np.isfinite(wall_s)
                 else "Merged from runs in parallel (fit times per draw below)."), "",
              "| tool | draws | regression median / max abs error % (rock) | fit median / max abs error % (all free) "
-             "| coverage abs(err) <= 2 SE | refused | not converged | fit time median / max [s] |",
+             "| coverage abs(err) <= 2 SE (Gauss-Newton SE alone) | refused | not converged | fit time median / max [s] |",
              "|---|---|---|---|---|---|---|---|"]
     for tool, g in frame.groupby("tool", sort=False):
         draws = g.seed.nunique()
@@ -392,7 +396,8 @@ def summary_markdown(frame: pd.DataFrame, size: dict, wall_s: float, partial: bo
         not_conv = int((~per_draw.refused & ~per_draw.converged).sum())
         cov = g.covered.mean()
         lines.append(f"| {tool} | {draws} | {_fmt(reg.median())} / {_fmt(reg.max())} | "
-                     f"{_fmt(fit_err.median())} / {_fmt(fit_err.max())} | {cov:.0%} ({int(g.covered.sum())}/{len(g)}) "
+                     f"{_fmt(fit_err.median())} / {_fmt(fit_err.max())} | {cov:.0%} ({int(g.covered.sum())}/{len(g)}; "
+                     f"{g.covered_gauss_newton.mean() if 'covered_gauss_newton' in g else math.nan:.0%}) "
                      f"| {refused}/{draws} | {not_conv}/{draws} | {_fmt(per_draw.fit_seconds.median(), '.0f')} / "
                      f"{_fmt(per_draw.fit_seconds.max(), '.0f')} |")
     lines += ["", "Per parameter (errors in %, signed median and max abs over the draws; "

@@ -50,10 +50,17 @@ once without it); the fit refuses if too few remain or if that recurs. Where tha
 happens above ``friction_band_dt_limit_s`` the message says the chaos may be an
 integration artifact (it is on the rigid tool).
 
-Standard errors come from the Gauss-Newton J^T J at the optimum, with each
-residual group's sigma re-estimated from its own residuals (and no less than each drill-off
-residual's beat-phase scatter, the part of the data's error that the sensor noise does not
-show), so cov(z) = s^2 (J^T J)^-1 and stderr(p) = p stderr(z).
+Standard errors: the larger of two, per parameter (both are reported).
+- Gauss-Newton: J^T J at the optimum, with each residual group's sigma re-estimated from
+  its own residuals (and no less than each drill-off residual's beat-phase scatter, the
+  part of the data's error that the sensor noise does not show), so cov(z) = s^2 (J^T J)^-1
+  and stderr(p) = p stderr(z).
+- The leave-one-record-out jackknife (:func:`jackknife_covariance`): how far the estimate
+  moves when one drill-off or drop test is left out. Gauss-Newton takes every residual as
+  independent; a record's residuals share its model error (a drop's 1e5 samples, a test's
+  beat phase and what the integrator and the model leave out), which the fit absorbs into
+  the parameters, most into those the data pin weakly (k_s, R_d). On the 600 kN/m study's
+  draw 2 under imex-switch, k_s was -4.85 % off at 24 Gauss-Newton standard errors.
 """
 
 from __future__ import annotations
@@ -337,7 +344,8 @@ class FitResult:
 
     def to_json_dict(self) -> dict:
         return {
-            "parameters": {k: {"value": v["value"], "stderr": v["stderr"]} for k, v in self.parameters.items()},
+            "parameters": {k: {key: v[key] for key in ("value", "stderr", "stderr_gauss_newton", "stderr_jackknife")
+                               if key in v} for k, v in self.parameters.items()},
             "start": {k: v["start"] for k, v in self.parameters.items()},
             "fixed": self.fixed,
             "free": list(self.free),
@@ -612,18 +620,23 @@ class _Problem:
             value = value - self.step_bias
             r = (value - self.measured) / self.sigma["drilloff"]
             parts.append(r[self.mask])
+            clusters = [np.nonzero(self.mask)[0]]  # each masked residual's test, in r[mask]'s order
             info.update(value=value, fault=fault, methods=methods)
             if jacobian:
                 jparts.append((jac / self.sigma["drilloff"][:, :, None])[self.mask])
+        else:
+            clusters = []
         info["drops"] = []
-        for target in self.drop_data:
+        for k, target in enumerate(self.drop_data):
             sim, jac = self.drop(target, z, jacobian=jacobian)
             sigma = self.sigma[target["drop"].kind]
             parts.append((sim - target["measured"]) / sigma)
+            clusters.append(np.full(len(sim), len(self.tests) + k))
             info["drops"].append(sim)
             if jacobian:
                 jparts.append(jac / sigma)
         r = np.concatenate(parts)
+        info["clusters"] = np.concatenate(clusters)  # the record (test, then drop) each residual comes from
         return r, (np.concatenate(jparts) if jacobian else None), info
 
     def step_error(self, z):
@@ -802,6 +815,47 @@ def _levenberg_marquardt(problem: _Problem, z, options: FitOptions, history: lis
     say(f"  {'converged' if converged else 'NOT converged'} at loss {0.5 * float(r @ r):.6g} after {tried} "
         f"step{'s' if tried != 1 else ''}: {reason}")
     return z, r, jac, info, converged, tried
+
+
+def jackknife_covariance(jac, r, clusters):
+    """Leave-one-record-out (delete-one-cluster jackknife) covariance of a least-squares estimate, linearised.
+
+    With J (n x p) and r (n) the scaled Jacobian and residuals at the optimum (J^T r = 0) and
+    each residual's record ``clusters`` (n labels), dropping record g moves the estimate by
+
+        delta_g = (J^T J - J_g^T J_g)^-1 J_g^T r_g
+
+    (one Gauss-Newton step from the optimum without g's rows: exact for a linear model), and
+
+        V = (G - 1)/G sum_g (delta_g - mean delta)(delta_g - mean delta)^T
+
+    over the G records. Why: the Gauss-Newton covariance s^2 (J^T J)^-1 takes every residual as
+    independent with the sigma it was given. A record's residuals are not: a drop test's 1e5
+    samples share one model error, and a drill-off test's five window statistics share its
+    beat phase and whatever the model leaves out. What the fit absorbs of such a per-record
+    error shows in how the estimate moves when that record is left out. Where leaving a record
+    out leaves a parameter undetermined (J^T J - J_g^T J_g singular), that record alone fixes it:
+    its variance is infinite.
+    """
+    jac = np.asarray(jac, float)
+    r = np.asarray(r, float)
+    clusters = np.asarray(clusters)
+    labels = np.unique(clusters)
+    p = jac.shape[1]
+    if labels.size < 2:
+        return np.full((p, p), np.inf)
+    jtj = jac.T @ jac
+    deltas = []
+    for g in labels:
+        rows = clusters == g
+        jg = jac[rows]
+        reduced = jtj - jg.T @ jg
+        if np.linalg.matrix_rank(reduced) < p:
+            return np.full((p, p), np.inf)
+        deltas.append(np.linalg.solve(reduced, jg.T @ r[rows]))
+    deltas = np.asarray(deltas)
+    centred = deltas - deltas.mean(axis=0)
+    return (labels.size - 1) / labels.size * centred.T @ centred
 
 
 def _spread_standard_error(spread, noise_var, n_effective):
@@ -1083,13 +1137,23 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                         "identifiable from these data; its standard errors are infinite")
         cov = np.full((len(free), len(free)), np.inf)
         corr = np.full((len(free), len(free)), np.nan)
+        var_gn = var_jk = np.diag(cov)
     else:
         cov = s2 * np.linalg.inv(jtj)
         sd = np.sqrt(np.diag(cov))
         corr = cov / np.outer(sd, sd)
+        var_gn = np.diag(cov)
+        var_jk = np.diag(jackknife_covariance(jac, r, info["clusters"]))
+        optimistic = [name for i, name in enumerate(free) if var_jk[i] > 4 * var_gn[i]]
+        if optimistic:
+            warnings.append("the records disagree with one another more than their residual sigmas say: for "
+                            + ", ".join(optimistic) + " the leave-one-record-out (jackknife) standard error is "
+                            "more than twice the Gauss-Newton one, and is the one reported")
     fitted = {name: float(problem.reference[i] * np.exp(float(z[i]))) for i, name in enumerate(free)}
     parameters = {
-        name: {"value": fitted[name], "stderr": fitted[name] * math.sqrt(cov[i, i]),
+        name: {"value": fitted[name], "stderr": fitted[name] * math.sqrt(max(var_gn[i], var_jk[i])),
+               "stderr_gauss_newton": fitted[name] * math.sqrt(var_gn[i]),
+               "stderr_jackknife": fitted[name] * math.sqrt(var_jk[i]),
                "start": values[name] * math.exp(float(z_start[i]))}
         for i, name in enumerate(free)
     }
