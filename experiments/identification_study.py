@@ -385,7 +385,8 @@ def summary_markdown(frame: pd.DataFrame, size: dict, wall_s: float, partial: bo
                 else f"Whole study: {wall_s / 60:.1f} min." if np.isfinite(wall_s)
                 else "Merged from runs in parallel (fit times per draw below)."), "",
              "| tool | draws | regression median / max abs error % (rock) | fit median / max abs error % (all free) "
-             "| coverage abs(err) <= 2 SE (Gauss-Newton SE alone) | refused | not converged | fit time median / max [s] |",
+             "| coverage abs(err) <= 2 SE (Gauss-Newton SE alone) | refused | not converged "
+             "| fit time median / max [s] |",
              "|---|---|---|---|---|---|---|---|"]
     for tool, g in frame.groupby("tool", sort=False):
         draws = g.seed.nunique()

@@ -1,0 +1,48 @@
+"""identification: bit-rock and rig parameters from lab records (thesis Chapter 5), built on drilljax.
+
+The public API (imported on first use, so that ``drilljax --help`` does not load the fit):
+
+- loading: :func:`load_drilloff_series`, :func:`load_drilloff_summary`, :func:`load_drop_tests`,
+  :class:`TorqueCalibration`, :class:`DataError` (``identification.data``; formats in
+  docs/data_files.md);
+- the closed-form regression (eq. 5.1-5.4): :func:`regress`, :class:`RegressionResult`,
+  :class:`RegressionError`;
+- the fit of the lab-rig model: :func:`fit`, :class:`FitOptions`, :class:`FitResult`,
+  :class:`FitError`, :func:`default_free`, :func:`jackknife_covariance`;
+- :class:`Estimate`: what ``result.parameters[name]`` holds for both (``.value``, ``.stderr``);
+  each result's ``to_frame()`` is the parameter table.
+"""
+
+import importlib
+
+_EXPORTS = {
+    "load_drilloff_series": "identification.data",
+    "load_drilloff_summary": "identification.data",
+    "load_drop_tests": "identification.data",
+    "TorqueCalibration": "identification.data",
+    "DataError": "identification.data",
+    "regress": "identification.regression",
+    "RegressionResult": "identification.regression",
+    "RegressionError": "identification.regression",
+    "fit": "identification.fitting",
+    "FitOptions": "identification.fitting",
+    "FitResult": "identification.fitting",
+    "FitError": "identification.fitting",
+    "default_free": "identification.fitting",
+    "jackknife_covariance": "identification.fitting",
+    "Estimate": "identification._estimates",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'identification' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -80,6 +80,7 @@ from drilljax.batch import map_over_devices
 from drilljax.drops import simulate_drop
 from drilljax.lab_rig import friction_band_dt_limit_s
 from identification import estimators
+from identification._estimates import Estimate, parameter_frame
 from identification.data import SteadyDetection
 
 FIT_PARAMETERS = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu", "tool_stiffness_n_m", "tool_damping_ns_m",
@@ -319,7 +320,7 @@ def _drilloff_functions(settings, harmonics: int, calibration, free: tuple):
 class FitResult:
     """Outcome of :func:`fit` (SPEC §6 ``fit.json`` via :meth:`to_json_dict`)."""
 
-    parameters: dict  # name -> {"value", "stderr", "start"}
+    parameters: dict  # name -> Estimate (value, stderr, start, stderr_gauss_newton, stderr_jackknife)
     fixed: dict  # name -> value (not free)
     correlation: np.ndarray
     free: tuple
@@ -338,14 +339,18 @@ class FitResult:
     rough_tests: list = dataclasses.field(default_factory=list)
     second_pass_start: int = 0  # index in loss_history where the re-estimated sigmas start
 
+    def to_frame(self):
+        """The free parameters as a DataFrame: index ``parameter``, columns value, stderr, start,
+        stderr_gauss_newton, stderr_jackknife (SI units)."""
+        return parameter_frame(self.parameters)
+
     @property
     def reliable(self) -> bool:
         return self.converged and not self.rough_tests
 
     def to_json_dict(self) -> dict:
         return {
-            "parameters": {k: {key: v[key] for key in ("value", "stderr", "stderr_gauss_newton", "stderr_jackknife")
-                               if key in v} for k, v in self.parameters.items()},
+            "parameters": {k: v.to_json() for k, v in self.parameters.items()},
             "start": {k: v["start"] for k, v in self.parameters.items()},
             "fixed": self.fixed,
             "free": list(self.free),
@@ -1151,10 +1156,10 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                             "more than twice the Gauss-Newton one, and is the one reported")
     fitted = {name: float(problem.reference[i] * np.exp(float(z[i]))) for i, name in enumerate(free)}
     parameters = {
-        name: {"value": fitted[name], "stderr": fitted[name] * math.sqrt(max(var_gn[i], var_jk[i])),
-               "stderr_gauss_newton": fitted[name] * math.sqrt(var_gn[i]),
-               "stderr_jackknife": fitted[name] * math.sqrt(var_jk[i]),
-               "start": values[name] * math.exp(float(z_start[i]))}
+        name: Estimate(value=fitted[name], stderr=fitted[name] * math.sqrt(max(var_gn[i], var_jk[i])),
+                       start=values[name] * math.exp(float(z_start[i])),
+                       stderr_gauss_newton=fitted[name] * math.sqrt(var_gn[i]),
+                       stderr_jackknife=fitted[name] * math.sqrt(var_jk[i]))
         for i, name in enumerate(free)
     }
     fixed = {name: values[name] for name in FIT_PARAMETERS if name not in free}

@@ -31,11 +31,11 @@ from __future__ import annotations
 import dataclasses
 import math
 import types
-from typing import Optional
 
 import numpy as np
 
 from drilljax.bit_rock import StaticLines, friction_line, parameters_from_lines, specific_energy
+from identification._estimates import Estimate, _num, parameter_frame
 
 __all__ = [
     "RegressionError",
@@ -59,17 +59,6 @@ CROSS_COVARIANCE = ("independent", "estimated")
 
 class RegressionError(ValueError):
     """The regression cannot be done on these data (too few tests, one d, bad columns...)."""
-
-
-@dataclasses.dataclass(frozen=True)
-class Estimate:
-    """A value and its standard error (NaN when it cannot be estimated, e.g. n = 2)."""
-
-    value: float
-    stderr: float
-
-    def to_json(self) -> dict:
-        return {"value": _num(self.value), "stderr": _num(self.stderr)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -216,6 +205,10 @@ class RegressionResult:
     def stderr(self, name: str) -> float:
         return self.parameters[name].stderr
 
+    def to_frame(self):
+        """The parameters as a DataFrame: index ``parameter`` (the rock's four, E0_pa, beta), columns value, stderr."""
+        return parameter_frame(self.parameters)
+
     def rock_parameters(self) -> dict:
         """{epsilon_pa, zeta, sigma_pa, gamma_mu} -> value, for ``Config.with_params``."""
         return {name: self.parameters[name].value for name in PARAMETER_NAMES}
@@ -268,11 +261,6 @@ class RegressionResult:
             "wearflat_length_m": self.wearflat_length_m,
             "warnings": list(self.warnings),
         }
-
-
-def _num(x) -> Optional[float]:
-    x = float(x)
-    return x if math.isfinite(x) else None
 
 
 def _column(frame, name):

@@ -111,6 +111,13 @@ def test_drop_tests_alone_recover_rack_pinion_and_seal(small_dataset):
         truth = getattr(true.params, name)
         assert abs(result.parameters[name]["value"] / truth - 1) < 0.02, name
         assert abs(result.parameters[name]["value"] - truth) < 4 * result.parameters[name]["stderr"], name
+        # The reported error is the larger of Gauss-Newton's and the leave-one-drop-out jackknife's.
+        est = result.to_json_dict()["parameters"][name]
+        assert est["stderr"] == max(est["stderr_gauss_newton"], est["stderr_jackknife"]) > 0, est
+        assert result.parameters[name].value == result.parameters[name]["value"] == est["value"]
+    frame = result.to_frame()
+    assert list(frame.index) == list(result.free)
+    assert list(frame.columns) == ["value", "stderr", "start", "stderr_gauss_newton", "stderr_jackknife"]
     assert result.converged
 
 

@@ -376,3 +376,26 @@ def test_a_flat_torque_line_is_refused_not_divided_by():
                           "tob_nm": [18.0, 18.0, 18.0], "depth_of_cut_m": [3e-4, 4.5e-4, 6e-4]})
     with pytest.raises(RegressionError, match="TOB does not grow with the depth of cut"):
         regress(frame, 0.0156, 0.00488)
+
+
+def test_regression_and_fit_results_read_alike_through_the_package_api():
+    # identification's public names; both results' parameters are Estimates (.value and ["value"]).
+    import identification
+
+    assert {"regress", "fit", "FitResult", "RegressionResult", "Estimate", "load_drilloff_series",
+            "load_drop_tests", "jackknife_covariance"} <= set(identification.__all__)
+    result = identification.regress(noisy_frame(seed=4), A, L)
+    est = result.parameters["epsilon_pa"]
+    assert isinstance(est, identification.Estimate)
+    assert est.value == est["value"] == result.value("epsilon_pa") and est.stderr == est["stderr"] > 0
+    frame = result.to_frame()
+    assert list(frame.columns) == ["value", "stderr"] and frame.index.name == "parameter"
+    assert frame.loc["zeta", "value"] == result.parameters["zeta"].value
+    assert set(frame.index) == set(NAMES)
+    with pytest.raises(KeyError):
+        est["start"]  # the regression has no start
+    fitted = identification.Estimate(1.0, 0.1, start=2.0, stderr_gauss_newton=0.05, stderr_jackknife=0.1)
+    assert fitted.to_json() == {"value": 1.0, "stderr": 0.1, "stderr_gauss_newton": 0.05, "stderr_jackknife": 0.1}
+    assert fitted.get("start") == 2.0 and "start" in fitted and est.get("start") is None
+    with pytest.raises(AttributeError):
+        _ = identification.no_such_name
