@@ -315,13 +315,9 @@ def _switched_step(dt_s, state, switched: Switched, split, columns, gradients, f
     # of the start. On the CPU a float64 sigmoid costs ~40 ns and a lax.while_loop in the
     # scan body ~450 ns per step; the cond costs little where the safe path is unused.
     w0_f, kappa_f = jax.lax.stop_gradient((w0, jnp.maximum(kappa, 0.0)))
-    w = w0_f - kappa_f * jax.lax.stop_gradient(s_start)
-    for _ in range(SWITCH_FAST_ITERATIONS):
-        w, _ = newton(w, w0_f, kappa_f)
-    # The switch at the last iterate: the convergence test's Newton step and, where it is
-    # converged, the differentiable step's value (one sigmoid fewer than stepping again).
-    s = _sigmoid(w)
-    converged = jnp.abs(_newton_step(w, s, w0_f, kappa_f)) <= SWITCH_TOLERANCE * (1.0 + jnp.abs(w))
+
+    def converged(w, s):  # Newton's next step from w (with s = sigmoid(w)) is below the tolerance
+        return jnp.abs(_newton_step(w, s, w0_f, kappa_f)) <= SWITCH_TOLERANCE * (1.0 + jnp.abs(w))
 
     def safe_path(_):
         start = jnp.where(jnp.zeros_like(w0_f) + 0.5 * kappa_f - w0_f > 0,
@@ -330,7 +326,19 @@ def _switched_step(dt_s, state, switched: Switched, split, columns, gradients, f
             start, _ = newton(start, w0_f, kappa_f)
         return start, _sigmoid(start)
 
-    w, s_root = jax.lax.stop_gradient(jax.lax.cond(converged, lambda _: (w, s), safe_path, None))
+    def fast_path(guess):
+        w, s = guess
+        w = w + _newton_step(w, s, w0_f, kappa_f)
+        for _ in range(SWITCH_FAST_ITERATIONS - 1):
+            w, _ = newton(w, w0_f, kappa_f)
+        s = _sigmoid(w)
+        return jax.lax.cond(converged(w, s), lambda _: (w, s), safe_path, None)
+
+    # Most steps (V outside the band, the switch saturated, or the switch stuck in it) are
+    # converged at the guess itself: one sigmoid. The others iterate.
+    w = w0_f - kappa_f * jax.lax.stop_gradient(s_start)
+    s = _sigmoid(w)
+    w, s_root = jax.lax.stop_gradient(jax.lax.cond(converged(w, s), lambda guess: guess, fast_path, (w, s)))
     # One differentiable Newton step from the root: the implicit-function-theorem tangent, and
     # the value to round-off (the step is below SWITCH_TOLERANCE, its error below its square).
     # s at the stepped w to first order (the step is round-off in value, exact in tangent).
