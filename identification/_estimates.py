@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from typing import Optional
 
 
@@ -17,12 +18,13 @@ def _num(x) -> Optional[float]:
     return x if math.isfinite(x) else None
 
 
-@dataclasses.dataclass(frozen=True)
-class Estimate:
+@dataclasses.dataclass(frozen=True, eq=False)
+class Estimate(Mapping):
     """A value and its standard error (NaN when it cannot be estimated, e.g. n = 2), SI units.
 
     The fit's estimates carry more (``start``, ``stderr_gauss_newton``, ``stderr_jackknife``;
-    NaN where the method gives none).
+    NaN where the method gives none, and then not among the keys). A read-only mapping of
+    its keys too: ``est["value"]``, ``dict(est)``, ``est == {"value": ..., "stderr": ...}``.
     """
 
     value: float
@@ -36,11 +38,11 @@ class Estimate:
             raise KeyError(key)
         return getattr(self, key)
 
-    def __contains__(self, key) -> bool:
-        return key in self.fields()
+    def __iter__(self):
+        return iter(self.fields())
 
-    def get(self, key: str, default=None):
-        return self[key] if key in self else default
+    def __len__(self) -> int:
+        return len(self.fields())
 
     def fields(self) -> tuple:
         """The fields that hold a value: always value and stderr, then those given."""

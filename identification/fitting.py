@@ -822,45 +822,68 @@ def _levenberg_marquardt(problem: _Problem, z, options: FitOptions, history: lis
     return z, r, jac, info, converged, tried
 
 
+JACKKNIFE_MIN_RECORDS = 3  # fewer records give a jackknife of too few degrees of freedom to use
+
+
 def jackknife_covariance(jac, r, clusters):
     """Leave-one-record-out (delete-one-cluster jackknife) covariance of a least-squares estimate, linearised.
 
-    With J (n x p) and r (n) the scaled Jacobian and residuals at the optimum (J^T r = 0) and
-    each residual's record ``clusters`` (n labels), dropping record g moves the estimate by
-
-        delta_g = (J^T J - J_g^T J_g)^-1 J_g^T r_g
-
-    (one Gauss-Newton step from the optimum without g's rows: exact for a linear model), and
+    With J (n x p) and r (n) the scaled Jacobian and residuals at the estimate (r = (model -
+    data)/sigma, J = dr/dz) and each residual's record ``clusters`` (n labels), the
+    Gauss-Newton estimate from there is z + Delta, Delta = -(J^T J)^-1 J^T r, and without
+    record g's rows it is z - (J^T J - J_g^T J_g)^-1 (J^T r - J_g^T r_g): one Gauss-Newton
+    step, exact for a linear model. Their difference delta_g gives
 
         V = (G - 1)/G sum_g (delta_g - mean delta)(delta_g - mean delta)^T
 
-    over the G records. Why: the Gauss-Newton covariance s^2 (J^T J)^-1 takes every residual as
-    independent with the sigma it was given. A record's residuals are not: a drop test's 1e5
-    samples share one model error, and a drill-off test's five window statistics share its
-    beat phase and whatever the model leaves out. What the fit absorbs of such a per-record
-    error shows in how the estimate moves when that record is left out. Where leaving a record
-    out leaves a parameter undetermined (J^T J - J_g^T J_g singular), that record alone fixes it:
-    its variance is infinite.
+    over the G records. (At an exact optimum J^T r = 0 and delta_g = (J^T J - J_g^T J_g)^-1
+    J_g^T r_g; the general form also holds where the fit's sigmas were widened after it
+    converged, or it stopped short of J^T r = 0.)
+
+    Why: the Gauss-Newton covariance s^2 (J^T J)^-1 takes every residual as independent with
+    the sigma it was given. A record's residuals are not: a drop test's 1e5 samples share one
+    model error, and a drill-off test's five window statistics share its beat phase and
+    whatever the model leaves out. What the fit absorbs of such a per-record error shows in
+    how the estimate moves when that record is left out.
+
+    Returns (p, p): NaN throughout with fewer than ``JACKKNIFE_MIN_RECORDS`` records (the
+    jackknife cannot say); a parameter that some record alone determines (leaving it out
+    leaves J^T J - J_g^T J_g singular along that parameter) has infinite variance, the
+    others their jackknife variance.
     """
     jac = np.asarray(jac, float)
     r = np.asarray(r, float)
     clusters = np.asarray(clusters)
     labels = np.unique(clusters)
     p = jac.shape[1]
-    if labels.size < 2:
-        return np.full((p, p), np.inf)
+    if labels.size < JACKKNIFE_MIN_RECORDS:
+        return np.full((p, p), np.nan)
     jtj = jac.T @ jac
+    gradient = jac.T @ r
+    full_step = -np.linalg.solve(jtj, gradient)
     deltas = []
+    undetermined = np.zeros(p, bool)
     for g in labels:
         rows = clusters == g
         jg = jac[rows]
         reduced = jtj - jg.T @ jg
-        if np.linalg.matrix_rank(reduced) < p:
-            return np.full((p, p), np.inf)
-        deltas.append(np.linalg.solve(reduced, jg.T @ r[rows]))
+        # The reduced matrix's null space, relative to the full one's scale: the parameter
+        # combinations that nothing but record g informs.
+        scale = np.sqrt(np.diag(jtj))
+        w, v = np.linalg.eigh(reduced / np.outer(scale, scale))
+        null = w <= 1e-12 * w.max()
+        if null.any():
+            undetermined |= np.abs(v[:, null]).max(axis=1) > 1e-6
+            step = -np.linalg.pinv(reduced) @ (gradient - jg.T @ r[rows])
+        else:
+            step = -np.linalg.solve(reduced, gradient - jg.T @ r[rows])
+        deltas.append(step - full_step)
     deltas = np.asarray(deltas)
     centred = deltas - deltas.mean(axis=0)
-    return (labels.size - 1) / labels.size * centred.T @ centred
+    cov = (labels.size - 1) / labels.size * centred.T @ centred
+    cov[undetermined, :] = np.inf
+    cov[:, undetermined] = np.inf
+    return cov
 
 
 def _spread_standard_error(spread, noise_var, n_effective):
@@ -1149,14 +1172,21 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
         corr = cov / np.outer(sd, sd)
         var_gn = np.diag(cov)
         var_jk = np.diag(jackknife_covariance(jac, r, info["clusters"]))
-        optimistic = [name for i, name in enumerate(free) if var_jk[i] > 4 * var_gn[i]]
+        alone = [name for i, name in enumerate(free) if np.isinf(var_jk[i])]
+        optimistic = [name for i, name in enumerate(free) if np.isfinite(var_jk[i]) and var_jk[i] > 4 * var_gn[i]]
+        if np.isnan(var_jk).all():
+            warnings.append(f"fewer than {JACKKNIFE_MIN_RECORDS} records: the standard errors are Gauss-Newton's "
+                            "alone, which take every residual as independent")
+        if alone:
+            warnings.append(f"{', '.join(alone)}: one record alone determines it (leaving that record out leaves it "
+                            "undetermined), so its jackknife standard error is infinite: add records that inform it")
         if optimistic:
             warnings.append("the records disagree with one another more than their residual sigmas say: for "
                             + ", ".join(optimistic) + " the leave-one-record-out (jackknife) standard error is "
                             "more than twice the Gauss-Newton one, and is the one reported")
     fitted = {name: float(problem.reference[i] * np.exp(float(z[i]))) for i, name in enumerate(free)}
     parameters = {
-        name: Estimate(value=fitted[name], stderr=fitted[name] * math.sqrt(max(var_gn[i], var_jk[i])),
+        name: Estimate(value=fitted[name], stderr=fitted[name] * math.sqrt(np.nanmax([var_gn[i], var_jk[i]])),
                        start=values[name] * math.exp(float(z_start[i])),
                        stderr_gauss_newton=fitted[name] * math.sqrt(var_gn[i]),
                        stderr_jackknife=fitted[name] * math.sqrt(var_jk[i]))

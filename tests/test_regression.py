@@ -397,5 +397,6 @@ def test_regression_and_fit_results_read_alike_through_the_package_api():
     fitted = identification.Estimate(1.0, 0.1, start=2.0, stderr_gauss_newton=0.05, stderr_jackknife=0.1)
     assert fitted.to_json() == {"value": 1.0, "stderr": 0.1, "stderr_gauss_newton": 0.05, "stderr_jackknife": 0.1}
     assert fitted.get("start") == 2.0 and "start" in fitted and est.get("start") is None
+    assert dict(est) == {"value": est.value, "stderr": est.stderr} == est  # a read-only mapping too
     with pytest.raises(AttributeError):
         _ = identification.no_such_name
