@@ -747,14 +747,23 @@ def plot_map(frame: pd.DataFrame, x_key: str, y_key: str, *, title: str = "", ma
     wob_omega = {x_key, y_key} == {"operation.wob_n", "operation.omega_rad_s"}
     variant_1 = "variant" not in frame or (frame["variant"] == 1).all()
     if mark_table41 and wob_omega and variant_1:
+        points = {}
         for label, (wob, omega) in table41_points().items():
             px, py = (wob, omega) if x_key == "operation.wob_n" else (omega, wob)
             px, py = px * xf, py * yf
             if min(xe) <= px <= max(xe) and min(ye) <= py <= max(ye):
-                for ax in (ax_r, ax_s):
-                    ax.plot(px, py, "o", ms=6, mfc="w", mec="k", mew=1.0)
-                    ax.annotate(label, (px, py), xytext=(4, 4), textcoords="offset points", fontsize=7,
-                                color="k", bbox=dict(boxstyle="round,pad=0.1", fc="w", ec="none", alpha=0.7))
+                points[label] = (px, py)
+        span_x, span_y = max(xe) - min(xe), max(ye) - min(ye)
+        for label, (px, py) in points.items():
+            # Label to the right, unless another point sits just right of this one (sims 2 and 3
+            # share WOB_o 2 rad/s apart): then to the left, so that the labels do not overlap.
+            crowded = any(0 < qx - px < 0.1 * span_x and abs(qy - py) < 0.04 * span_y
+                          for other, (qx, qy) in points.items() if other != label)
+            offset, align = ((-4, 4), "right") if crowded else ((4, 4), "left")
+            for ax in (ax_r, ax_s):
+                ax.plot(px, py, "o", ms=6, mfc="w", mec="k", mew=1.0)
+                ax.annotate(label, (px, py), xytext=offset, textcoords="offset points", fontsize=7, ha=align,
+                            color="k", bbox=dict(boxstyle="round,pad=0.1", fc="w", ec="none", alpha=0.7))
     for ax in (ax_r, ax_s):
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)

@@ -43,7 +43,8 @@ def plot_trajectory(trajectory, *, omega0_rad_s: float, window_start_s: float, t
     else:
         axes[0].axhline(omega0_rad_s, color="C3", lw=0.8, ls="--", label="Ω_o imposed")
         axes[0].axhline(0.05 * omega0_rad_s, color="C1", lw=0.8, ls=":", label="stick threshold 0.05 Ω_o")
-        axes[0].legend(loc="upper right", fontsize=8, ncol=3)
+        # Omega sits near Omega_o, at 0 in a stick, anywhere in stick-slip: let matplotlib choose
+        axes[0].legend(loc="best", fontsize=8, ncol=3)
     axes[-1].set_xlabel("time [s]")
     if title:
         axes[0].set_title(title)

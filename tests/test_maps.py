@@ -352,6 +352,12 @@ def test_frame_layout_and_plot(reference_csv, table41_map):
     marked = {t.get_text() for t in regime_ax.texts}
     assert marked == {f"sim {k}" for k in range(1, 7)}
     assert regime_ax.get_legend() is not None and severity_ax.collections
+    # No two labels overlap (sims 2 and 3 share WOB_o, 2.13 rad/s apart: "sim 3" hid "sim 2").
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    for ax in (regime_ax, severity_ax):
+        boxes = [t.get_window_extent(renderer) for t in ax.texts if t.get_text().startswith("sim ")]
+        assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:]), ax.get_title()
 
 
 # --------------------------------------------------------------------------- validation
