@@ -4,34 +4,9 @@ Importing drilljax enables float64 in JAX (``jax_enable_x64``): the simulator
 accumulates the bit angle and position without bound, and the tests are float64.
 """
 
-import os
+from drilljax import _settings  # noqa: I001  (first: XLA flags before JAX's backend starts)
 
-# XLA:CPU runs each fusion of a while-loop body as a separate thunk (~30 ns
-# apiece) unless the loop is "small"; the default 1 KiB threshold excludes a
-# history of 1024 cells, and the step then costs ~1 us instead of ~40 ns.
-# XLA parses its flags lazily, so this holds if set before the first compile.
-_SMALL_LOOP_FLAG = "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1000000000"
-if "xla_cpu_small_while_loop_byte_threshold" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _SMALL_LOOP_FLAG).strip()
-
-# One XLA CPU device per core, so batches and maps run trajectories in parallel
-# (drilljax.batch). Set XLA_FLAGS yourself before importing drilljax to choose
-# another count; DRILLJAX_CPU_DEVICES=1 keeps JAX's default single CPU device.
-if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
-    _value = os.environ.get("DRILLJAX_CPU_DEVICES", "")
-    try:
-        _n = int(_value) if _value.strip() else (os.cpu_count() or 1)
-        if _n < 1:
-            raise ValueError
-    except ValueError:
-        raise SystemExit(f"drilljax: DRILLJAX_CPU_DEVICES = {_value!r}: expected a whole number of CPU devices "
-                         "(1 or more); unset it to use one per core") from None
-    if _n > 1:
-        os.environ["XLA_FLAGS"] += f" --xla_force_host_platform_device_count={_n}"
-
-import jax  # noqa: E402
-
-jax.config.update("jax_enable_x64", True)
+_settings.apply()
 
 from drilljax.analysis import trajectory_frame  # noqa: E402
 from drilljax.batch import batch_params, simulate_batch  # noqa: E402

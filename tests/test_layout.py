@@ -4,10 +4,13 @@ the command line reaches identification's commands through entry points (pyproje
 from __future__ import annotations
 
 import ast
+import os
 import subprocess
 import sys
 import textwrap
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -47,6 +50,32 @@ def test_importing_drilljax_and_simulating_loads_no_identification_module():
     """)
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, check=True)
     assert done.stdout.strip().splitlines()[-1] == "[]"
+
+
+@pytest.mark.parametrize("jax_first", [False, True])
+def test_xla_flags_are_set_before_jax_starts_and_never_after(jax_first):
+    # Set after JAX's backend has started, XLA_FLAGS would do nothing: drilljax warns instead.
+    script = textwrap.dedent(f"""
+        import os, warnings
+        os.environ.pop("XLA_FLAGS", None)
+        warnings.simplefilter("always")
+        import jax
+        if {jax_first}:
+            jax.devices()
+        with warnings.catch_warnings(record=True) as caught:
+            import drilljax
+        print(repr(os.environ.get("XLA_FLAGS")), jax.config.jax_enable_x64, len(jax.devices()))
+        print([str(w.message)[:60] for w in caught if issubclass(w.category, RuntimeWarning)])
+    """)
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "DRILLJAX_CPU_DEVICES")}
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, check=True,
+                          env={**env, "DRILLJAX_CPU_DEVICES": "2"})
+    flags, warned = done.stdout.strip().splitlines()[-2:]
+    if jax_first:
+        assert flags == "None True 1" and "imported after JAX started its backend" in warned, done.stdout
+    else:
+        assert "xla_cpu_small_while_loop_byte_threshold" in flags and flags.endswith("True 2"), done.stdout
+        assert warned == "[]", done.stdout
 
 
 def test_the_code_passes_ruff():
