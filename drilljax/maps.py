@@ -756,9 +756,10 @@ def plot_map(frame: pd.DataFrame, x_key: str, y_key: str, *, title: str = "", ma
         span_x, span_y = max(xe) - min(xe), max(ye) - min(ye)
         for label, (px, py) in points.items():
             # Label to the right, unless another point sits just right of this one (sims 2 and 3
-            # share WOB_o 2 rad/s apart): then to the left, so that the labels do not overlap.
-            crowded = any(0 < qx - px < 0.1 * span_x and abs(qy - py) < 0.04 * span_y
-                          for other, (qx, qy) in points.items() if other != label)
+            # share WOB_o 2 rad/s apart) or the axes end there: then to the left.
+            crowded = max(xe) - px < 0.1 * span_x or any(
+                0 < qx - px < 0.1 * span_x and abs(qy - py) < 0.04 * span_y
+                for other, (qx, qy) in points.items() if other != label)
             offset, align = ((-4, 4), "right") if crowded else ((4, 4), "left")
             for ax in (ax_r, ax_s):
                 ax.plot(px, py, "o", ms=6, mfc="w", mec="k", mew=1.0)

@@ -358,6 +358,16 @@ def test_frame_layout_and_plot(reference_csv, table41_map):
     for ax in (regime_ax, severity_ax):
         boxes = [t.get_window_extent(renderer) for t in ax.texts if t.get_text().startswith("sim ")]
         assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:]), ax.get_title()
+    # Near the right edge a label goes left of its point, inside the axes (sim 1 at 63.83 rad/s
+    # on a grid that ends at 65 rad/s ran past the frame).
+    edge = pd.concat([table41_map, table41_map[table41_map[OMEGA] == 63.83].assign(**{OMEGA: 65.0})])
+    fig = plot_map(edge, OMEGA, WOB)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes[:2]:
+        frame_box = ax.get_window_extent(renderer)
+        boxes = [t.get_window_extent(renderer) for t in ax.texts if t.get_text().startswith("sim ")]
+        assert boxes and all(frame_box.x0 <= b.x0 and b.x1 <= frame_box.x1 for b in boxes), ax.get_title()
 
 
 # --------------------------------------------------------------------------- validation
