@@ -66,7 +66,7 @@ F(x) = (WOB, TOB) of eq. 3.3-3.11 are a closure over the angular history.
     scale with the kick. Tangents: the root is cut from differentiation and one
     differentiable Newton step follows, the implicit-function-theorem derivative (jvp,
     jacfwd and grad all work).
-    Cost: ~2.3x an Euler step on the CPU (docs/integration.md), against ~1.5x for
+    Cost: 2.0-2.6x an Euler step on the CPU (docs/integration.md), against ~1.5x for
     imex-euler, so imex-euler stays the lab default. Still linearised: S(d) (bit bounce)
     and S(Omega), F(Omega) (a stick); and G's theta column, the history's slope, jumps at
     every cell boundary, so on a limit cycle the tangent of a window mean is ~5 % off
