@@ -468,7 +468,7 @@ def _is_traced(tree) -> bool:
 
 
 def simulate(params, settings: Settings, *, progress: bool = False, check: bool = True,
-             chunk_samples: int = 0) -> Trajectory:
+             chunk_samples: int = 0, throw: bool = False) -> Trajectory:
     """Simulate one parameter set; the single public entry (cf. diffrax's ``diffeqsolve``).
 
     Args:
@@ -487,6 +487,10 @@ def simulate(params, settings: Settings, *, progress: bool = False, check: bool 
         naming its time and state. Under ``jit``/``vmap``/``jacfwd`` the caller
         reads ``trajectory.fault`` instead.
       chunk_samples: samples per chunk when ``progress`` (0: about 1 % of the run).
+      throw: under ``jit``/``vmap``/``jacfwd`` too, raise at run time if the run faulted (a host
+        callback after the run; JAX wraps the ``SimulationError``, the fault and its time, in
+        its runtime error). Off by default, as maps, batches and fits read
+        ``trajectory.fault`` and go on; the eager ``check`` gives the full message with the state.
 
     Returns:
       ``Trajectory`` with samples every ``settings.save_every`` steps.
@@ -497,7 +501,11 @@ def simulate(params, settings: Settings, *, progress: bool = False, check: bool 
     if type(params).__name__ != expected:
         raise TypeError(f"variant {settings.variant} needs {expected}, got {type(params).__name__}")
     if _is_traced(params):
-        return _simulate_pure(params, settings)
+        trajectory = _simulate_pure(params, settings)
+        if throw:
+            jax.debug.callback(functools.partial(_throw_on_fault, settings.dt_s), trajectory.fault.step,
+                               trajectory.fault.code)
+        return trajectory
     params = _as_arrays(params)
     trajectory = _simulate_chunked(params, settings, chunk_samples, progress=progress)
     if check:
@@ -538,6 +546,17 @@ def _simulate_chunked(params, settings: Settings, chunk_samples: int, *, progres
                 break  # stop at the chunk that faulted; raise_on_fault reports it
     samples = {k: jnp.concatenate([p[k] for p in pieces]) for k in pieces[0]}
     return _assemble_jit(params, carry[1], samples, 0, settings)
+
+
+def _throw_on_fault(dt_s: float, step, code) -> None:
+    """``simulate(throw=True)``'s host callback: raise ``SimulationError`` if any member faulted."""
+    step, code = np.atleast_1d(np.asarray(step)), np.atleast_1d(np.asarray(code))
+    faulted = np.flatnonzero(step >= 0)
+    if faulted.size:
+        i = int(faulted[0])
+        where = f" (member {i} of {step.size}; {faulted.size} faulted)" if step.size > 1 else ""
+        raise SimulationError(f"simulation faulted at t = {int(step[i]) * dt_s:.6g} s (step {int(step[i])}): "
+                              f"{FAULTS[int(code[i])]}{where}. Run it eagerly (simulate without jit) for the state.")
 
 
 def raise_on_fault(trajectory: Trajectory, settings: Settings) -> None:

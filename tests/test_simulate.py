@@ -209,6 +209,21 @@ def test_nonfinite_state_stops_with_time_and_state(sim2):
     assert "reduce numerics.dt_s" in msg
 
 
+def test_throw_raises_under_jit_and_vmap_and_changes_nothing_else(sim2):
+    # Under jit the eager check cannot run; throw=True raises from a host callback instead.
+    settings = sim2.replace({"numerics.duration_s": 0.1}).settings
+    bad = sim2.params._replace(sigma_pa=float("nan"))
+    rop = jax.jit(lambda p: simulate(p, settings, throw=True).summary.rop_m_s)
+    with pytest.raises(Exception, match=r"simulation faulted at t = 0 s \(step 0\): non-finite state"):
+        rop(bad).block_until_ready()
+    batch = drilljax.batch_params(sim2.params, sigma_pa=jnp.array([sim2.params.sigma_pa, float("nan")]))
+    with pytest.raises(Exception, match="simulation faulted"):
+        jax.jit(jax.vmap(lambda p: simulate(p, settings, throw=True).summary.rop_m_s))(batch).block_until_ready()
+    quiet = jax.jit(lambda p: simulate(p, settings).summary.rop_m_s)
+    assert float(rop(sim2.params)) == float(quiet(sim2.params))
+    assert np.isnan(float(quiet(bad)))  # throw=False (the default): the caller reads trajectory.fault
+
+
 def test_runaway_stops_a_progress_run_at_its_first_chunk(sim2):
     # An absurd weight (1e306 N on a 1.2 kg string) runs away within the first step.
     p = sim2.params._replace(mass_kg=1.2, wob_n=1e306)
