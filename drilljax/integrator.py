@@ -272,7 +272,8 @@ def _switched_step(dt_s, state, switched: Switched, split, columns, gradients, f
     root of w + kappa sigmoid(w) = W0 (increasing in w: more friction, smaller V+) lies in
     [W0 - kappa, W0] and is found by Newton's method (below). The cost over imex-euler is a
     second right-hand side of the m x m solve, a few dot products (sparse where the model
-    names the fields its forces enter, ``forced``) and four sigmoids.
+    names the fields its forces enter, ``forced``) and the sigmoids of the root: one where it
+    is converged at its guess (most steps), three where it iterates, more on the safe path.
     """
     m = len(columns)
     _, b_forces = split
@@ -313,7 +314,7 @@ def _switched_step(dt_s, state, switched: Switched, split, columns, gradients, f
     # reach round-off (measured over 2e6 random (W0, kappa), kappa up to 1e4: 10). Both
     # paths give the root to round-off, so the choice leaves the step a smooth function
     # of the start. On the CPU a float64 sigmoid costs ~40 ns and a lax.while_loop in the
-    # scan body ~450 ns per step; the cond costs little where the safe path is unused.
+    # scan body ~450 ns per step, hence the unrolled iterations behind two lax.conds.
     w0_f, kappa_f = jax.lax.stop_gradient((w0, jnp.maximum(kappa, 0.0)))
 
     def converged(w, s):  # Newton's next step from w (with s = sigmoid(w)) is below the tolerance

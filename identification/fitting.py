@@ -863,14 +863,14 @@ def jackknife_covariance(jac, r, clusters):
     full_step = -np.linalg.solve(jtj, gradient)
     deltas = []
     undetermined = np.zeros(p, bool)
+    scale = np.outer(np.sqrt(np.diag(jtj)), np.sqrt(np.diag(jtj)))
     for g in labels:
         rows = clusters == g
         jg = jac[rows]
         reduced = jtj - jg.T @ jg
         # The reduced matrix's null space, relative to the full one's scale: the parameter
         # combinations that nothing but record g informs.
-        scale = np.sqrt(np.diag(jtj))
-        w, v = np.linalg.eigh(reduced / np.outer(scale, scale))
+        w, v = np.linalg.eigh(reduced / scale)
         null = w <= 1e-12 * w.max()
         if null.any():
             undetermined |= np.abs(v[:, null]).max(axis=1) > 1e-6
