@@ -109,7 +109,10 @@ def main(argv=None) -> int:
         record = collect(Path(tmp), fit=not args.no_fit)
     Path(args.out).write_text(json.dumps(record, indent=1, sort_keys=True))
     if args.compare:
-        rows = _differences(json.loads(Path(args.compare).read_text()), record)
+        before = json.loads(Path(args.compare).read_text())
+        if args.no_fit:
+            before.pop("fit", None)
+        rows = _differences(before, record)
         print("\n".join(rows[:200]) if rows else "bit-identical: every recorded number")
         return 1 if rows else 0
     return 0
