@@ -7,6 +7,7 @@ either the old file (or none) or the complete new one is there.
 from __future__ import annotations
 
 import contextlib
+import io
 import json
 import math
 import os
@@ -66,9 +67,19 @@ def write_csv(path, frame) -> Path:
     return Path(path)
 
 
+def render_figure(figure, dpi: int = 120, fmt: str = "png") -> bytes:
+    """A matplotlib figure as the bytes of an image file: the one place figures are rendered (120 dpi,
+    tight bounding box), for :func:`save_figure` and for output sets built in memory first."""
+    buffer = io.BytesIO()
+    figure.savefig(buffer, dpi=dpi, bbox_inches="tight", format=fmt)
+    return buffer.getvalue()
+
+
 def save_figure(path, figure, dpi: int = 120) -> Path:
+    """A figure as an image file (format from the suffix, default PNG), atomically."""
+    data = render_figure(figure, dpi, Path(path).suffix.lstrip(".") or "png")
     with atomic_path(path) as tmp:
-        figure.savefig(tmp, dpi=dpi, bbox_inches="tight", format=Path(path).suffix.lstrip(".") or "png")
+        Path(tmp).write_bytes(data)
     return Path(path)
 
 

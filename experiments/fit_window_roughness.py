@@ -34,7 +34,7 @@ import pandas as pd  # noqa: E402
 import drilljax  # noqa: E402
 from experiments import common  # noqa: E402
 from identification.data import load_drilloff_series  # noqa: E402
-from identification.fitting import FEATURES, FitOptions, _Problem  # noqa: E402
+from identification.fitting import FEATURES, FitOptions, FitProblem  # noqa: E402
 from identification.synthetic import make_lab_dataset  # noqa: E402
 
 # The true rig of the roughness study (the old identification study's; that study now draws its truths).
@@ -56,7 +56,7 @@ def scan(data_dir: Path, true, start_s, taper: str, z: np.ndarray):
         dataset = load_drilloff_series(data_dir / "drilloff.csv", steady_start_s=start_s)
     # The records are drilljax's own, from its own start: compare at their own times (settle_s 0),
     # so the scan sees the window's effect alone.
-    problem = _Problem(true, dataset, None, ("epsilon_pa",), FitOptions(window_taper=taper, settle_s=0.0),
+    problem = FitProblem(true, dataset, None, ("epsilon_pa",), FitOptions(window_taper=taper, settle_s=0.0),
                        {"epsilon_pa": float(true.params.epsilon_pa)})
     values = np.stack([problem.drilloff(jnp.asarray([zi]), jacobian=False)[0] for zi in z])
     return list(dataset), values

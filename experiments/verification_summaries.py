@@ -30,7 +30,10 @@ VOLATILE = ("time", "wall", "elapsed", "date", "path", "created", "version", "se
 
 
 def _exact(value):
-    """A JSON value with every float as its exact hex (NaN and inf spelled out)."""
+    """A JSON value with every float as its exact hex (NaN and inf spelled out), and the checkout's own
+    path as ``<repo>`` (so that two checkouts compare)."""
+    if isinstance(value, str):
+        return value.replace(str(REPO), "<repo>")
     if isinstance(value, float):
         return value.hex() if math.isfinite(value) else repr(value)
     if isinstance(value, dict):

@@ -8,7 +8,8 @@ The public API (imported on first use, so that ``drilljax --help`` does not load
 - the closed-form regression (eq. 5.1-5.4): :func:`regress`, :class:`RegressionResult`,
   :class:`RegressionError`;
 - the fit of the lab-rig model: :func:`fit`, :class:`FitOptions`, :class:`FitResult`,
-  :class:`FitError`, :func:`default_free`, :func:`jackknife_covariance`;
+  :class:`FitError`, :func:`default_free`, :func:`jackknife_covariance`, and :class:`FitProblem`, the
+  fit's model of a dataset (its features, residuals and sensitivities at any parameters);
 - :class:`Estimate`: what ``result.parameters[name]`` holds for both (``.value``, ``.stderr``);
   each result's ``to_frame()`` is the parameter table.
 """
@@ -28,6 +29,7 @@ _EXPORTS = {
     "FitOptions": "identification.fitting",
     "FitResult": "identification.fitting",
     "FitError": "identification.fitting",
+    "FitProblem": "identification.fitting",
     "default_free": "identification.fitting",
     "jackknife_covariance": "identification.fitting",
     "Estimate": "identification._estimates",

@@ -80,15 +80,13 @@ def run_regression(summary_path, config, out_dir, *, steady_start_s=None, figure
     return result
 
 
-def _render_png(fig, dpi: int = 120) -> bytes:
-    import io as _io
-
+def _render_png(fig) -> bytes:
     import matplotlib.pyplot as plt
 
+    from drilljax import outputs
+
     try:
-        buffer = _io.BytesIO()
-        fig.savefig(buffer, dpi=dpi, bbox_inches="tight", format="png")
-        return buffer.getvalue()
+        return outputs.render_figure(fig)
     finally:
         plt.close(fig)
 

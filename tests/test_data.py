@@ -928,8 +928,8 @@ def test_head_vibration_spread_ignores_the_rotor_unbalance():
 def test_spread_standard_error_matches_monte_carlo():
     # The fit's floor on the sigma of a spread feature (its white-noise standard error) against the
     # scatter of the estimate over noise draws, for a vibration well above and one lost in the noise.
+    from identification._features import spread_standard_error
     from identification.estimators import effective_samples, vibration_std, window_taper
-    from identification.fitting import _spread_standard_error
 
     rng = np.random.default_rng(11)
     t = np.arange(0.0, 1.0, 1e-3)
@@ -939,5 +939,5 @@ def test_spread_standard_error_matches_monte_carlo():
         signal = amplitude * np.sin(TWO_PI * 15.5 * t)
         draws = [vibration_std(t, signal + rng.normal(0, noise, t.size), w) for _ in range(400)]
         s = float(np.mean(draws))
-        predicted = _spread_standard_error(s, noise**2, float(effective_samples(w)))
+        predicted = spread_standard_error(s, noise**2, float(effective_samples(w)))
         assert 0.5 < predicted / np.std(draws) < 2.0, amplitude

@@ -14,7 +14,7 @@ from helpers import preset_config
 from drilljax import lab_rig
 from drilljax.drops import simulate_drop
 from identification.data import load_drop_tests
-from identification.fitting import FitOptions, _Problem, drop_weight_n, fit
+from identification.fitting import FitOptions, FitProblem, drop_weight_n, fit
 
 DT = 1e-5
 
@@ -136,7 +136,7 @@ def test_a_manifest_weight_changes_the_drop(weighted_drops):
     start = {"rack_pinion_ns_m": 190.0}
     sims = []
     for drops in (plain, heavy):
-        problem = _Problem(true, None, drops, free, FitOptions(), start)
+        problem = FitProblem(true, None, drops, free, FitOptions(), start)
         sim, _ = problem.drop(problem.drop_data[0], jnp.zeros(1), jacobian=False)
         sims.append(sim)
     np.testing.assert_allclose(sims[0], problem.drop_data[0]["measured"], rtol=1e-9, atol=1e-15)

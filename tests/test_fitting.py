@@ -13,7 +13,7 @@ from helpers import preset_config
 from drilljax.drops import simulate_drop
 from drilljax.lab_rig import friction_band_dt_limit_s
 from identification.data import SteadyDetection, load_drilloff_series, load_drop_tests
-from identification.fitting import FIT_PARAMETERS, FitError, FitOptions, _Problem, fit
+from identification.fitting import FIT_PARAMETERS, FitError, FitOptions, FitProblem, fit
 from identification.synthetic import SensorNoise, make_lab_dataset
 
 # Drops fall under rig.weight_top_n (362.47 N), whatever operation.applied_weight_n (SPEC §5).
@@ -88,7 +88,7 @@ def test_simulated_sensors_reproduce_noise_free_data_at_the_truth(tmp_path, pres
         warnings.simplefilter("ignore")
         ds = load_drilloff_series(tmp_path / "drilloff.csv")
     free = ("epsilon_pa", "zeta")
-    problem = _Problem(cfg, ds, None, free, FitOptions(settle_s=0.0),
+    problem = FitProblem(cfg, ds, None, free, FitOptions(settle_s=0.0),
                        {n: float(getattr(cfg.params, n)) for n in free})
     value, _, _, _ = problem.drilloff(jax.numpy.zeros(2), jacobian=False)
     measured = problem.measured
@@ -214,10 +214,10 @@ def test_rigid_tool_chaos_of_explicit_euler_is_refused_and_gone_with_imex_euler(
         warnings.simplefilter("ignore")
         ds = load_drilloff_series(tmp_path / "stiff" / "drilloff.csv")
     free = ("epsilon_pa",)
-    problem = _Problem(stiff, ds, None, free, SAME_START, {"epsilon_pa": stiff.params.epsilon_pa})
-    spread, shrink = problem.measure_chaos(jax.numpy.zeros(1))
-    assert np.all(spread[:, :3] < 1e-3)
-    assert np.all(shrink < 0.2)  # moves in proportion to the kick: smooth, not chaotic
+    problem = FitProblem(stiff, ds, None, free, SAME_START, {"epsilon_pa": stiff.params.epsilon_pa})
+    chaos = problem.measure_chaos(jax.numpy.zeros(1))
+    assert np.all(chaos.relative[:, :3] < 1e-3)
+    assert np.all(chaos.shrink < 0.2)  # moves in proportion to the kick: smooth, not chaotic
 
 
 def test_a_forward_derivative_that_disagrees_with_the_secant_marks_the_test_rough(small_dataset):
@@ -225,18 +225,18 @@ def test_a_forward_derivative_that_disagrees_with_the_secant_marks_the_test_roug
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds = load_drilloff_series(out / "drilloff.csv")
-    problem = _Problem(true, ds, None, ("sigma_pa",), SAME_START, {"sigma_pa": true.params.sigma_pa})
+    problem = FitProblem(true, ds, None, ("sigma_pa",), SAME_START, {"sigma_pa": true.params.sigma_pa})
     z = jax.numpy.zeros(1)
     value, jac, _, methods = problem.drilloff(z, jacobian=True)
     smooth = [i for i, m in enumerate(methods) if m == "forward-mode"]
     assert smooth, methods  # sigma: the friction line, smooth wherever the bit keeps contact
-    np.testing.assert_allclose(jac[smooth, :3, 0], problem._secant(z, smooth, value[smooth])[:, :3, 0], rtol=0.05,
+    np.testing.assert_allclose(jac[smooth, :3, 0], problem.secant(z, smooth, value[smooth])[:, :3, 0], rtol=0.05,
                                atol=1e-9)
 
     # A secant three times the forward-mode derivative: the response is "rough".
-    fresh = _Problem(true, ds, None, ("sigma_pa",), SAME_START, {"sigma_pa": true.params.sigma_pa})
-    real = fresh._secant
-    fresh._secant = lambda zz, tests, value: 3.0 * real(zz, tests, value)
+    fresh = FitProblem(true, ds, None, ("sigma_pa",), SAME_START, {"sigma_pa": true.params.sigma_pa})
+    real = fresh.secant
+    fresh.secant = lambda zz, tests, value: 3.0 * real(zz, tests, value)
     _, jac, _, methods = fresh.drilloff(z, jacobian=True)
     for i in smooth:
         assert methods[i].startswith("secant") and "rough response" in methods[i]
@@ -260,9 +260,9 @@ def test_the_forward_secant_agrees_with_the_central_one_to_its_order(small_datas
     z = jax.numpy.zeros(2)
     jacs = {}
     for scheme in ("forward", "central"):
-        problem = _Problem(true, ds, None, free, dataclasses.replace(SAME_START, secant=scheme), start)
+        problem = FitProblem(true, ds, None, free, dataclasses.replace(SAME_START, secant=scheme), start)
         value, _, _, _ = problem.drilloff(z, jacobian=False)
-        jacs[scheme] = problem._secant(z, list(range(len(ds))), value)[:, :3]
+        jacs[scheme] = problem.secant(z, list(range(len(ds))), value)[:, :3]
     scale = np.abs(jacs["central"]).max()
     assert np.abs(jacs["forward"] - jacs["central"]).max() < 0.03 * scale
     assert np.abs(jacs["forward"] - jacs["central"]).max() > 0  # two different schemes
@@ -291,7 +291,7 @@ def test_the_shipped_examples_statistics_are_reproduced_at_the_truth():
         ds = load_drilloff_series(root / "drilloff.csv")
     cfg = load_config(root / "rig.toml")
     free = FIT_PARAMETERS
-    problem = _Problem(cfg, ds, None, free, FitOptions(), {name: truth[name] for name in free})
+    problem = FitProblem(cfg, ds, None, free, FitOptions(), {name: truth[name] for name in free})
     value, _, fault, _ = problem.drilloff(np.zeros(len(free)), jacobian=False)
     assert np.all(np.asarray(fault) < 0)  # -1: no fault (no non-finite state)
     relative = np.abs(value / problem.measured - 1.0)
@@ -317,7 +317,7 @@ def test_the_compared_statistics_do_not_depend_on_the_records_start(tmp_path):
             warnings.simplefilter("ignore")
             ds = load_drilloff_series(folder / "drilloff.csv", steady_start_s=5.0)
         free = ("epsilon_pa",)
-        problem = _Problem(cfg, ds, None, free, FitOptions(settle_s=6.0), {"epsilon_pa": cfg.params.epsilon_pa})
+        problem = FitProblem(cfg, ds, None, free, FitOptions(settle_s=6.0), {"epsilon_pa": cfg.params.epsilon_pa})
         value, _, _, _ = problem.drilloff(jax.numpy.zeros(1), jacobian=False)
         measured.append(problem.measured[0])
     simulated = value[0]
@@ -337,9 +337,9 @@ def test_the_step_error_estimate_matches_a_finer_step(small_dataset):
     free = ("epsilon_pa",)
     start = {"epsilon_pa": float(true.params.epsilon_pa)}
     z = np.zeros(1)
-    problem = _Problem(true, ds, None, free, SAME_START, start)
+    problem = FitProblem(true, ds, None, free, SAME_START, start)
     e = problem.step_error(z)
-    quarter = _Problem(true.replace({"numerics.dt_s": true.dt_s / 4}), ds, None, free, SAME_START, start)
+    quarter = FitProblem(true.replace({"numerics.dt_s": true.dt_s / 4}), ds, None, free, SAME_START, start)
     coarse = problem.drilloff(z, jacobian=False)[0]
     reference = 4.0 / 3.0 * (coarse - quarter.drilloff(z, jacobian=False)[0])
     m = problem.mask
@@ -406,13 +406,11 @@ def test_the_beat_of_the_limit_cycle_is_in_the_sigmas(tmp_path):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             ds = load_drilloff_series(folder / "drilloff.csv", steady_start_s=9.0)
-        problem = _Problem(cfg, ds, None, ("epsilon_pa",), FitOptions(), {"epsilon_pa": cfg.params.epsilon_pa})
+        problem = FitProblem(cfg, ds, None, ("epsilon_pa",), FitOptions(), {"epsilon_pa": cfg.params.epsilon_pa})
         measured.append(problem.measured[0])
-    problem.measure_chaos(jax.numpy.zeros(1))  # sets the phase scatter at the start
-    scatter = problem.phase[0]
+    scatter = problem.measure_chaos(jax.numpy.zeros(1)).phase[0]  # the beat's scatter at the start
     assert scatter[3] > 0.005 * measured[0][3]  # the beat moves a 3 s window's deflection spread
     assert np.all(np.abs(measured[0] - measured[1]) <= 3.0 * np.sqrt(2.0) * scatter)
-    single = _Problem(cfg, ds, None, ("epsilon_pa",), dataclasses.replace(FitOptions(), phase_windows=1),
+    single = FitProblem(cfg, ds, None, ("epsilon_pa",), dataclasses.replace(FitOptions(), phase_windows=1),
                       {"epsilon_pa": cfg.params.epsilon_pa})
-    single.measure_chaos(jax.numpy.zeros(1))
-    assert np.all(single.phase == 0.0)  # one window has no scatter to offer: the old fit's sigmas
+    assert np.all(single.measure_chaos(jax.numpy.zeros(1)).phase == 0.0)

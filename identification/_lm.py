@@ -1,0 +1,188 @@
+"""Levenberg-Marquardt for the fit: the optax step, and the pass that owns its state and rules.
+
+The loss is L(z) = 1/2 r(z)^T r(z), residuals in units of their sigmas. A pass repeats
+
+    step  = -(J^T J + lambda diag(J^T J))^-1 J^T r,  scaled down as a whole to |step|_inf <= max_step
+    z_try = z + step;  accept if L(z_try) < L(z) (lambda / 3), else reject (lambda x 4)
+
+and stops on the first of its rules (:func:`levenberg_marquardt`), each a statistical statement
+where the sigmas are honest: a predicted or an achieved gain in 1/2 chi^2 below what moves the
+parameters by a small fraction of a standard error is nothing to go on.
+
+The model is the caller's: ``evaluate(z, jacobian) -> (r, J or None, info)``. A pass returns
+its end as an :class:`LMPass` and changes nothing else.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+__all__ = ["LMState", "LMPass", "scale_by_levenberg_marquardt", "levenberg_marquardt"]
+
+
+class LMState(NamedTuple):
+    damping: jax.Array
+
+
+def scale_by_levenberg_marquardt(initial_damping: float = 1e-3,
+                                 max_step: float = math.inf) -> optax.GradientTransformationExtraArgs:
+    """Levenberg-Marquardt as an optax transformation.
+
+    ``update(grads, state, params, *, hessian, improved)`` turns the loss gradient
+    g = J^T r into the step -(J^T J + lambda diag(J^T J))^-1 g, scaled down as a whole
+    (its direction kept) where its largest component exceeds ``max_step``. ``improved``
+    (did the last step lower the loss?) adapts lambda: /3 on success, x4 on failure.
+    """
+
+    def init(params):
+        del params
+        return LMState(jnp.asarray(initial_damping, jnp.float64))
+
+    def update(grads, state, params=None, *, hessian, improved=True, **_):
+        del params
+        damping = jnp.where(improved, state.damping / 3.0, state.damping * 4.0)
+        diag = jnp.diag(hessian)
+        system = hessian + damping * jnp.diag(jnp.where(diag > 0, diag, 1.0))
+        step = -jnp.linalg.solve(system, grads)
+        largest = jnp.max(jnp.abs(step))
+        step = step * jnp.minimum(1.0, max_step / jnp.maximum(largest, 1e-300))
+        return step, LMState(damping)
+
+    return optax.GradientTransformationExtraArgs(init, update)
+
+
+class LMPass(NamedTuple):
+    """The end of one pass: the point, its residuals and Jacobian, the model's ``info`` there, and how it ended.
+
+    ``losses``: 1/2 chi^2 at every point where a Jacobian was taken, in order (the start first).
+    ``steps``: the steps tried (accepted or rejected).
+    """
+
+    z: jax.Array
+    r: np.ndarray
+    jac: np.ndarray
+    info: dict
+    converged: bool
+    steps: int
+    reason: str
+    losses: list
+
+
+def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance: float, loss_resolution: float,
+                        initial_damping: float, max_step: float, broyden: bool = False,
+                        say: Callable[[str], None] = lambda text: None, label: str = "", first: int = 1) -> LMPass:
+    """One Levenberg-Marquardt pass from z.
+
+    Args:
+      evaluate: ``(z, jacobian: bool) -> (r, J, info)``, residuals shape (n,), J shape (n, p)
+        (None unless asked), ``info`` the model's own record of the point (returned for the last).
+      z: start, shape (p,).
+      max_iterations: steps at most.
+      tolerance: stop where Gauss-Newton's predicted decrease is below ``tolerance`` x loss (and
+        1e-3), or where both the relative decrease and the largest step component are below it.
+      loss_resolution: stop at an accepted step that gains less than this in 1/2 chi^2, or a
+        rejected one that changes it by less: a statistically insignificant change either way.
+      initial_damping, max_step: of :func:`scale_by_levenberg_marquardt`.
+      broyden: trial points are evaluated with ``jacobian="cheap"``: the model returns the rows
+        it can afford (forward mode) and NaN for the rest (its secant rows, p simulations each).
+        At an accepted point those rows come from Broyden's rank-one update of the last
+        Jacobian; a true Jacobian is evaluated again where a step is rejected on an updated
+        one, where a rule would stop on one, and at the end of the pass.
+      say: where the log goes, a line at a time; ``label`` heads it, and its steps are
+        numbered from ``first`` (the passes of one fit continue one count).
+
+    The rules, in the order they are checked:
+
+    1. the predicted gain is below the tolerance: nothing left to gain (on chaotic tests the
+       loss is noisy at that level; with unit sigmas a gain of 1e-3 moves the parameters by
+       ~0.05 standard errors);
+    2. an accepted step gains less than ``loss_resolution``: on a rough response the
+       Gauss-Newton model keeps promising more than the wiggles let it take, and creeping on
+       costs a Jacobian per step;
+    3. the relative decrease and the step are below the tolerance;
+    4. a rejected step within ``loss_resolution`` of the loss: flat (or rough) at this scale;
+    5. the damping passes 1e6: no direction lowers the loss, the minimum within round-off.
+    """
+    opt = scale_by_levenberg_marquardt(initial_damping, max_step)
+    state = opt.init(z)
+    r, jac, info = evaluate(z, True)
+    fresh = True  # J was evaluated at z, not updated (broyden)
+    loss = 0.5 * float(r @ r)
+    losses = [loss]
+    improved = True
+    converged = False
+    tried = 0
+    reason = f"{max_iterations} steps"
+    say(f"{label}: loss {loss:.6g} (1/2 chi^2)")
+
+    def refresh():
+        # A rule that would stop, or a rejected step, on an updated Jacobian is no verdict on the
+        # point: evaluate the Jacobian there, and step again at the same damping.
+        nonlocal r, jac, info, fresh, state, improved
+        r, jac, info = evaluate(z, True)
+        fresh = True
+        say("    (Jacobian evaluated afresh)")
+        improved = True  # the next update divides the damping by 3: multiply it by 3 first
+        state = state._replace(damping=state.damping * 3.0)
+
+    for _ in range(max_iterations):
+        grad = jnp.asarray(jac.T @ r)
+        hess = jnp.asarray(jac.T @ jac)
+        step, state = opt.update(grad, state, z, hessian=hess, improved=improved)
+        predicted = -float(grad @ step) - 0.5 * float(step @ (hess @ step))
+        if improved and predicted < max(tolerance * loss, 1e-3):
+            if not fresh:
+                refresh()
+                continue
+            converged, reason = True, "the predicted gain is below the tolerance"
+            break
+        z_try = optax.apply_updates(z, step)
+        tried += 1
+        r_try, jac_try, info_try = evaluate(z_try, "cheap" if broyden else False)
+        loss_try = 0.5 * float(r_try @ r_try)
+        improved = bool(np.isfinite(loss_try) and loss_try < loss)
+        say(f"  step {first + tried - 1}: loss {loss:.6g} -> {loss_try:.6g}, "
+            + ("accepted" if improved else f"rejected (the loss would rise), damping now {float(state.damping):.2g}"))
+        if improved:
+            decrease = (loss - loss_try) / max(loss, 1e-300)
+            significant = loss - loss_try >= loss_resolution
+            small = decrease < tolerance and float(jnp.max(jnp.abs(step))) < 1e3 * tolerance
+            z = z_try
+            if broyden and significant and not small:
+                # The rows the model could not afford (NaN: its secant rows) by Broyden's rank-one
+                # update, J+ = J + (r+ - r - J s) s^T / (s^T s): exact along the step just taken.
+                stale = ~np.all(np.isfinite(jac_try), axis=1)
+                update = jac + np.outer(r_try - r - jac @ np.asarray(step), np.asarray(step)) / float(step @ step)
+                jac = np.where(stale[:, None], update, jac_try)
+                r, info, fresh = r_try, info_try, not stale.any()
+            else:
+                r, jac, info = evaluate(z, True)
+                fresh = True
+            if not significant:
+                losses.append(0.5 * float(r @ r))
+                converged, reason = True, f"a gain below {loss_resolution:g} in 1/2 chi^2"
+                break
+            loss = 0.5 * float(r @ r)
+            losses.append(loss)
+            if small:
+                converged, reason = True, "the relative decrease and the step are below the tolerance"
+                break
+        elif not fresh:
+            refresh()
+        elif abs(loss_try - loss) < loss_resolution:
+            converged, reason = True, f"a rejected step within {loss_resolution:g} of the loss: flat there"
+            break
+        elif float(state.damping) > 1e6:
+            converged, reason = True, "no direction lowers the loss (damping above 1e6)"
+            break
+    if not fresh:  # the pass ends where its Jacobian is the model's, for the errors computed from it
+        r, jac, info = evaluate(z, True)
+    say(f"  {'converged' if converged else 'NOT converged'} at loss {0.5 * float(r @ r):.6g} after {tried} "
+        f"step{'s' if tried != 1 else ''}: {reason}")
+    return LMPass(z, r, jac, info, converged, tried, reason, losses)

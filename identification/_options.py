@@ -1,0 +1,122 @@
+"""The fit's options (:class:`FitOptions`): iteration, Jacobian, window and error knobs, each with its reason."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from identification import estimators
+
+__all__ = ["FitOptions"]
+
+
+@dataclasses.dataclass(frozen=True)
+class FitOptions:
+    """Knobs of the fit.
+
+    max_iterations: Levenberg-Marquardt iterations per pass (two passes: the second
+      after re-estimating each residual group's sigma).
+    tolerance: converged when the relative loss decrease and the largest step in z
+      fall below it.
+    loss_resolution: converged when a step changes 1/2 chi^2 (residuals in units of
+      their sigmas) by less than this, up or down: the parameters then move by ~0.1
+      standard errors, statistically nothing.
+    secant: "forward" (default): the secant Jacobian is (f(z + h e_k) - f(z))/h, p simulations per
+      test and iteration, f(z) being known; "central": (f(z + h e_k) - f(z - h e_k))/(2h), 2p. Every
+      test of the compliant tools' limit cycles needs the secant, and it is most of a fit's cost: on
+      the 600 kN/m study's draw 1, 12 Jacobians of 6 tests took 1152 of ~1400 simulations (459 s).
+      The one-sided slope's curvature error, ~h/2 relative, moves the Gauss-Newton steps, not the
+      optimum, which the residuals place.
+    broyden: between true Jacobians, the secant rows (p simulations per test each) come from
+      Broyden's rank-one update along the step just taken; a true Jacobian is evaluated again
+      where a step on an updated one is rejected, where a stopping rule would fire on one, and at
+      each pass's end, so the errors and the roughness are computed from true Jacobians
+      (:func:`identification.fitting.levenberg_marquardt`).
+    secant_step: step h in z of the secant used where forward-mode
+      derivatives are meaningless (0.02: +-2 % in the parameter).
+    jacobian_limit: a forward-mode relative sensitivity d ln f/d z of a window mean
+      (WOB, TOB, ROP) above this marks the test's derivative as meaningless.
+    rough_tolerance: at the first Jacobian every test's forward-mode derivative is
+      compared with its secant; a relative mismatch above this marks the response as
+      rough (fine wiggles on the trend) and the test uses the secant from then on.
+    max_step: trust region: the largest change of any z in one iteration (0.1: ~10 %
+      in its parameter). A full Gauss-Newton step from a start far off the optimum can
+      leap across a ridge of the loss into another valley (the axial features have
+      several: a stiffer, more damped tool grows its vibration alike); walking
+      downhill in bounded steps keeps to the start's valley.
+    window_taper: weights of every test's window in the drill-off features, the same
+      on the data and the simulated side: "hann" (default) or "none" (flat). See
+      :func:`identification.estimators.window_taper`.
+    drop_points: at most this many samples of each drop curve are residuals (default: every
+      sample of a 1 kHz record). A string drop carries the tool: k_s sets how far the bit
+      hangs below the head (W_bot/k_s), R_d how the release rings. Between the fit's two
+      minima on the 600 kN/m study data (k_s +33 %, R_d -51 % against the truth) the
+      string drop differs by 35-55 um, a 5-sigma difference over a 500-sample record with
+      0.2 mm laser noise, but 2.2 sigma over 100 samples (the earlier default).
+    rough_limit: a rough test (its pathwise derivative disagrees with the secant) makes the
+      fit NOT RELIABLE when its means wiggle by more than this many residual sigmas under
+      0.1-1 % parameter changes; below it the wiggles are in the sigmas and the data, not
+      the wiggles, place the optimum (measured: the 600 kN/m study's draw 1, wiggles of
+      0.1-0.3 sigma, every parameter within 1.4 SE of the truth).
+    chaos_limit: a test whose window means move by more than this (relative) under a
+      1e-6 change of the start kick, and by no less than a third of that under a
+      1e-7 change, is chaotic: its means are one draw of a random variable, not a
+      function of the parameters, and it is excluded from the fit. (A smooth but
+      sensitive response moves ten times less under the ten times smaller kick.)
+    settle_s: the least simulated time [s] before a test's comparison stretch: the
+      data's steady window is compared with as long a stretch of simulation, at the
+      same time from the start, or from ``settle_s`` if the window begins earlier, so
+      that the statistics compared are those of the settled motion on both sides and
+      neither start matters (SPEC §5: a record starts wherever the rig was). On the
+      Table 5.2 tools the axial vibration settles into its limit cycle within 3-6 s.
+      0 compares at the data's own times (a simulation from the data's own start).
+    step_correction: correct the simulated drill-off features for the integrator's
+      first-order step error (Richardson): after the first pass, the features at dt and
+      at dt/2 give e = 2 (f(dt) - f(dt/2)) ~ f(dt) - f(0), and f(dt) - e is compared
+      with the data from then on. Lab data are the dt -> 0 limit; at 1e-5 s imex-euler
+      biases the deflection spread by ~0.15 % on the 600 kN/m tool, which the fit would
+      otherwise absorb into k_s (+5.6 %) and, through the vibration's effect on the mean
+      ROP, epsilon (-1.9 %). Off for data that drilljax made at the fit's own dt.
+    phase_windows, phase_span_s: the simulated features are the average of this many windows,
+      each as long as the data's steady window, shifted evenly across phase_span_s [s] of
+      further settled simulation; their spread, times sqrt(1 + 1/phase_windows), is each
+      residual's least sigma. Why: the settled axial motion of a compliant tool is a limit
+      cycle whose amplitude beats (47-65 um over a 2.5-3 s period on the 600 kN/m tool at
+      1700 N), so the statistics of one window of a few seconds depend on where in the beat
+      it falls, that is on the unknown start: from four kicks of 1-4 % the deflection spread
+      of a 3 s window scatters by 3 % and the mean ROP by 0.17 %. One simulated window from
+      the fit's own start, the same for every test, put every test at the same phase and
+      biased them alike (ROP -0.8 %, spreads +3-6 % at the true parameters; the study's draw
+      with 3 s windows missed k_s by -12 % at 15 standard errors). One window (no average) when
+      settle_s is 0: the data come from the simulation's own start.
+    """
+
+    max_iterations: int = 40
+    tolerance: float = 1e-7
+    loss_resolution: float = 0.01
+    secant_step: float = 0.02
+    secant: str = "forward"
+    broyden: bool = False
+    jacobian_limit: float = 1e3
+    rough_tolerance: float = 0.3
+    max_step: float = 0.1
+    window_taper: str = "hann"
+    drop_points: int = 100_000
+    initial_damping: float = 1e-3
+    chaos_limit: float = 3e-4
+    rough_limit: float = 0.5
+    settle_s: float = 6.0
+    step_correction: bool = True
+    phase_windows: int = 4
+    phase_span_s: float = 3.0
+
+    def __post_init__(self):
+        if self.window_taper not in estimators.TAPERS:
+            raise ValueError(f"FitOptions.window_taper = {self.window_taper!r}: expected one of "
+                             f"{', '.join(estimators.TAPERS)}")
+        if self.secant not in ("forward", "central"):
+            raise ValueError(f"FitOptions.secant = {self.secant!r}: expected 'forward' or 'central'")
+        if not self.max_step > 0:
+            raise ValueError(f"FitOptions.max_step = {self.max_step!r}: must be positive")
+        if self.phase_windows < 1 or (self.phase_windows > 1 and not self.phase_span_s > 0):
+            raise ValueError(f"FitOptions.phase_windows = {self.phase_windows!r}, phase_span_s = "
+                             f"{self.phase_span_s!r}: need at least one window and, for several, a positive span")
