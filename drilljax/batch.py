@@ -26,8 +26,9 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
+from drilljax._faults import describe_fault
 from drilljax.parameters import Settings
-from drilljax.simulation import SimulationError, _simulate_pure, raise_on_fault
+from drilljax.simulation import SimulationError, _simulate_pure
 
 STRATEGIES = ("map", "vmap")
 
@@ -131,28 +132,10 @@ def simulate_batch(params, settings: Settings, *, summary_only: bool = False, st
     n = batch_size(params)
     if check:
         fault = out[1] if summary_only else out.fault
-        steps = np.asarray(fault.step)
-        bad = np.flatnonzero(steps >= 0)
+        bad = np.flatnonzero(np.asarray(fault.step) >= 0)
         if bad.size:
             i = int(bad[0])
-            member = jax.tree_util.tree_map(lambda x: x[i], out)
-            try:
-                if summary_only:
-                    raise_on_fault_summary(member[1], settings)
-                else:
-                    raise_on_fault(member, settings)
-            except SimulationError as err:
-                raise SimulationError(f"batch member {i} of {n}: {err}") from None
+            one = jax.tree_util.tree_map(lambda x: x[i], out)
+            fault, trajectory = (one[1], None) if summary_only else (one.fault, one)
+            raise SimulationError(describe_fault(fault, settings, trajectory=trajectory, member=(i, n, int(bad.size))))
     return out
-
-
-def raise_on_fault_summary(fault, settings: Settings) -> None:
-    """Like ``raise_on_fault`` for summary-only results (no samples to show)."""
-    from drilljax.simulation import FAULTS
-
-    step = int(fault.step)
-    if step < 0:
-        return
-    state = ", ".join(f"{k}={float(v):.6g}" for k, v in fault.state._asdict().items())
-    raise SimulationError(f"simulation faulted at t = {step * settings.dt_s:.6g} s (step {step}): "
-                          f"{FAULTS[int(fault.code)]}. State after the step: {state}.")

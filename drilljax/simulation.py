@@ -25,6 +25,8 @@ import numpy as np
 from jax import lax
 
 from drilljax import field_string, integrator, lab_rig
+from drilljax._faults import CROSSED_CELLS, NO_FAULT, NON_FINITE, Fault, describe_fault
+from drilljax._faults import FAULTS as FAULTS  # public here: drilljax.simulation.FAULTS
 from drilljax.bit_rock import bit_rock_forces, bit_rock_split, contact_argument
 from drilljax.history import History, advance, previous_position, resting_history, steady_history
 from drilljax.parameters import Settings
@@ -35,7 +37,6 @@ SEVERITY_THRESHOLD = 0.05  # torsional oscillation when severity >= 0.05
 REGIMES = ("steady", "torsional-oscillation", "stick-slip", "bit-bounce", "stick-slip+bit-bounce",
            "axial-stick-slip", "axial-oscillation")
 AXIAL_STICK_THRESHOLD = 0.05  # the bit stands still axially when V <= 0.05 V0 (with d > 0)
-FAULTS = {0: None, 1: "non-finite state", 2: "step crossed more than one history cell"}
 
 # Loop iterations fused per compiled loop trip: amortises the while-loop
 # overhead of XLA:CPU (measured in experiments/bench_simulate.py).
@@ -129,14 +130,6 @@ class Summary(NamedTuple):
     axial_stick_fraction: jax.Array
     wob_std_n: jax.Array
     tool_deflection_std_m: jax.Array
-
-
-class Fault(NamedTuple):
-    """First fault: step (-1 if none), code (see ``FAULTS``) and the state the step left."""
-
-    step: jax.Array
-    code: jax.Array
-    state: NamedTuple
 
 
 class Trajectory(NamedTuple):
@@ -286,7 +279,8 @@ def _update_monitor(mon: Monitor, params, mech, new_mech, out: StepOutput, setti
 
     # NaN and inf propagate through a sum: one test per step instead of one per state.
     finite = jnp.isfinite(sum(jax.tree_util.tree_leaves(new_mech)))
-    code = jnp.where(~finite, 1, jnp.where(jnp.abs(out.crossings) > 1, 2, 0)).astype(jnp.int32)
+    crossed = jnp.abs(out.crossings) > 1
+    code = jnp.where(~finite, NON_FINITE, jnp.where(crossed, CROSSED_CELLS, NO_FAULT)).astype(jnp.int32)
     new_fault = (mon.fault_step < 0) & (code > 0)
     select = lambda c, a, b: jax.tree_util.tree_map(lambda x, y: jnp.where(c, x, y), a, b)  # noqa: E731
 
@@ -503,7 +497,7 @@ def simulate(params, settings: Settings, *, progress: bool = False, check: bool 
     if _is_traced(params):
         trajectory = _simulate_pure(params, settings)
         if throw:
-            jax.debug.callback(functools.partial(_throw_on_fault, settings.dt_s), trajectory.fault.step,
+            jax.debug.callback(functools.partial(_throw_on_fault, settings), trajectory.fault.step,
                                trajectory.fault.code)
         return trajectory
     params = _as_arrays(params)
@@ -548,47 +542,20 @@ def _simulate_chunked(params, settings: Settings, chunk_samples: int, *, progres
     return _assemble_jit(params, carry[1], samples, 0, settings)
 
 
-def _throw_on_fault(dt_s: float, step, code) -> None:
+def _throw_on_fault(settings: Settings, step, code) -> None:
     """``simulate(throw=True)``'s host callback: raise ``SimulationError`` if any member faulted."""
     step, code = np.atleast_1d(np.asarray(step)), np.atleast_1d(np.asarray(code))
     faulted = np.flatnonzero(step >= 0)
     if faulted.size:
         i = int(faulted[0])
-        where = f" (member {i} of {step.size}; {faulted.size} faulted)" if step.size > 1 else ""
-        raise SimulationError(f"simulation faulted at t = {int(step[i]) * dt_s:.6g} s (step {int(step[i])}): "
-                              f"{FAULTS[int(code[i])]}{where}. Run it eagerly (simulate without jit) for the state.")
+        member = (i, step.size, faulted.size) if step.size > 1 else None
+        raise SimulationError(describe_fault(Fault(step[i], code[i], None), settings, member=member))
 
 
 def raise_on_fault(trajectory: Trajectory, settings: Settings) -> None:
     """Raise ``SimulationError`` naming the time and state of the first fault, if any."""
-    fault = trajectory.fault
-    step_index = int(fault.step)
-    if step_index < 0:
-        return
-    time_s = step_index * settings.dt_s
-    state = {k: float(v) for k, v in fault.state._asdict().items()}
-    # Sample k holds step k * save_every, the faulted step's own sample included; the forces
-    # of a sample can be non-finite one step before its state is. Report the last sample
-    # before the fault in which every field is finite.
-    names = ("t", "theta", "omega", "u", "v", "depth_of_cut", "wob", "tob")
-    columns = np.stack([np.asarray(getattr(trajectory, name), dtype=np.float64) for name in names])
-    k = min(step_index // settings.save_every, trajectory.t.shape[0] - 1)
-    finite = np.flatnonzero(np.all(np.isfinite(columns[:, :k + 1]), axis=0))
-    good = ({name: float(columns[i, finite[-1]]) for i, name in enumerate(names)} if finite.size
-            else {"none": math.nan})
-    bad = [k for k, v in state.items() if not np.isfinite(v)]
-    what = FAULTS[int(fault.code)]
-    fmt = lambda d: ", ".join(f"{k}={v:.6g}" for k, v in d.items())  # noqa: E731
-    detail = f" (non-finite: {', '.join(bad)})" if bad else ""
-    hint = (
-        " Reduce numerics.dt_s or numerics.history_cells." if int(fault.code) == 2
-        else " The Euler step is probably unstable here: reduce numerics.dt_s."
-    )
-    raise SimulationError(
-        f"simulation faulted at t = {time_s:.6g} s (step {step_index}): {what}{detail}. "
-        f"State after the step: {fmt(state)}. "
-        + (f"Last finite sample: {fmt(good)}." if finite.size else "No sample before it is finite.") + hint
-    )
+    if int(trajectory.fault.step) >= 0:
+        raise SimulationError(describe_fault(trajectory.fault, settings, trajectory=trajectory))
 
 
 def summary_dict(summary: Summary) -> dict:

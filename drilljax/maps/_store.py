@@ -20,9 +20,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from drilljax._faults import FAULTS
 from drilljax.config import Config
 from drilljax.maps._grid import SUMMARY_KEYS, mse_pa
-from drilljax.simulation import FAULTS, REGIMES
+from drilljax.simulation import REGIMES
 
 MAP_FORMAT = 1  # bump when the CSV layout changes: old files are then refused, not misread
 
