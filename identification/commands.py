@@ -16,6 +16,7 @@ The main CLI registers it with ``add_regress_command(subparsers)``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import warnings
 from pathlib import Path
@@ -299,8 +300,10 @@ def _fitted_comments(result, cfg, dataset) -> list:
 
 
 def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, steady_start_s=None,
-            settle_s=None, progress=True):
+            settle_s=None, progress=True, options=None):
     """Load the data, start from the regression, fit, and write fit.json, fitted.toml, fit.png.
+
+    ``options``: a ``FitOptions`` (default: the defaults, with ``settle_s`` if given).
 
     Returns (FitResult, RegressionResult or None).
     """
@@ -318,7 +321,9 @@ def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, stead
     if dataset is not None and len(dataset) >= 3:
         reg = regress(dataset.summary_frame(), cfg.params.radius_m, cfg.params.wearflat_length_m)
         start = {k: reg.parameters[k].value for k in ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu")}
-    options = FitOptions() if settle_s is None else FitOptions(settle_s=settle_s)
+    options = options or FitOptions()
+    if settle_s is not None:
+        options = dataclasses.replace(options, settle_s=settle_s)
     result = fit(cfg, dataset, drops, free=free, start=start, options=options, progress=progress)
     payload = result.to_json_dict()
     payload["regression_start"] = {k: v for k, v in start.items()}
