@@ -40,7 +40,7 @@ from typing import Optional
 import numpy as np
 import pandas as pd
 
-from identification.data import DataError, _read_table, read_header
+from identification.data import DataError, read_header, read_table
 
 __all__ = [
     "CuttingsWarning",
@@ -89,7 +89,7 @@ def _read(path: Path, columns, what: str):
     known = tuple(required) + tuple(optional)
     header = read_header(path)
     extra = tuple(c for c in header if c and c not in known)
-    table = _read_table(path, (required, tuple(optional) + extra), what=what)
+    table = read_table(path, (required, tuple(optional) + extra), what=what)
     if extra:
         hints = []
         for name in extra:

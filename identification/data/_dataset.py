@@ -1,59 +1,8 @@
-"""Loaders for the lab data formats of SPEC §5, with complete validation.
-
-Three formats (SI units inside, field units only where a column suffix names them):
-
-* drill-off summary CSV, one row per test -> :func:`load_drilloff_summary`
-  (a ``pandas.DataFrame``, the input of :func:`identification.regression.regress`);
-* drill-off time series: a manifest CSV naming one file per test ->
-  :func:`load_drilloff_series` (a :class:`DrilloffDataset`: the raw series for the
-  simulator-based fit, and each test reduced to its steady-state averages);
-* drop tests: a manifest CSV naming one file per drop -> :func:`load_drop_tests`.
-
-Every file is read and checked completely before anything is returned. A refusal
-is a :class:`DataError` (a ``ValueError``) whose message starts with
-``FILE, line N, column 'NAME':`` -- N counted as a text editor shows it (the header
-is line 1, the first data row line 2; blank lines count). The checks, and the
-thresholds behind the "evidently wrong unit" ones (module constants, SI):
-
-* what is accepted (SPEC §5, as lab files commonly are): ``#`` comment lines
-  anywhere, CRLF line ends, a UTF-8 BOM, a ``,``, ``;`` or tab delimiter (detected
-  from the header line), ``omega_rpm`` in place of ``omega_rad_s`` (converted), and
-  extra columns: ignored, and named in one :class:`DataWarning` with the closest
-  known column (a misspelt ``tool_deflection_mm`` is therefore not silent); a known
-  column in other letter case (``weight_N``) is refused, as ignoring it would
-  change the result;
-* header: no empty, duplicate or missing column (a missing column's message names
-  a look-alike the file has); at least one data row (:data:`MIN_SAMPLES` rows in a
-  time series); every row with as many fields as the header;
-* cells: numeric where a number is expected, and finite (no NaN/inf);
-  ``test_id`` non-empty and unique; ``tool`` one of :data:`drilljax.presets.TOOLS`;
-  drop ``kind`` one of ``head``, ``string``; a drop's ``weight_n`` > 0;
-  referenced files exist;
-* time: strictly increasing and uniform to within DAQ jitter: every step within
-  :data:`TIME_STEP_REL_TOL` (10 %) of the median step; jittered time stamps are
-  used as recorded;
-* signs: weights, speeds, ROP, depth of cut, pressure and flow are >= 0 (imposed
-  and mean speeds > 0); in a time series a sample may dip below zero by sensor
-  noise, up to :data:`NEGATIVE_NOISE_FRACTION` (5 %) of the column's largest value;
-* units: Ω above :data:`OMEGA_MAX_RAD_S` (100 rad/s, 955 rpm: above any PDC
-  drilling speed, lab rig 25-31 rad/s) is taken for rpm; a position column spanning
-  more than :data:`POSITION_SPAN_MAX_M` (1 m; the lab holes are 40 mm deep) or a
-  tool deflection spanning more than :data:`DEFLECTION_SPAN_MAX_M` (0.1 m) for mm;
-  a depth of cut above :data:`DEPTH_OF_CUT_MAX_M` (50 mm per revolution) for a
-  wrong unit (µm, or positions in mm); a ``depth_of_cut_mm`` (or the d that
-  ``rop_mm_s`` and ``omega_rad_s`` give) below :data:`DEPTH_OF_CUT_MIN_MM`
-  (0.01 mm) in every row while the WOB reaches :data:`WOB_CONTACT_N` (100 N) for
-  metres (m/s); a motor current with median magnitude above
-  :data:`CURRENT_MAX_A` (100 A; the calibration spans 1-2 A) for mA. When a
-  summary gives both ``depth_of_cut_mm`` and ``rop_mm_s, omega_rad_s`` they must
-  agree within :data:`DEPTH_CONSISTENCY_REL_TOL` (5 %).
-"""
+"""The drill-off and drop-test records of SPEC §5 and their loaders (checks: the package docstring)."""
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import difflib
 import math
 import warnings
 from collections.abc import Mapping
@@ -66,12 +15,12 @@ import pandas as pd
 from drilljax.outputs import write_csv
 from drilljax.presets import TOOLS
 from identification import estimators
-from identification._steady import MIN_SAMPLES, SteadyDetection, detect_steady_start, steady_state_check
+from identification.data._calibration import TorqueCalibration
+from identification.data._files import DataError, Table, _choices, _ids, _nonnegative, read_table
+from identification.data._steady import MIN_SAMPLES, SteadyDetection, steady_state_check
 
 __all__ = [
-    "DataError",
-    "TorqueCalibration",
-    "SteadyDetection",
+    "SteadyStateWarning",
     "SteadyWindow",
     "SteadyAverages",
     "DrilloffTest",
@@ -80,16 +29,6 @@ __all__ = [
     "load_drilloff_summary",
     "load_drilloff_series",
     "load_drop_tests",
-    "detect_steady_start",
-    "steady_state_check",
-    "SteadyStateWarning",
-    "DataWarning",
-    "read_header",
-    "is_series_manifest",
-    "SUMMARY_COLUMNS",
-    "MANIFEST_COLUMNS",
-    "SERIES_COLUMNS",
-    "DROP_KINDS",
 ]
 
 # ---------------------------------------------------------------- thresholds (SI)
@@ -121,9 +60,6 @@ MANIFEST_COLUMNS = (
 # The manifest columns that only the fit uses (each test's simulated operating point):
 # optional for a command that reduces the records only (regress).
 OPERATING_COLUMNS = ("bhp_psi", "flow_gpm", "tool")
-# Column aliases: a name a file may use in place of a known one, and the factor to it.
-ALIASES = {"omega_rpm": ("omega_rad_s", 2.0 * math.pi / 60.0)}
-DELIMITERS = (",", ";", "\t")
 SERIES_COLUMNS = (
     ("time_s", "wob_n", "omega_rad_s", "bit_position_m"),
     ("tob_nm", "motor_current_a", "head_position_m", "tool_deflection_m"),
@@ -138,267 +74,10 @@ class SteadyStateWarning(UserWarning):
     """A drill-off record does not end in steady drilling (its averages are suspect)."""
 
 
-class DataWarning(UserWarning):
-    """A data file was accepted with something ignored (extra columns), named in the message."""
+# ---------------------------------------------------------------- column checks
 
 
-class DataError(ValueError):
-    """A data file was refused. ``file``, ``line`` (1-based, header = 1) and ``column`` locate it."""
-
-    def __init__(self, message: str, *, file=None, line: Optional[int] = None, column: Optional[str] = None):
-        self.file = None if file is None else Path(file)
-        self.line = line
-        self.column = column
-        self.reason = message
-        where = [str(self.file) if self.file is not None else "<data>"]
-        if line is not None:
-            where.append(f"line {line}")
-        if column is not None:
-            where.append(f"column {column!r}")
-        super().__init__(f"{', '.join(where)}: {message}")
-
-
-# ---------------------------------------------------------------- CSV reading
-
-
-@dataclasses.dataclass(frozen=True)
-class _Table:
-    """A CSV read as strings, with the editor line number of every data row."""
-
-    path: Path
-    header: tuple
-    header_line: int
-    cells: dict  # column -> list[str] (stripped)
-    lines: np.ndarray  # int, one per data row
-    file_names: dict = dataclasses.field(default_factory=dict)  # column -> its name in the file (aliases)
-    factors: dict = dataclasses.field(default_factory=dict)  # column -> factor from the file's unit
-
-    @property
-    def n_rows(self) -> int:
-        return len(self.lines)
-
-    def error(self, message, row: Optional[int] = None, column: Optional[str] = None) -> DataError:
-        line = self.header_line if row is None else int(self.lines[row])
-        return DataError(message, file=self.path, line=line, column=self.file_names.get(column, column))
-
-    def has(self, column: str) -> bool:
-        return column in self.cells
-
-    def strings(self, column: str) -> list:
-        return self.cells[column]
-
-    def numbers(self, column: str) -> np.ndarray:
-        """The column as float64; non-numeric, empty, NaN and inf cells are refused."""
-        raw = self.cells[column]
-        # Python's float() reads "1_567.0" as 1567 (digit grouping in code, not in data):
-        # a cell like that is a typo or another program's format, so it is refused.
-        grouped = next((i for i, text in enumerate(raw) if "_" in text), None)
-        if grouped is not None:
-            raise self.error(f"{raw[grouped]!r}: '_' is not part of a number here; write digits only "
-                             "(e.g. 1567.0)", grouped, column)
-        try:
-            values = np.array(raw, dtype=np.float64)
-        except ValueError:
-            # Only on failure do we pay for the per-cell loop that finds the culprit.
-            for i, text in enumerate(raw):
-                try:
-                    float(text)
-                except ValueError:
-                    shown = "an empty cell" if text == "" else f"non-numeric value {text!r}"
-                    hint = ""
-                    try:
-                        float(text.replace(",", "."))
-                        hint = " (a decimal comma? write 1.5, not 1,5)"
-                    except ValueError:
-                        pass
-                    raise self.error(f"{shown}; a number is expected{hint}", i, column) from None
-            raise  # pragma: no cover
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.size:
-            i = int(bad[0])
-            raise self.error(f"{raw[i]!r} is not a finite number (NaN/inf are refused)", i, column)
-        return values * self.factors[column] if column in self.factors else values
-
-
-def _is_comment(row) -> bool:
-    return bool(row) and row[0].lstrip().startswith("#")
-
-
-def _sniff(path: Path) -> str:
-    """The delimiter of ``path``: the most frequent of , ; and tab on its first content line."""
-    try:
-        with path.open(newline="", encoding="utf-8-sig") as handle:
-            for line in handle:
-                text = line.strip()
-                if text and not text.startswith("#"):
-                    counts = [text.count(d) for d in DELIMITERS]
-                    return DELIMITERS[int(np.argmax(counts))] if max(counts) else ","
-    except UnicodeDecodeError as err:
-        raise DataError(f"not a UTF-8 text file ({err.reason})", file=path) from None
-    except OSError as err:
-        raise DataError(f"cannot read the file: {err.strerror or err}", file=path) from None
-    return ","
-
-
-def read_header(path) -> tuple:
-    """The stripped column names of a CSV file's first line that is neither blank nor a comment."""
-    path = Path(path)
-    _check_file(path, None)
-    with path.open(newline="", encoding="utf-8-sig") as handle:
-        for row in csv.reader(handle, delimiter=_sniff(path)):
-            if row and not _is_comment(row):
-                return tuple(c.strip() for c in row)
-    raise DataError("empty file: no header line", file=path, line=1)
-
-
-def is_series_manifest(path) -> bool:
-    """True if ``path`` is a drill-off time-series manifest (it has a ``file`` column), not a summary."""
-    return "file" in read_header(path)
-
-
-def _check_file(path: Path, referenced_from) -> None:
-    if path.is_file():
-        return
-    what = "no such file" if not path.exists() else "not a regular file"
-    if referenced_from is None:
-        raise DataError(what, file=path)
-    table, row, column = referenced_from
-    raise table.error(f"{what}: {path}", row, column)
-
-
-def _read_table(path: Path, columns, *, what: str, referenced_from=None, optional_required=()) -> _Table:
-    """Read a CSV whose header must hold all ``columns[0]`` (less ``optional_required``).
-
-    Known columns are ``columns[0] + columns[1]``; others are ignored with one
-    :class:`DataWarning`; an alias of :data:`ALIASES` stands for its known column.
-    """
-    required, optional = columns
-    required = tuple(c for c in required if c not in optional_required)
-    _check_file(path, referenced_from)
-    delimiter = _sniff(path)
-    header = None
-    header_line = 1
-    rows, lines = [], []
-    try:
-        with path.open(newline="", encoding="utf-8-sig") as handle:
-            reader = csv.reader(handle, delimiter=delimiter)
-            for row in reader:
-                if not row or _is_comment(row):
-                    continue  # a blank or comment line; reader.line_num keeps counting it
-                if header is None:
-                    header, header_line = [c.strip() for c in row], reader.line_num
-                    continue
-                rows.append(row)
-                lines.append(reader.line_num)
-    except UnicodeDecodeError as err:
-        raise DataError(f"not a UTF-8 text file ({err.reason})", file=path) from None
-    except OSError as err:
-        raise DataError(f"cannot read the file: {err.strerror or err}", file=path) from None
-    except csv.Error as err:
-        raise DataError(f"malformed CSV: {err}", file=path) from None
-    if header is None:
-        raise DataError(f"empty file: no header line; a {what} needs the columns {', '.join(required)}",
-                        file=path, line=1)
-    allowed = tuple(columns[0]) + tuple(optional)
-    seen, ignored, file_names, factors = {}, [], {}, {}
-    names = []  # each header column's name inside drilljax (None: ignored)
-    for name in header:
-        if name == "":
-            raise DataError("empty column name in the header", file=path, line=header_line, column="")
-        if name in seen:
-            raise DataError("duplicate column", file=path, line=header_line, column=name)
-        seen[name] = True
-        known = name
-        if name in ALIASES and ALIASES[name][0] in allowed:
-            known, factor = ALIASES[name]
-            if known in header:
-                raise DataError(f"both {known!r} and its alias {name!r}; give one", file=path,
-                                line=header_line, column=name)
-            file_names[known], factors[known] = name, factor
-        if known not in allowed:
-            same = [c for c in allowed if c.lower() == known.lower()]
-            if same:
-                # Not an extra column but a known one misspelt: ignoring it would change the
-                # result silently (a drop's weight_N, a tob_Nm).
-                raise DataError(f"column names are case-sensitive: rename it {same[0]!r}", file=path,
-                                line=header_line, column=name)
-            ignored.append(name)
-            names.append(None)
-            continue
-        names.append(known)
-    present = {n for n in names if n is not None}
-    for name in required:
-        if name not in present:
-            hit = difflib.get_close_matches(name, ignored, n=1)
-            hint = f"; the file has {hit[0]!r}: a misspelling?" if hit else ""
-            raise DataError(f"missing column (a {what} needs {', '.join(required)}){hint}",
-                            file=path, line=header_line, column=name)
-    if not rows:
-        raise DataError("empty file: a header but no data rows", file=path, line=header_line)
-    width = len(header)
-    for row, line in zip(rows, lines, strict=True):
-        if len(row) != width:
-            shown = {",": "','", ";": "';'", "\t": "tab"}[delimiter]
-            if len(row) < width:
-                raise DataError(f"{len(row)} fields where the header has {width} ({shown}-delimited): "
-                                "missing value", file=path, line=line, column=header[len(row)])
-            raise DataError(f"{len(row)} fields where the header has {width} ({shown}-delimited): extra "
-                            "value after the last column", file=path, line=line, column=header[-1])
-    if ignored:
-        notes = []
-        for name in ignored:
-            hit = difflib.get_close_matches(name, allowed, n=1)
-            notes.append(f"{name!r}" + (f" (did you mean {hit[0]!r}?)" if hit else ""))
-        plural = "s" if len(ignored) > 1 else ""
-        warnings.warn(f"{path}: ignoring column{plural} {', '.join(notes)}, unknown to a {what} "
-                      f"(known: {', '.join(allowed)})", DataWarning, stacklevel=3)
-    cells = {name: [row[j].strip() for row in rows] for j, name in enumerate(names) if name is not None}
-    return _Table(path, tuple(n for n in names if n is not None), header_line, cells,
-                  np.asarray(lines, dtype=np.int64), file_names, factors)
-
-
-# ---------------------------------------------------------------- cell checks
-
-
-def _ids(table: _Table, column: str = "test_id") -> list:
-    ids = table.strings(column)
-    first = {}
-    for i, value in enumerate(ids):
-        if value == "":
-            raise table.error("an empty test id", i, column)
-        if value in first:
-            raise table.error(f"duplicate test id {value!r} (first on line {table.lines[first[value]]})",
-                              i, column)
-        first[value] = i
-    return ids
-
-
-def _choices(table: _Table, column: str, allowed) -> list:
-    values = table.strings(column)
-    for i, value in enumerate(values):
-        if value not in allowed:
-            hit = difflib.get_close_matches(value, allowed, n=1)
-            hint = f"; did you mean {hit[0]!r}?" if hit else ""
-            raise table.error(f"unknown value {value!r}{hint} (allowed: {', '.join(allowed)})", i, column)
-    return values
-
-
-def _nonnegative(table: _Table, column: str, values: np.ndarray, *, strict: bool = False,
-                 noise: float = 0.0) -> None:
-    """Refuse values < -noise (or <= 0 when strict), naming the first offending row."""
-    bad = values <= 0 if strict else values < -noise
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        if strict:
-            message = f"value {values[i]:.6g} must be > 0"
-        elif noise > 0:
-            message = f"value {values[i]:.6g} is negative beyond sensor noise (-{noise:.3g}); must be >= 0"
-        else:
-            message = f"value {values[i]:.6g} is negative; must be >= 0"
-        raise table.error(message, i, column)
-
-
-def _omega_not_rpm(table: _Table, column: str, values: np.ndarray, *, per_sample: bool = False) -> None:
+def _omega_not_rpm(table: Table, column: str, values: np.ndarray, *, per_sample: bool = False) -> None:
     suspicious = np.median(values) > OMEGA_MAX_RAD_S if per_sample else values.max() > OMEGA_MAX_RAD_S
     if suspicious:
         i = int(np.flatnonzero(values > OMEGA_MAX_RAD_S)[0])
@@ -408,7 +87,7 @@ def _omega_not_rpm(table: _Table, column: str, values: np.ndarray, *, per_sample
             f"rad/s = rpm * 2*pi/60", i, column)
 
 
-def _span_check(table: _Table, column: str, values: np.ndarray, limit: float) -> None:
+def _span_check(table: Table, column: str, values: np.ndarray, limit: float) -> None:
     excursion = np.abs(values - values[0])
     if excursion.max() > limit:
         i = int(np.flatnonzero(excursion > limit)[0])
@@ -417,7 +96,7 @@ def _span_check(table: _Table, column: str, values: np.ndarray, limit: float) ->
             f"this looks like mm; positions are in m", i, column)
 
 
-def _time_axis(table: _Table) -> tuple:
+def _time_axis(table: Table) -> tuple:
     """Check time_s strictly increasing and uniform; return (t, dt)."""
     t = table.numbers("time_s")
     if len(t) < MIN_SAMPLES:
@@ -458,7 +137,7 @@ def load_drilloff_summary(path) -> pd.DataFrame:
       DataError: see the module docstring for every check.
     """
     path = Path(path)
-    table = _read_table(path, SUMMARY_COLUMNS, what="drill-off summary")
+    table = read_table(path, SUMMARY_COLUMNS, what="drill-off summary")
     has_depth = table.has("depth_of_cut_mm")
     has_rop = table.has("rop_mm_s") or table.has("omega_rad_s")
     if not has_depth and not has_rop:
@@ -520,7 +199,7 @@ def load_drilloff_summary(path) -> pd.DataFrame:
     return frame
 
 
-def _depth_units(table: _Table, column: str, depth_m: np.ndarray, wob: np.ndarray, looks_like: str) -> None:
+def _depth_units(table: Table, column: str, depth_m: np.ndarray, wob: np.ndarray, looks_like: str) -> None:
     big = depth_m > DEPTH_OF_CUT_MAX_M
     if big.any():
         i = int(np.flatnonzero(big)[0])
@@ -533,50 +212,7 @@ def _depth_units(table: _Table, column: str, depth_m: np.ndarray, wob: np.ndarra
             f"while WOB reaches {wob.max():.6g} N: this looks like {looks_like}", i, column)
 
 
-# ---------------------------------------------------------------- torque and steady state
-
-
-def _array(x):
-    # JAX arrays (traced inside the fit) pass through; lists and scalars become NumPy.
-    return x if hasattr(x, "shape") else np.asarray(x)
-
-
-@dataclasses.dataclass(frozen=True)
-class TorqueCalibration:
-    """Motor torque from speed and current, thesis Appendix B eq. B.4.
-
-        T [N m] = intercept_nm + per_rpm_nm * rpm + per_amp_nm * i_rms
-
-    with rpm the mean rotary speed [rev/min] and i_rms the RMS motor current [A]
-    over the same window (eq. B.1). The calibration regressed *averages* over a
-    window of constant torque against the window's RMS current (Appendix B.4), so
-    the steady TOB uses the RMS over the steady part, not a per-sample torque;
-    :meth:`torque_series` is a per-sample approximation for fits that need a series.
-    """
-
-    intercept_nm: float = 59.985
-    per_rpm_nm: float = -0.295
-    per_amp_nm: float = 26.48
-
-    @classmethod
-    def from_config(cls, config) -> "TorqueCalibration":
-        """The ``[calibration]`` section of a variant-2 ``drilljax.config.Config`` (variant 1: the defaults)."""
-        section = config.tree.get("calibration")
-        return cls() if section is None else cls(**{k: float(v) for k, v in section.items()})
-
-    def torque(self, omega_rad_s, current_rms_a):
-        """Eq. B.4 with rpm = Ω·60/(2π) [N m] (NumPy or JAX arrays)."""
-        rpm = _array(omega_rad_s) * 60.0 / TWO_PI
-        return self.intercept_nm + self.per_rpm_nm * rpm + self.per_amp_nm * _array(current_rms_a)
-
-    def current_rms(self, torque_nm, omega_rad_s):
-        """Inverse of :meth:`torque`: the RMS current [A] that eq. B.4 maps to ``torque_nm`` at Ω."""
-        rpm = _array(omega_rad_s) * 60.0 / TWO_PI
-        return (_array(torque_nm) - self.intercept_nm - self.per_rpm_nm * rpm) / self.per_amp_nm
-
-    def torque_series(self, omega_rad_s, current_a):
-        """Per-sample eq. B.4 with |i| in place of i_rms (an approximation) [N m], shape of the inputs."""
-        return self.torque(omega_rad_s, np.abs(np.asarray(current_a)))
+# ---------------------------------------------------------------- steady state
 
 
 @dataclasses.dataclass(frozen=True)
@@ -749,7 +385,7 @@ class DrilloffDataset:
 # ---------------------------------------------------------------- time series
 
 
-def _steady_overrides(table: _Table, ids: list, steady_start_s) -> list:
+def _steady_overrides(table: Table, ids: list, steady_start_s) -> list:
     """Per test: (start or None, source, column label) from the argument and the manifest column."""
     out = [(None, "auto", None)] * len(ids)
     if table.has("steady_start_s"):
@@ -781,8 +417,8 @@ def _steady_overrides(table: _Table, ids: list, steady_start_s) -> list:
     return [(value, "argument", "steady_start_s (argument)")] * len(ids)
 
 
-def _load_series(manifest: _Table, row: int, path: Path) -> dict:
-    table = _read_table(path, SERIES_COLUMNS, what="drill-off time series",
+def _load_series(manifest: Table, row: int, path: Path) -> dict:
+    table = read_table(path, SERIES_COLUMNS, what="drill-off time series",
                         referenced_from=(manifest, row, "file"))
     if not (table.has("tob_nm") or table.has("motor_current_a")):
         raise table.error("missing column: a time series needs tob_nm or motor_current_a", column="tob_nm")
@@ -857,7 +493,7 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
       DataError: in the manifest or any series file, before anything is returned.
     """
     manifest_path = Path(manifest_path)
-    table = _read_table(manifest_path, MANIFEST_COLUMNS, what="drill-off time-series manifest",
+    table = read_table(manifest_path, MANIFEST_COLUMNS, what="drill-off time-series manifest",
                         optional_required=() if require_operating_point else OPERATING_COLUMNS)
     ids = _ids(table)
     weights = table.numbers("applied_weight_n")
@@ -931,7 +567,7 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
     return DrilloffDataset(manifest_path, tuple(tests), calibration)
 
 
-def _distinct_files(table: _Table, folder_of: Path, files: list) -> None:
+def _distinct_files(table: Table, folder_of: Path, files: list) -> None:
     """Refuse the same file listed for two tests (a copy-paste slip that doubles one test's weight)."""
     first = {}
     for i, name in enumerate(files):
@@ -944,7 +580,7 @@ def _distinct_files(table: _Table, folder_of: Path, files: list) -> None:
         first[key] = i
 
 
-def _time_units(table: _Table, tests: list) -> None:
+def _time_units(table: Table, tests: list) -> None:
     """Refuse records whose depth of cut is evidently off by a unit in every test (time_s in ms)."""
     if not tests:
         return
@@ -1027,7 +663,7 @@ def load_drop_tests(manifest_path) -> list:
       list of :class:`DropTest`, in manifest order.
     """
     manifest_path = Path(manifest_path)
-    table = _read_table(manifest_path, DROP_MANIFEST_COLUMNS, what="drop-test manifest")
+    table = read_table(manifest_path, DROP_MANIFEST_COLUMNS, what="drop-test manifest")
     ids = _ids(table)
     kinds = _choices(table, "kind", DROP_KINDS)
     files = table.strings("file")
@@ -1041,7 +677,7 @@ def load_drop_tests(manifest_path) -> list:
         if files[i] == "":
             raise table.error("an empty file name", i, "file")
         path = manifest_path.parent / files[i]
-        series = _read_table(path, DROP_SERIES_COLUMNS, what="drop-test series",
+        series = read_table(path, DROP_SERIES_COLUMNS, what="drop-test series",
                              referenced_from=(table, i, "file"))
         t, dt = _time_axis(series)
         position = series.numbers("position_m")

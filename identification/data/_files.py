@@ -1,0 +1,304 @@
+"""Reading and checking the CSV tables of SPEC §5: dialect, header, columns and cells.
+
+A table is read completely (:func:`read_table`) before any value is used; every refusal is a
+:class:`DataError` naming the file, the line (as a text editor counts it: blank and comment
+lines included) and the column.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import difflib
+import math
+import warnings
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+
+__all__ = ["DataError", "DataWarning", "Table", "read_table", "read_header", "is_series_manifest"]
+
+# Column aliases: a name a file may use in place of a known one, and the factor to it.
+ALIASES = {"omega_rpm": ("omega_rad_s", 2.0 * math.pi / 60.0)}
+DELIMITERS = (",", ";", "\t")
+
+
+class DataWarning(UserWarning):
+    """A data file was accepted with something ignored (extra columns), named in the message."""
+
+
+class DataError(ValueError):
+    """A data file was refused. ``file``, ``line`` (1-based, header = 1) and ``column`` locate it."""
+
+    def __init__(self, message: str, *, file=None, line: Optional[int] = None, column: Optional[str] = None):
+        self.file = None if file is None else Path(file)
+        self.line = line
+        self.column = column
+        self.reason = message
+        where = [str(self.file) if self.file is not None else "<data>"]
+        if line is not None:
+            where.append(f"line {line}")
+        if column is not None:
+            where.append(f"column {column!r}")
+        super().__init__(f"{', '.join(where)}: {message}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Table:
+    """A CSV read as strings (:func:`read_table`), with the editor line number of every data row.
+
+    Columns are addressed by their drilljax name (an alias's values come converted); rows
+    by their 0-based index among the data rows. :meth:`error` builds the
+    :class:`DataError` of a cell, a column (``row=None``: the header line) or the file.
+    """
+
+    path: Path
+    header: tuple
+    header_line: int
+    cells: dict  # column -> list[str] (stripped)
+    lines: np.ndarray  # int, one per data row
+    file_names: dict = dataclasses.field(default_factory=dict)  # column -> its name in the file (aliases)
+    factors: dict = dataclasses.field(default_factory=dict)  # column -> factor from the file's unit
+
+    @property
+    def n_rows(self) -> int:
+        return len(self.lines)
+
+    def error(self, message, row: Optional[int] = None, column: Optional[str] = None) -> DataError:
+        line = self.header_line if row is None else int(self.lines[row])
+        return DataError(message, file=self.path, line=line, column=self.file_names.get(column, column))
+
+    def has(self, column: str) -> bool:
+        return column in self.cells
+
+    def strings(self, column: str) -> list:
+        return self.cells[column]
+
+    def numbers(self, column: str) -> np.ndarray:
+        """The column as float64; non-numeric, empty, NaN and inf cells are refused."""
+        raw = self.cells[column]
+        # Python's float() reads "1_567.0" as 1567 (digit grouping in code, not in data):
+        # a cell like that is a typo or another program's format, so it is refused.
+        grouped = next((i for i, text in enumerate(raw) if "_" in text), None)
+        if grouped is not None:
+            raise self.error(f"{raw[grouped]!r}: '_' is not part of a number here; write digits only "
+                             "(e.g. 1567.0)", grouped, column)
+        try:
+            values = np.array(raw, dtype=np.float64)
+        except ValueError:
+            # Only on failure do we pay for the per-cell loop that finds the culprit.
+            for i, text in enumerate(raw):
+                try:
+                    float(text)
+                except ValueError:
+                    shown = "an empty cell" if text == "" else f"non-numeric value {text!r}"
+                    hint = ""
+                    try:
+                        float(text.replace(",", "."))
+                        hint = " (a decimal comma? write 1.5, not 1,5)"
+                    except ValueError:
+                        pass
+                    raise self.error(f"{shown}; a number is expected{hint}", i, column) from None
+            raise  # pragma: no cover
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            i = int(bad[0])
+            raise self.error(f"{raw[i]!r} is not a finite number (NaN/inf are refused)", i, column)
+        return values * self.factors[column] if column in self.factors else values
+
+
+def _is_comment(row) -> bool:
+    return bool(row) and row[0].lstrip().startswith("#")
+
+
+def _sniff(path: Path) -> str:
+    """The delimiter of ``path``: the most frequent of , ; and tab on its first content line."""
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as handle:
+            for line in handle:
+                text = line.strip()
+                if text and not text.startswith("#"):
+                    counts = [text.count(d) for d in DELIMITERS]
+                    return DELIMITERS[int(np.argmax(counts))] if max(counts) else ","
+    except UnicodeDecodeError as err:
+        raise DataError(f"not a UTF-8 text file ({err.reason})", file=path) from None
+    except OSError as err:
+        raise DataError(f"cannot read the file: {err.strerror or err}", file=path) from None
+    return ","
+
+
+def read_header(path) -> tuple:
+    """The stripped column names of a CSV file's first line that is neither blank nor a comment."""
+    path = Path(path)
+    _check_file(path, None)
+    with path.open(newline="", encoding="utf-8-sig") as handle:
+        for row in csv.reader(handle, delimiter=_sniff(path)):
+            if row and not _is_comment(row):
+                return tuple(c.strip() for c in row)
+    raise DataError("empty file: no header line", file=path, line=1)
+
+
+def is_series_manifest(path) -> bool:
+    """True if ``path`` is a drill-off time-series manifest (it has a ``file`` column), not a summary."""
+    return "file" in read_header(path)
+
+
+def _check_file(path: Path, referenced_from) -> None:
+    if path.is_file():
+        return
+    what = "no such file" if not path.exists() else "not a regular file"
+    if referenced_from is None:
+        raise DataError(what, file=path)
+    table, row, column = referenced_from
+    raise table.error(f"{what}: {path}", row, column)
+
+
+def read_table(path, columns, *, what: str, referenced_from=None, optional_required=()) -> Table:
+    """Read and check a CSV whose header must hold all ``columns[0]`` (less ``optional_required``).
+
+    Known columns are ``columns[0] + columns[1]``; others are ignored with one
+    :class:`DataWarning`; an alias of :data:`ALIASES` stands for its known column.
+    Accepted as lab files commonly are: ``#`` comment lines anywhere, CRLF, a UTF-8 BOM,
+    a ``,``, ``;`` or tab delimiter (the most frequent on the header line).
+
+    Args:
+      path: the CSV file.
+      columns: ``(required, optional)``, tuples of column names.
+      what: the kind of file, as the messages name it ("drop-test manifest").
+      referenced_from: ``(table, row, column)`` of the cell that named this file, where
+        a missing file is reported; None: the file itself.
+      optional_required: names of ``required`` that may be absent after all.
+
+    Returns:
+      :class:`Table` of the known columns present; cells are checked when read from it.
+
+    Raises:
+      DataError: unreadable or empty file, empty, duplicate or missing columns, a known
+        column in other letter case, no data rows, a row of another width.
+    """
+    path = Path(path)
+    required, optional = columns
+    required = tuple(c for c in required if c not in optional_required)
+    _check_file(path, referenced_from)
+    delimiter = _sniff(path)
+    header = None
+    header_line = 1
+    rows, lines = [], []
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as handle:
+            reader = csv.reader(handle, delimiter=delimiter)
+            for row in reader:
+                if not row or _is_comment(row):
+                    continue  # a blank or comment line; reader.line_num keeps counting it
+                if header is None:
+                    header, header_line = [c.strip() for c in row], reader.line_num
+                    continue
+                rows.append(row)
+                lines.append(reader.line_num)
+    except UnicodeDecodeError as err:
+        raise DataError(f"not a UTF-8 text file ({err.reason})", file=path) from None
+    except OSError as err:
+        raise DataError(f"cannot read the file: {err.strerror or err}", file=path) from None
+    except csv.Error as err:
+        raise DataError(f"malformed CSV: {err}", file=path) from None
+    if header is None:
+        raise DataError(f"empty file: no header line; a {what} needs the columns {', '.join(required)}",
+                        file=path, line=1)
+    allowed = tuple(columns[0]) + tuple(optional)
+    seen, ignored, file_names, factors = {}, [], {}, {}
+    names = []  # each header column's name inside drilljax (None: ignored)
+    for name in header:
+        if name == "":
+            raise DataError("empty column name in the header", file=path, line=header_line, column="")
+        if name in seen:
+            raise DataError("duplicate column", file=path, line=header_line, column=name)
+        seen[name] = True
+        known = name
+        if name in ALIASES and ALIASES[name][0] in allowed:
+            known, factor = ALIASES[name]
+            if known in header:
+                raise DataError(f"both {known!r} and its alias {name!r}; give one", file=path,
+                                line=header_line, column=name)
+            file_names[known], factors[known] = name, factor
+        if known not in allowed:
+            same = [c for c in allowed if c.lower() == known.lower()]
+            if same:
+                # Not an extra column but a known one misspelt: ignoring it would change the
+                # result silently (a drop's weight_N, a tob_Nm).
+                raise DataError(f"column names are case-sensitive: rename it {same[0]!r}", file=path,
+                                line=header_line, column=name)
+            ignored.append(name)
+            names.append(None)
+            continue
+        names.append(known)
+    present = {n for n in names if n is not None}
+    for name in required:
+        if name not in present:
+            hit = difflib.get_close_matches(name, ignored, n=1)
+            hint = f"; the file has {hit[0]!r}: a misspelling?" if hit else ""
+            raise DataError(f"missing column (a {what} needs {', '.join(required)}){hint}",
+                            file=path, line=header_line, column=name)
+    if not rows:
+        raise DataError("empty file: a header but no data rows", file=path, line=header_line)
+    width = len(header)
+    for row, line in zip(rows, lines, strict=True):
+        if len(row) != width:
+            shown = {",": "','", ";": "';'", "\t": "tab"}[delimiter]
+            if len(row) < width:
+                raise DataError(f"{len(row)} fields where the header has {width} ({shown}-delimited): "
+                                "missing value", file=path, line=line, column=header[len(row)])
+            raise DataError(f"{len(row)} fields where the header has {width} ({shown}-delimited): extra "
+                            "value after the last column", file=path, line=line, column=header[-1])
+    if ignored:
+        notes = []
+        for name in ignored:
+            hit = difflib.get_close_matches(name, allowed, n=1)
+            notes.append(f"{name!r}" + (f" (did you mean {hit[0]!r}?)" if hit else ""))
+        plural = "s" if len(ignored) > 1 else ""
+        warnings.warn(f"{path}: ignoring column{plural} {', '.join(notes)}, unknown to a {what} "
+                      f"(known: {', '.join(allowed)})", DataWarning, stacklevel=3)
+    cells = {name: [row[j].strip() for row in rows] for j, name in enumerate(names) if name is not None}
+    return Table(path, tuple(n for n in names if n is not None), header_line, cells,
+                  np.asarray(lines, dtype=np.int64), file_names, factors)
+
+
+# ---------------------------------------------------------------- cell checks
+
+
+def _ids(table: Table, column: str = "test_id") -> list:
+    ids = table.strings(column)
+    first = {}
+    for i, value in enumerate(ids):
+        if value == "":
+            raise table.error("an empty test id", i, column)
+        if value in first:
+            raise table.error(f"duplicate test id {value!r} (first on line {table.lines[first[value]]})",
+                              i, column)
+        first[value] = i
+    return ids
+
+
+def _choices(table: Table, column: str, allowed) -> list:
+    values = table.strings(column)
+    for i, value in enumerate(values):
+        if value not in allowed:
+            hit = difflib.get_close_matches(value, allowed, n=1)
+            hint = f"; did you mean {hit[0]!r}?" if hit else ""
+            raise table.error(f"unknown value {value!r}{hint} (allowed: {', '.join(allowed)})", i, column)
+    return values
+
+
+def _nonnegative(table: Table, column: str, values: np.ndarray, *, strict: bool = False,
+                 noise: float = 0.0) -> None:
+    """Refuse values < -noise (or <= 0 when strict), naming the first offending row."""
+    bad = values <= 0 if strict else values < -noise
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        if strict:
+            message = f"value {values[i]:.6g} must be > 0"
+        elif noise > 0:
+            message = f"value {values[i]:.6g} is negative beyond sensor noise (-{noise:.3g}); must be >= 0"
+        else:
+            message = f"value {values[i]:.6g} is negative; must be >= 0"
+        raise table.error(message, i, column)
