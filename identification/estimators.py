@@ -67,13 +67,19 @@ def effective_samples(weight, xp=np):
     return xp.sum(weight) ** 2 / xp.sum(weight**2)
 
 
-def _trend_fit(time_s, theta, y, weight, harmonics: int, xp):
-    """Weighted least squares of y on [1, t - t̄, cos hθ, sin hθ (h ≤ harmonics)]: (coefficients, residuals)."""
+def _design(time_s, theta, weight, harmonics: int, xp):
+    """The trend's regressors [1, t - t̄, cos hθ, sin hθ (h ≤ harmonics)], t̄ the weighted mean time:
+    shape (N, 2 + 2 harmonics)."""
     tc = time_s - weighted_mean(time_s, weight, xp)
     cols = [xp.ones_like(tc), tc]
     for h in range(1, harmonics + 1):
         cols += [xp.cos(h * theta), xp.sin(h * theta)]
-    x = xp.stack(cols, axis=1)
+    return xp.stack(cols, axis=1)
+
+
+def _trend_fit(time_s, theta, y, weight, harmonics: int, xp):
+    """Weighted least squares of y on :func:`_design`'s regressors: (coefficients, residuals)."""
+    x = _design(time_s, theta, weight, harmonics, xp)
     yc = y - weighted_mean(y, weight, xp)
     xw = x * weight[:, None]
     coef = xp.linalg.solve(xw.T @ x, xw.T @ yc)
@@ -91,6 +97,40 @@ def rop_slope(time_s, theta, position_m, weight, harmonics: int, xp=np):
     ``harmonics`` = 0 gives the plain slope of SPEC §6.
     """
     return _trend_fit(time_s, theta, position_m, weight, harmonics, xp)[0][1]
+
+
+def trend_statistics(time_s, theta, ys, harmonics: int) -> tuple:
+    """Unweighted least squares of each column of ``ys``, shape (N, K), on the model of :func:`rop_slope`,
+
+        y(t) = c0 + c1 (t - t̄) + Σ_{h ≤ harmonics} (a_h cos hθ + b_h sin hθ),
+
+    with the standard errors of c0 and c1 (white residuals). c0 is the level at t̄ with
+    the rotation-locked vibration taken out, c1 the trend (the ROP for a bit position).
+    NumPy only: the steady-state detector's block statistics
+    (:func:`identification.data.steady_state_check`).
+
+    Returns:
+      (c0, se(c0), c1, se(c1), RMS of the residuals), each shape (K,).
+    """
+    x = _design(time_s, theta, np.ones_like(time_s), harmonics, np)
+    # Normal equations: the columns are near-orthogonal over whole revolutions, and an
+    # SVD least squares per block was 50x slower on 1 kHz records.
+    xtx = x.T @ x
+    try:
+        xtx_inv = np.linalg.inv(xtx)
+    except np.linalg.LinAlgError:
+        xtx_inv = np.linalg.pinv(xtx)
+    coef = xtx_inv @ (x.T @ ys)
+    dof = max(len(time_s) - x.shape[1], 1)
+    resid = ys - x @ coef
+    s2 = (resid**2).sum(axis=0) / dof
+    rms = np.sqrt((resid**2).mean(axis=0))
+    return coef[0], np.sqrt(s2 * xtx_inv[0, 0]), coef[1], np.sqrt(s2 * xtx_inv[1, 1]), rms
+
+
+def robust_std(values, axis: int = 0):
+    """1.4826·MAD along ``axis``: the standard deviation of normal samples, unmoved by a few outliers."""
+    return 1.4826 * np.median(np.abs(values - np.median(values, axis=axis, keepdims=True)), axis=axis)
 
 
 def tob_from_current(omega_rad_s, current_a, weight, calibration, xp=np):

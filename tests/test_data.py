@@ -925,6 +925,25 @@ def test_head_vibration_spread_ignores_the_rotor_unbalance():
     assert vibration_std(t, x, w) > 2 * truth  # without the harmonics the unbalance dominates
 
 
+def test_detector_block_statistics_are_the_window_estimators():
+    # The detector's block fit (unweighted, with standard errors) fits the model of the averages'
+    # ROP: the same slope, the levels with the rotation-locked vibration taken out, the noise's RMS.
+    from identification.estimators import robust_std, rop_slope, rotation_angle, trend_statistics
+
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 1.0, 1e-3)
+    theta = rotation_angle(t, np.full(t.size, 24.874))
+    u = 0.1 + 1e-3 * t + 20e-6 * np.sin(2 * theta + 0.4) + rng.normal(0, 1e-7, t.size)
+    w = 1500.0 + 50.0 * np.sin(theta) + rng.normal(0, 5.0, t.size)
+    level, se_level, slope, se_slope, rms = trend_statistics(t, theta, np.stack([u, w], axis=1), 6)
+    assert slope[0] == pytest.approx(rop_slope(t, theta, u, np.ones_like(t), 6), rel=1e-8)
+    assert slope[0] == pytest.approx(1e-3, abs=5 * se_slope[0])
+    assert level[1] == pytest.approx(1500.0, abs=5 * se_level[1])
+    assert rms[1] == pytest.approx(5.0, rel=0.1)
+    scatter = np.concatenate([rng.normal(0, 2.0, 1900), np.full(100, 1e3)])  # 5 % outliers
+    assert robust_std(scatter) == pytest.approx(2.0, rel=0.15) and np.std(scatter) > 100
+
+
 def test_spread_standard_error_matches_monte_carlo():
     # The fit's floor on the sigma of a spread feature (its white-noise standard error) against the
     # scatter of the estimate over noise draws, for a vibration well above and one lost in the noise.

@@ -12,6 +12,8 @@ from typing import Optional
 
 import numpy as np
 
+from identification import estimators
+
 __all__ = ["SteadyDetection", "detect_steady_start", "steady_state_check"]
 
 TWO_PI = 2.0 * math.pi
@@ -56,33 +58,6 @@ class SteadyDetection:
     vibration_tol: float = 0.5
 
 
-def _block_fit(t, theta, y_list, harmonics):
-    """Least squares y = c0 + c1 (t - t_mean) + Σ_h (a_h cos hθ + b_h sin hθ).
-
-    Returns for every y: (level c0, its stderr, slope c1, its stderr, RMS of the residuals).
-    """
-    tc = t - t.mean()
-    cols = [np.ones_like(t), tc]
-    for h in range(1, harmonics + 1):
-        cols += [np.cos(h * theta), np.sin(h * theta)]
-    x = np.stack(cols, axis=1)
-    y = np.stack(y_list, axis=1)
-    # Normal equations: the columns are near-orthogonal over whole revolutions, and an
-    # SVD least squares per block was 50x slower on 1 kHz records.
-    xtx = x.T @ x
-    try:
-        xtx_inv = np.linalg.inv(xtx)
-    except np.linalg.LinAlgError:
-        xtx_inv = np.linalg.pinv(xtx)
-    coef = xtx_inv @ (x.T @ y)
-    dof = max(len(t) - x.shape[1], 1)
-    resid = y - x @ coef
-    s2 = (resid**2).sum(axis=0) / dof
-    se0, se1 = np.sqrt(s2 * xtx_inv[0, 0]), np.sqrt(s2 * xtx_inv[1, 1])
-    rms = np.sqrt((resid**2).mean(axis=0))
-    return [(coef[0, k], se0[k], coef[1, k], se1[k], rms[k]) for k in range(y.shape[1])]
-
-
 def detect_steady_start(time_s, bit_position_m, wob_n, omega_rad_s,
                         detection: Optional[SteadyDetection] = None) -> float:
     """Start of the steady part of a drill-off record [s]; see :func:`steady_state_check` for the method."""
@@ -100,14 +75,16 @@ def steady_state_check(time_s, bit_position_m, wob_n, omega_rad_s,
        if the bit turns too little or too slowly).
     2. In every block, and once over the final window (last ``final_fraction`` of
        the record), a least-squares fit ``y = c0 + c1 (t - t̄) + Σ_{h≤6} (a_h cos hθ +
-       b_h sin hθ)`` gives the ROP (c1 for the bit position) and the mean levels of
-       WOB and Ω (c0). The angle harmonics take out the 1x/2x/3x rotor-unbalance
-       vibration and the blades' 2x/4x/6x axial motion, which are locked to the rotation, so it biases neither the block
-       ROP nor the block means; white sensor noise only widens their standard errors.
+       b_h sin hθ)`` (:func:`identification.estimators.trend_statistics`) gives the ROP
+       (c1 for the bit position) and the mean levels of WOB and Ω (c0). The angle
+       harmonics take out the 1x/2x/3x rotor-unbalance vibration and the blades'
+       2x/4x/6x axial motion, which are locked to the rotation, so it biases neither the
+       block ROP nor the block means; white sensor noise only widens their standard errors.
        The RMS of the WOB residuals measures the block's vibration level.
     3. A block is steady when each of ROP, WOB and Ω lies within
        ``max(rel_tol·|ref|, noise_factor·√(se_block² + se_ref²), noise_factor·MAD-σ of the
-       final-window blocks)`` of the final-window value, and its WOB vibration level
+       final-window blocks)`` of the final-window value (MAD-σ:
+       :func:`identification.estimators.robust_std`), and its WOB vibration level
        likewise with ``vibration_tol`` in place of ``rel_tol``. (On the rigid tool the
        axial vibration grows from the start kick to a limit cycle of blade-locked axial
        stick-slip; its block ROPs scatter by ~30 % and hide the change of mean ROP, but
@@ -137,13 +114,12 @@ def steady_state_check(time_s, bit_position_m, wob_n, omega_rad_s,
     w = np.asarray(wob_n, dtype=np.float64)
     om = np.asarray(omega_rad_s, dtype=np.float64)
     n = len(t)
-    theta = np.concatenate([[0.0], np.cumsum(0.5 * (om[1:] + om[:-1]) * np.diff(t))])
+    theta = estimators.rotation_angle(t, om)
     revolutions = (theta[-1] - theta[0]) / TWO_PI
-    samples_per_rev = n / revolutions if revolutions > 0 else 0.0
     # Angle blocks need enough turns for a block-by-block comparison, a forward-only
-    # angle, and the highest harmonic resolved (>= 4 samples per period).
-    use_angle = (revolutions >= 8 and samples_per_rev >= 4 * max(det.harmonics, 1)
-                 and bool(np.all(np.diff(theta) >= 0)))
+    # angle, and the highest harmonic resolved (>= 4 samples per period; at least the 1x).
+    use_angle = (revolutions >= 8 and bool(np.all(np.diff(theta) >= 0))
+                 and estimators.harmonics_resolved(theta, n, max(det.harmonics, 1)) > 0)
     harmonics = det.harmonics if use_angle else 0
     min_block = max(3 * (2 + 2 * harmonics), MIN_SAMPLES)
     if use_angle:
@@ -172,11 +148,15 @@ def steady_state_check(time_s, bit_position_m, wob_n, omega_rad_s,
     if len(blocks) < 2:
         return float(t[0]), math.nan
 
+    series = np.stack([u, w, om], axis=1)
+
     def fit(a, b):
-        (_, _, rop, se_rop, _), (wob, se_wob, _, _, vib), (omg, se_omg, _, _, _) = _block_fit(
-            t[a:b], theta[a:b], [u[a:b], w[a:b], om[a:b]], harmonics)
+        # Block ROP (the position's trend), mean WOB and Ω (levels), and the WOB's vibration level.
+        level, se_level, slope, se_slope, rms = estimators.trend_statistics(t[a:b], theta[a:b], series[a:b],
+                                                                             harmonics)
         # The WOB fluctuation's RMS: its standard error for white noise is RMS/sqrt(2 n).
-        return np.array([rop, wob, omg, vib]), np.array([se_rop, se_wob, se_omg, vib / math.sqrt(2 * (b - a))])
+        return (np.array([slope[0], level[1], level[2], rms[1]]),
+                np.array([se_slope[0], se_level[1], se_level[2], rms[1] / math.sqrt(2 * (b - a))]))
 
     values, errors = zip(*(fit(a, b) for a, b in blocks), strict=True)
     values, errors = np.array(values), np.array(errors)
@@ -187,7 +167,7 @@ def steady_state_check(time_s, bit_position_m, wob_n, omega_rad_s,
     ref, se_ref = fit(blocks[final_first][0], n)
     final_vals = values[final_first:]
     if len(final_vals) >= 3:
-        spread = 1.4826 * np.median(np.abs(final_vals - np.median(final_vals, axis=0)), axis=0)
+        spread = estimators.robust_std(final_vals, axis=0)
         # Only the spread beyond what the blocks' own white-noise errors explain.
         excess = math.sqrt(max(spread[0] ** 2 - np.median(errors[final_first:, 0]) ** 2, 0.0))
         rop_spread = float(excess / ref[0]) if ref[0] > 0 else math.inf
