@@ -7,8 +7,6 @@ import math
 
 import numpy as np
 
-__all__ = ["TorqueCalibration"]
-
 TWO_PI = 2.0 * math.pi
 
 

@@ -19,18 +19,6 @@ from identification.data._calibration import TorqueCalibration
 from identification.data._files import DataError, Table, _choices, _ids, _nonnegative, read_table
 from identification.data._steady import MIN_SAMPLES, SteadyDetection, steady_state_check
 
-__all__ = [
-    "SteadyStateWarning",
-    "SteadyWindow",
-    "SteadyAverages",
-    "DrilloffTest",
-    "DrilloffDataset",
-    "DropTest",
-    "load_drilloff_summary",
-    "load_drilloff_series",
-    "load_drop_tests",
-]
-
 # ---------------------------------------------------------------- thresholds (SI)
 TIME_STEP_REL_TOL = 0.10
 NEGATIVE_NOISE_FRACTION = 0.05

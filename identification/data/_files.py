@@ -17,8 +17,6 @@ from typing import Optional
 
 import numpy as np
 
-__all__ = ["DataError", "DataWarning", "Table", "read_table", "read_header", "is_series_manifest"]
-
 # Column aliases: a name a file may use in place of a known one, and the factor to it.
 ALIASES = {"omega_rpm": ("omega_rad_s", 2.0 * math.pi / 60.0)}
 DELIMITERS = (",", ";", "\t")

@@ -14,8 +14,6 @@ import numpy as np
 
 from identification import estimators
 
-__all__ = ["SteadyDetection", "detect_steady_start", "steady_state_check"]
-
 TWO_PI = 2.0 * math.pi
 MIN_SAMPLES = 10  # the fewest samples a window or block may hold (identification.data uses it too)
 
