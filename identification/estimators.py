@@ -7,10 +7,11 @@ these same functions, so that every estimator bias (sampling of fast bit-rock
 transients, RMS current in eq. B.4, the finite window) cancels between the two
 sides instead of biasing the fitted parameters.
 
-Every function takes a 0/1 (or general non-negative) ``weight`` over the samples,
+Every window estimator takes a 0/1 (or general non-negative) ``weight`` over the samples,
 shape (N,), marking the window, and an array namespace ``xp`` (``numpy`` for the
 loaders, ``jax.numpy`` inside the fit, where they are traced, vmapped and
-differentiated). Shapes: all series (N,); results scalars.
+differentiated). Shapes: all series (N,); results scalars. The steady-state detector's
+block statistics (:func:`trend_statistics`, :func:`robust_std`) are NumPy and unweighted.
 """
 
 from __future__ import annotations
@@ -107,7 +108,9 @@ def trend_statistics(time_s, theta, ys, harmonics: int) -> tuple:
     with the standard errors of c0 and c1 (white residuals). c0 is the level at t̄ with
     the rotation-locked vibration taken out, c1 the trend (the ROP for a bit position).
     NumPy only: the steady-state detector's block statistics
-    (:func:`identification.data.steady_state_check`).
+    (:func:`identification.data.steady_state_check`). Solved through the inverse normal
+    matrix (which gives the errors too) on the uncentred ``ys``: its slope agrees with
+    :func:`rop_slope`'s to ~1e-10 relative, not to the bit.
 
     Returns:
       (c0, se(c0), c1, se(c1), RMS of the residuals), each shape (K,).
