@@ -107,7 +107,9 @@ def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance
        costs a Jacobian per step;
     3. the relative decrease and the step are below the tolerance;
     4. a rejected step within ``loss_resolution`` of the loss: flat (or rough) at this scale;
-    5. the damping passes 1e6: no direction lowers the loss, the minimum within round-off.
+    5. with ``broyden``, a rejected step on a true Jacobian that promised less than
+       ``loss_resolution``: the loss is rough at that scale;
+    6. the damping passes 1e6: no direction lowers the loss, the minimum within round-off.
     """
     opt = scale_by_levenberg_marquardt(initial_damping, max_step)
     state = opt.init(z)
@@ -177,6 +179,12 @@ def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance
             refresh()
         elif abs(loss_try - loss) < loss_resolution:
             converged, reason = True, f"a rejected step within {loss_resolution:g} of the loss: flat there"
+            break
+        elif broyden and predicted < loss_resolution:
+            # Rejected on a true Jacobian that promised less than a significant gain: the loss is
+            # rough at that scale (the study's compliant tools: wiggles of 0.1-0.5 in 1/2 chi^2),
+            # and raising the damping further only shortens the step.
+            converged, reason = True, f"a rejected step that promised less than {loss_resolution:g}: rough there"
             break
         elif float(state.damping) > 1e6:
             converged, reason = True, "no direction lowers the loss (damping above 1e6)"

@@ -30,7 +30,8 @@ class FitOptions:
       Broyden's rank-one update along the step just taken; a true Jacobian is evaluated again
       where a step on an updated one is rejected, where a stopping rule would fire on one, and at
       each pass's end, so the errors and the roughness are computed from true Jacobians
-      (:func:`identification.fitting.levenberg_marquardt`).
+      (:func:`identification.fitting.levenberg_marquardt`). A step costs one evaluation (p + 1
+      with a fresh secant). False: a true Jacobian at every accepted point.
     secant_step: step h in z of the secant used where forward-mode
       derivatives are meaningless (0.02: +-2 % in the parameter).
     jacobian_limit: a forward-mode relative sensitivity d ln f/d z of a window mean
@@ -95,7 +96,7 @@ class FitOptions:
     loss_resolution: float = 0.01
     secant_step: float = 0.02
     secant: str = "forward"
-    broyden: bool = False
+    broyden: bool = True
     jacobian_limit: float = 1e3
     rough_tolerance: float = 0.3
     max_step: float = 0.1
