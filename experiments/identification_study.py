@@ -358,6 +358,7 @@ def identify(tool: str, seed: int, folder: Path, truth: dict, options=None) -> l
             "excluded_tests": " ".join(result.excluded) if result is not None else "",
             "rough_tests": " ".join(result.rough_tests) if result is not None else "",
             "fit_seconds": seconds, "generate_seconds": truth["generate_seconds"],
+            "fit_simulations": result.simulations if result is not None else 0,
             "regression_note": reg_note,
             "n_warnings": len(fit_warnings) + len(load_warnings),
         })

@@ -134,6 +134,7 @@ class FitProblem:
             self.value_fn, self.jac_fn = drilloff_functions(self.settings, self.harmonics, calibration, self.free)
         self.drop_data = [self._drop_target(d) for d in self.drops]
         self.secant_reason = {}  # test index -> why its Jacobian is a secant (kept for the whole fit)
+        self.simulations = 0  # drill-off test runs so far (the fit's cost, machine-independent)
         self.rough_checked = False
         self.chaos = np.zeros_like(self.measured) if self.tests else None
         self.phase = np.zeros_like(self.measured) if self.tests else None  # see _phase_scatter
@@ -180,7 +181,7 @@ class FitProblem:
         if not jacobian:
             n = len(self.tests)
             members = (self.base, self.sensors, jnp.broadcast_to(z, (n, z.size)))
-            value, _, fault = map_over_devices(self.value_fn, members, self.reference)
+            value, _, fault = self._batch(self.value_fn, members, self.reference)
             return np.asarray(value), None, np.asarray(fault), None
         n = len(self.tests)
         secant_name = (f"secant (+-{self.options.secant_step:g} in log p)" if self.options.secant == "central"
@@ -193,7 +194,7 @@ class FitProblem:
             jac = (np.full((n, len(FEATURES), z.size), np.nan) if cheap
                    else self.secant(z, list(range(n)), value))
             return value, jac, fault, self._methods(secant_name)
-        value, _, jac, fault = map_over_devices(self.jac_fn, (self.base, self.sensors), shared)
+        value, _, jac, fault = self._batch(self.jac_fn, (self.base, self.sensors), shared)
         value, jac, fault = np.asarray(value), np.array(jac), np.asarray(fault)
         # Relative sensitivities d ln f/d z of the window means: order 1 for a smooth
         # response (d ln ROP/d ln eps is about -1); through a contact switch they blow up.
@@ -229,6 +230,12 @@ class FitProblem:
             jac[tests] = self.secant(z, tests, value[tests])
         return value, jac, fault, self._methods(secant_name)
 
+    def _batch(self, fn, members, shared):
+        """``map_over_devices`` over the tests in ``members``, counted in ``simulations`` (test runs at
+        the fit's dt; a forward-mode run counts as one, whatever its p tangents cost)."""
+        self.simulations += int(jax.tree_util.tree_leaves(members)[0].shape[0])
+        return map_over_devices(fn, members, shared)
+
     def _methods(self, secant_name):
         return [f"{secant_name}: {self.secant_reason[i]}" if i in self.secant_reason else "forward-mode"
                 for i in range(len(self.tests))]
@@ -249,7 +256,7 @@ class FitProblem:
         members_z += [members_z[-1]] * (full - used)
         index += [index[-1]] * (full - used)
         base, sensors = jax.tree_util.tree_map(lambda x: x[np.asarray(index)], (self.base, self.sensors))
-        value, _, _ = map_over_devices(self.value_fn, (base, sensors, jnp.asarray(np.stack(members_z))),
+        value, _, _ = self._batch(self.value_fn, (base, sensors, jnp.asarray(np.stack(members_z))),
                                        self.reference)
         return np.asarray(value)[:used].reshape(len(tests), len(deltas), len(FEATURES))
 
@@ -325,6 +332,7 @@ class FitProblem:
         start = {name: float(v) for name, v in zip(self.free, np.asarray(self.reference), strict=True)}
         twin = FitProblem(half, self.tests, None, self.free, self.options, start)
         fine, _, _, _ = twin.drilloff(z, jacobian=False)
+        self.simulations += 2 * twin.simulations  # at dt/2: twice the steps
         coarse, _, _, _ = self.drilloff(z, jacobian=False)
         error = 2.0 * (np.asarray(coarse) - np.asarray(fine))
         return np.where(self.mask & np.isfinite(error), error, 0.0)
@@ -378,9 +386,9 @@ class FitProblem:
 
         def kicked(k):
             twin = (self.base._replace(perturbation=self.base.perturbation * (1 + k) + k), *members[1:])
-            return np.asarray(map_over_devices(self.value_fn, twin, self.reference)[0])
+            return np.asarray(self._batch(self.value_fn, twin, self.reference)[0])
 
-        a, phase, _ = map_over_devices(self.value_fn, members, self.reference)
+        a, phase, _ = self._batch(self.value_fn, members, self.reference)
         a = np.asarray(a)
         b, c = kicked(kick), kicked(0.1 * kick)
         scale = np.maximum(np.abs(a), 1e-300)
@@ -403,7 +411,7 @@ class FitProblem:
         if self.tests:
             n = len(self.tests)
             members = (self.base, self.sensors, jnp.broadcast_to(z, (n, z.size)))
-            phase = self.phase_scatter(map_over_devices(self.value_fn, members, self.reference)[1])
+            phase = self.phase_scatter(self._batch(self.value_fn, members, self.reference)[1])
         r, _, info = self.residuals(z, jacobian=False)
         n_total = r.size
         correction = max(1.0 - n_free / max(n_total, 1), 0.1)

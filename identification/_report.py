@@ -37,6 +37,7 @@ class FitResult:
     # errors, although widened by the measured wiggles, can be too small: reliable is False.
     rough_tests: list = dataclasses.field(default_factory=list)
     second_pass_start: int = 0  # index in loss_history where the re-estimated sigmas start
+    simulations: int = 0  # drill-off test runs the fit took (at its dt; a forward-mode run counts once)
 
     def to_frame(self):
         """The free parameters as a DataFrame: index ``parameter``, columns value, stderr, start,
@@ -56,6 +57,7 @@ class FitResult:
             "correlation": {"names": list(self.free), "matrix": np.asarray(self.correlation).tolist()},
             "loss_history": self.loss_history,
             "second_pass_start": self.second_pass_start,
+            "simulations": self.simulations,
             "converged": self.converged,
             "iterations": self.iterations,
             "tests": self.tests,

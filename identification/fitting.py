@@ -363,4 +363,5 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                      correlation=errors.correlation, free=free, loss_history=history, converged=converged,
                      iterations=steps, tests=tests, drops=drop_rows, warnings=warnings,
                      fitted_config=fitted_config(config, fitted, problem.tests), drop_curves=drop_curves,
-                     excluded=excluded, rough_tests=rough_tests, second_pass_start=second_pass)
+                     excluded=excluded, rough_tests=rough_tests, second_pass_start=second_pass,
+                     simulations=problem.simulations)
