@@ -135,6 +135,7 @@ class FitProblem:
         self.drop_data = [self._drop_target(d) for d in self.drops]
         self.secant_reason = {}  # test index -> why its Jacobian is a secant (kept for the whole fit)
         self.simulations = 0  # drill-off test runs so far (the fit's cost, machine-independent)
+        self._last_jacobian = None  # (state key, drilloff(z, jacobian=True)) of the last true Jacobian
         self.rough_checked = False
         self.chaos = np.zeros_like(self.measured) if self.tests else None
         self.phase = np.zeros_like(self.measured) if self.tests else None  # see _phase_scatter
@@ -170,6 +171,22 @@ class FitProblem:
 
     # -- model evaluation
     def drilloff(self, z, *, jacobian):
+        """:meth:`_drilloff`, with the last true Jacobian remembered: a pass starts where the last one
+        ended, at the same z, where only the sigmas changed (which scale the residuals, not these
+        features), so its first Jacobian is that one again, p + 1 simulations per test saved."""
+        if jacobian is not True or not self.tests:
+            return self._drilloff(z, jacobian=jacobian)
+        def key():  # what the result depends on besides z: the mask and the Jacobian methods
+            return (np.asarray(z).tobytes(), self.mask.tobytes(), tuple(sorted(self.secant_reason.items())),
+                    self.rough_checked)
+
+        if self._last_jacobian is None or self._last_jacobian[0] != key():
+            result = self._drilloff(z, jacobian=True)
+            self._last_jacobian = (key(), result)  # after the call: the first one chooses the methods
+        value, jac, fault, methods = self._last_jacobian[1]
+        return value.copy(), jac.copy(), fault.copy(), list(methods)
+
+    def _drilloff(self, z, *, jacobian):
         """Every drill-off test's simulated features at z, shape (n_tests, len(FEATURES)), and with
         ``jacobian`` their derivatives in z, shape (n_tests, len(FEATURES), p): forward mode, or the
         secant (:meth:`secant`) for the tests in ``secant_reason``; ``jacobian="cheap"`` leaves the
@@ -190,7 +207,7 @@ class FitProblem:
         if len(self.secant_reason) == n:
             # Every test needs the secant: skip the forward-mode pass (the costlier
             # half of an iteration) and difference directly.
-            value, _, fault, _ = self.drilloff(z, jacobian=False)
+            value, _, fault, _ = self._drilloff(z, jacobian=False)
             jac = (np.full((n, len(FEATURES), z.size), np.nan) if cheap
                    else self.secant(z, list(range(n)), value))
             return value, jac, fault, self._methods(secant_name)

@@ -220,6 +220,24 @@ def test_rigid_tool_chaos_of_explicit_euler_is_refused_and_gone_with_imex_euler(
     assert np.all(chaos.shrink < 0.2)  # moves in proportion to the kick: smooth, not chaotic
 
 
+def test_a_true_jacobian_at_the_same_point_is_not_simulated_twice(small_dataset):
+    # A pass starts where the last ended: the same z, other sigmas, the same features and Jacobian.
+    out, true, _ = small_dataset
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(out / "drilloff.csv")
+    problem = FitProblem(true, ds, None, ("sigma_pa",), SAME_START, {"sigma_pa": true.params.sigma_pa})
+    z = jax.numpy.zeros(1)
+    first = problem.drilloff(z, jacobian=True)
+    runs = problem.simulations
+    again = problem.drilloff(z, jacobian=True)
+    assert problem.simulations == runs > 0
+    for a, b in zip(first[:3], again[:3]):
+        np.testing.assert_array_equal(a, b)
+    problem.drilloff(z + 1e-3, jacobian=True)
+    assert problem.simulations > runs
+
+
 def test_a_forward_derivative_that_disagrees_with_the_secant_marks_the_test_rough(small_dataset):
     out, true, _ = small_dataset
     with warnings.catch_warnings():
@@ -243,6 +261,7 @@ def test_a_forward_derivative_that_disagrees_with_the_secant_marks_the_test_roug
     assert len(fresh.secant_reason) == len(ds)
     # From then on every test is differenced directly (no forward-mode pass).
     fresh.jac_fn = None  # would fail if called
+    fresh._last_jacobian = None  # not the remembered Jacobian: compute it again
     _, jac2, _, methods2 = fresh.drilloff(z, jacobian=True)
     assert methods2 == methods
     np.testing.assert_allclose(jac2, jac)
