@@ -8,9 +8,10 @@ from drilljax import _settings  # noqa: I001  (first: XLA flags before JAX's bac
 
 _settings.apply()
 
-from drilljax.analysis import trajectory_frame  # noqa: E402
-from drilljax.batch import batch_params, simulate_batch  # noqa: E402
+from drilljax.analysis import amplitude_spectrum, axial_vibration, dominant_frequency, trajectory_frame  # noqa: E402
+from drilljax.batch import batch_params, map_over_devices, simulate_batch  # noqa: E402
 from drilljax.bit_rock import (  # noqa: E402
+    StaticLines,
     backward_rotation_factor,
     bit_rock_forces,
     contact_sigmoid,
@@ -22,10 +23,13 @@ from drilljax.bit_rock import (  # noqa: E402
 )
 from drilljax.config import Config, ConfigError, load_config  # noqa: E402
 from drilljax.drops import simulate_drop  # noqa: E402
+from drilljax.lab_rig import friction_band_dt_limit_s  # noqa: E402
 from drilljax.maps import map_grid, stability_map  # noqa: E402
 from drilljax.parameters import FieldStringParams, LabRigParams, Settings  # noqa: E402
 from drilljax.presets import (  # noqa: E402
     PRESETS,
+    TOOL_CONSTANTS,
+    TOOLS,
     applied_weight_from_plates,
     hydraulic_force_n,
     plates_weight_n,
@@ -68,4 +72,25 @@ __all__ = [
     "static_lines",
     "steady_depth_of_cut",
     "summary_dict",
+    # for identification, experiments and the notebooks (issue 12): what they used from the modules
+    "StaticLines",
+    "TOOLS",
+    "TOOL_CONSTANTS",
+    "amplitude_spectrum",
+    "axial_vibration",
+    "dominant_frequency",
+    "friction_band_dt_limit_s",
+    "map_over_devices",
+    "plot_trajectory",
 ]
+
+
+def __getattr__(name):
+    # plot_trajectory imports matplotlib.pyplot: loaded when first asked for, so that importing
+    # drilljax (the CLI, the fit, a batch job) does not import pyplot
+    if name == "plot_trajectory":
+        from drilljax.plotting import plot_trajectory
+
+        globals()[name] = plot_trajectory
+        return plot_trajectory
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -20,9 +20,9 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
+from drilljax import REGIMES
 from drilljax import outputs as dio
 from drilljax.config import load_config
-from drilljax.simulation import REGIMES
 
 import matplotlib
 
@@ -119,7 +119,7 @@ def run_batch(cfg, n: int, *, summary_only: bool = False, **fields):
     faulted (non-finite, or outran its history) keeps its samples up to the fault; its
     summary is then not meaningful and ``summary_rows`` reports the fault time.
     """
-    from drilljax.batch import simulate_batch
+    from drilljax import simulate_batch
 
     params = batched(cfg.params, n, **fields)
     return to_numpy(simulate_batch(params, cfg.settings, summary_only=summary_only, check=False))

@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import pandas as pd  # noqa: E402
 
-from drilljax.bit_rock import bit_rock_forces, steady_depth_of_cut  # noqa: E402
+from drilljax import bit_rock_forces, steady_depth_of_cut  # noqa: E402
 from experiments import common  # noqa: E402
 
 SIMS = ("table4.1-sim1", "table4.1-sim2", "table4.1-sim3")

@@ -38,8 +38,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from drilljax.bit_rock import bit_rock_forces, steady_depth_of_cut  # noqa: E402
-from drilljax.presets import TOOL_CONSTANTS, hydraulic_force_n  # noqa: E402
+from drilljax import TOOL_CONSTANTS, bit_rock_forces, hydraulic_force_n, steady_depth_of_cut  # noqa: E402
 from experiments import common  # noqa: E402
 
 TOOLS = ("none", "rigid", "single-strong", "double-strong")

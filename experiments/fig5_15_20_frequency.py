@@ -35,8 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from drilljax.analysis import amplitude_spectrum, axial_vibration  # noqa: E402
-from drilljax.presets import TOOL_CONSTANTS  # noqa: E402
+from drilljax import TOOL_CONSTANTS, amplitude_spectrum, axial_vibration  # noqa: E402
 from experiments import common  # noqa: E402
 from identification.synthetic import SensorNoise  # noqa: E402
 

@@ -107,7 +107,7 @@ def main(argv=None) -> int:
                     label=f"{tool}: y = {line.slope * 1e-3:.4g} d[mm] + {line.intercept:.4g}, R² = {line.r2:.3f}")
     truth = common.config("lab-single-strong").params
     grid = np.linspace(0, 1.2e-3, 50)
-    from drilljax.bit_rock import static_lines
+    from drilljax import static_lines
     lines = static_lines(truth)
     axes[0].plot(grid * 1e3, lines.m2 * grid + lines.b2, "k:", lw=1, label="Table 5.1 (truth)")
     axes[1].plot(grid * 1e3, lines.m1 * grid + lines.b1, "k:", lw=1, label="Table 5.1 (truth)")

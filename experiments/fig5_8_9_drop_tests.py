@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from drilljax.drops import simulate_drop  # noqa: E402
+from drilljax import simulate_drop  # noqa: E402
 from experiments import common  # noqa: E402
 from identification.synthetic import SensorNoise  # noqa: E402
 

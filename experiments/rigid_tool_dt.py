@@ -33,7 +33,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 import drilljax  # noqa: E402
-from drilljax.lab_rig import friction_band_dt_limit_s  # noqa: E402
+from drilljax import friction_band_dt_limit_s  # noqa: E402
 from experiments import common  # noqa: E402
 
 KICK = 0.01

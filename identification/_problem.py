@@ -16,8 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from drilljax import simulate_drop
-from drilljax.batch import map_over_devices
+from drilljax import map_over_devices, simulate_drop
 from identification import estimators
 from identification._features import AXIAL, FEATURES, apply_z, drilloff_functions, measured_features, test_taper
 from identification._operating_point import FitError, test_config

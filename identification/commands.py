@@ -412,8 +412,8 @@ def add_fit_command(subparsers) -> argparse.ArgumentParser:
 def _cmd_synth(args) -> int:
     import numpy as np
 
+    from drilljax import SimulationError
     from drilljax.config import ConfigError, load_config
-    from drilljax.simulation import SimulationError
     from identification.data import MIN_SAMPLES
     from identification.synthetic import SAMPLE_RATE_HZ, make_lab_dataset
 

@@ -63,8 +63,8 @@ from typing import Optional, Union
 import numpy as np
 import pandas as pd
 
+from drilljax import TOOLS
 from drilljax.outputs import write_csv
-from drilljax.presets import TOOLS
 from identification import estimators
 from identification._steady import MIN_SAMPLES, SteadyDetection, detect_steady_start, steady_state_check
 

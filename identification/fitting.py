@@ -72,7 +72,7 @@ from typing import Optional
 import jax.numpy as jnp
 import numpy as np
 
-from drilljax.lab_rig import friction_band_dt_limit_s
+from drilljax import friction_band_dt_limit_s
 from identification._estimates import Estimate
 from identification._features import FEATURES
 from identification._lm import LMState, levenberg_marquardt, scale_by_levenberg_marquardt

@@ -34,7 +34,7 @@ import types
 
 import numpy as np
 
-from drilljax.bit_rock import StaticLines, friction_line, parameters_from_lines, specific_energy
+from drilljax import StaticLines, friction_line, parameters_from_lines, specific_energy
 from identification._estimates import Estimate, _num, parameter_frame
 
 __all__ = [

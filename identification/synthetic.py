@@ -32,9 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
-from drilljax import outputs
-from drilljax.batch import simulate_batch
-from drilljax.drops import simulate_drop
+from drilljax import outputs, simulate_batch, simulate_drop
 from identification.data import TorqueCalibration
 
 SAMPLE_RATE_HZ = 1000.0

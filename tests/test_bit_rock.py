@@ -6,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import drilljax  # noqa: F401  (float64)
+from drilljax import FieldStringParams
 from drilljax.bit_rock import (
     backward_rotation_factor,
     bit_rock_forces,
@@ -15,7 +16,6 @@ from drilljax.bit_rock import (
     specific_energy,
     static_lines,
 )
-from drilljax.parameters import FieldStringParams
 
 C1, C2, C3, C4 = -2e5, -1.5, 7e4, 2.0
 

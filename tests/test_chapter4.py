@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 from helpers import preset_config
 
-from drilljax import simulate
-from drilljax.analysis import axial_vibration, dominant_frequency
+from drilljax import axial_vibration, dominant_frequency, simulate
 
 
 def _amplitude(tr, omega0, start, stop):

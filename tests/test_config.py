@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import settings as hyp_settings
 from hypothesis import strategies as st
 
-from drilljax import presets
+from drilljax import PRESETS, TOOL_CONSTANTS, FieldStringParams, LabRigParams, Settings
 from drilljax.config import (
     FLOAT32_REASON,
     SCHEMA,
@@ -26,7 +26,6 @@ from drilljax.config import (
     parse_overrides,
     schema_for,
 )
-from drilljax.parameters import FieldStringParams, LabRigParams, Settings
 
 
 def write(tmp_path, text, name="run.toml"):
@@ -78,7 +77,7 @@ def test_schema_covers_spec_keys():
 
 def test_presets_hold_exactly_their_variant_keys():
     # Every schema key of the variant except the derived window start; nothing else.
-    for name, tree in presets.PRESETS.items():
+    for name, tree in PRESETS.items():
         variant = tree["variant"]
         keys = {f"{sec}.{k}" for sec, vals in tree.items() if isinstance(vals, dict) for k in vals}
         want = {s.full for s in schema_for(variant)} - {"analysis.window_start_s"}
@@ -102,9 +101,9 @@ def test_param_key_maps_every_field():
 # --------------------------------------------------------------------------- presets and defaults
 
 
-@pytest.mark.parametrize("name", list(presets.PRESETS))
+@pytest.mark.parametrize("name", list(PRESETS))
 def test_every_preset_loads_with_its_values(name, tmp_path):
-    tree = presets.PRESETS[name]
+    tree = PRESETS[name]
     cfg = load_config({"preset": name})
     assert cfg.variant == tree["variant"]
     for section, values in tree.items():
@@ -145,7 +144,7 @@ def test_documented_preset_values():
     assert (q.wearflat_length_m, q.radius_m) == (0.00488, 0.0156)
     assert (q.parasitic_stiffness_nm_rad, q.parasitic_damping_nms_rad) == (1000.0, 8.4)
     assert (q.rack_pinion_ns_m, q.seal_ns_m) == (170.0, 750.0)
-    for tool, (k, r) in presets.TOOL_CONSTANTS.items():
+    for tool, (k, r) in TOOL_CONSTANTS.items():
         p = load_config({"preset": f"lab-{tool}"}).params
         assert (p.tool_stiffness_n_m, p.tool_damping_ns_m) == (k, r)
     assert load_config({"preset": "lab-none"}).settings.rigid_coupling
@@ -280,7 +279,7 @@ def test_section_must_be_table():
 def test_variant_and_preset_refusals(tmp_path):
     path = write(tmp_path, 'preset = "lab-rigidd"\n', "p.toml")
     msg = refused(path, None, "p.toml", "unknown preset", "lab-rigidd", "known presets")
-    for name in presets.PRESETS:
+    for name in PRESETS:
         assert name in msg
     refused({"numerics": {"dt_s": 1e-5}}, None, "no variant", "variant = 1")
     refused({"variant": 3}, None, "variant = 3", "one of 1, 2")
@@ -481,7 +480,7 @@ def test_history_refusal_when_no_cell_count_fits():
 
 
 def test_tool_constants_from_table_and_conflicts(tmp_path):
-    for tool, (k, r) in presets.TOOL_CONSTANTS.items():
+    for tool, (k, r) in TOOL_CONSTANTS.items():
         cfg = load_config({"variant": 2}, {"rig.tool": tool})
         assert (cfg.params.tool_stiffness_n_m, cfg.params.tool_damping_ns_m) == (k, r)
     # A named preset's constants are replaced by the new tool's table values.
@@ -626,7 +625,7 @@ def test_reference_markdown_lists_every_key():
     for spec in SCHEMA:
         assert f"`{spec.key}`" in md
         assert spec.range_text.replace("|", "\\|") in md or spec.key == "preset"
-    for name in presets.PRESETS:
+    for name in PRESETS:
         assert f"`{name}`" in md
     for fragment in ("custom", "rigid_coupling", "float32", "1277", "duration_s / 2", "277984.99",
                      "[numerics]", "1.5 * operation.omega_rad_s"):

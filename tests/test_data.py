@@ -12,8 +12,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from drilljax import TOOLS
 from drilljax.config import load_config
-from drilljax.presets import TOOLS
 from identification.data import (
     DataError,
     SteadyDetection,

@@ -21,7 +21,7 @@ from helpers import preset_config
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from drilljax.drops import simulate_drop
+from drilljax import simulate_drop
 from identification.commands import load_summary_or_manifest
 from identification.data import DataError, DataWarning, load_drilloff_series, load_drop_tests
 from identification.fitting import FitOptions, fit

@@ -10,8 +10,7 @@ import numpy as np
 import pytest
 from helpers import preset_config
 
-from drilljax.drops import simulate_drop
-from drilljax.lab_rig import friction_band_dt_limit_s
+from drilljax import friction_band_dt_limit_s, simulate_drop
 from identification.data import SteadyDetection, load_drilloff_series, load_drop_tests
 from identification.fitting import FIT_PARAMETERS, FitError, FitOptions, FitProblem, fit
 from identification.synthetic import SensorNoise, make_lab_dataset

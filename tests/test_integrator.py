@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 from helpers import preset_config
 
-from drilljax import integrator, simulate
-from drilljax.drops import simulate_drop
+from drilljax import integrator, simulate, simulate_drop
 from experiments.lab_reference import reference_run
 
 SOFT_TOOL = {"rig__tool": "custom", "rig__tool_stiffness_n_m": 150e3, "rig__tool_damping_ns_m": 1500.0,

@@ -88,7 +88,7 @@ def test_lab_start_differs_and_is_seeded():
 def test_agrees_with_drilljax_euler():
     """Two independent codes, same explicit Euler and dt: agreement to round-off."""
     drilljax = pytest.importorskip("drilljax")
-    from drilljax.simulation import simulate
+    from drilljax import simulate
 
     cfg = drilljax.load_config("examples/lab_single_strong.toml", overrides=[
         "numerics.dt_s=1e-6", "numerics.duration_s=0.2", "analysis.window_start_s=0.1",

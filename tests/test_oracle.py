@@ -14,7 +14,7 @@ import pytest
 from helpers import preset_config
 from oracle import oracle_simulate
 
-from drilljax.simulation import simulate
+from drilljax import simulate
 
 
 def _both(config, semantics="delay"):

@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drilljax.bit_rock import bit_rock_forces, static_lines
+from drilljax import bit_rock_forces, static_lines
 from drilljax.config import load_config
 from identification.commands import add_regress_command, run_regression
 from identification.regression import (

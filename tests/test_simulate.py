@@ -11,10 +11,7 @@ from helpers import preset_config
 
 import drilljax
 import drilljax.simulation as simulation
-from drilljax import SimulationError, simulate, simulate_batch
-from drilljax.bit_rock import steady_depth_of_cut
-from drilljax.parameters import Settings
-from drilljax.presets import hydraulic_force_n
+from drilljax import Settings, SimulationError, hydraulic_force_n, simulate, simulate_batch, steady_depth_of_cut
 
 
 @pytest.mark.parametrize("preset", ["table4.1-sim2", "lab-single-strong", "lab-rigid", "lab-none"])
@@ -67,7 +64,7 @@ def _energy_terms(cfg, dt):
     omega, v, u = (np.asarray(x) for x in (tr.omega, tr.v, tr.u))
     wob, tob = np.asarray(tr.wob), np.asarray(tr.tob)
     # The twist is not sampled; integrate phi' = Omega_o - Omega the same way the simulator does.
-    _, tob0 = simulation.bit_rock_forces(p, float(tr.depth_of_cut[0]), p.omega_rad_s, float(v[0]))
+    _, tob0 = drilljax.bit_rock_forces(p, float(tr.depth_of_cut[0]), p.omega_rad_s, float(v[0]))
     twist_change = np.concatenate([[0.0], np.cumsum(dt * (p.omega_rad_s - omega[:-1]))])
     phi = float(tob0) / p.torsional_stiffness_nm_rad + twist_change
     energy = 0.5 * p.inertia_kgm2 * omega**2 + 0.5 * p.mass_kg * v**2 + 0.5 * p.torsional_stiffness_nm_rad * phi**2
@@ -341,17 +338,17 @@ def test_batch_params_varies_the_named_fields_and_keeps_the_rest():
 def test_the_lab_plot_shows_the_axial_motion_in_lab_units_and_the_field_plot_omega(lab, sim2):
     # The lab plot showed Omega (imposed, a flat line) on a 0-25 scale behind the legend, WOB in kN
     # with ticks like 1.5418, and neither the tool deflection nor the head's velocity.
-    from drilljax import plotting
+    import matplotlib.pyplot as plt
 
     for cfg, expected in ((lab, ["velocity [mm/s]", "d [mm/rev]", "tool deflection x [µm]", "WOB [N]", "TOB [N·m]"]),
                           (sim2, ["Ω [rad/s]", "V [mm/s]", "d [mm/rev]", "WOB [kN]", "TOB [N·m]"])):
         short = cfg.replace({"numerics.duration_s": 0.2})
         tr = simulate(short.params, short.settings)
-        fig = plotting.plot_trajectory(tr, omega0_rad_s=float(short.params.omega_rad_s), window_start_s=0.1)
+        fig = drilljax.plot_trajectory(tr, omega0_rad_s=float(short.params.omega_rad_s), window_start_s=0.1)
         assert [ax.get_ylabel() for ax in fig.axes] == expected
         if cfg is lab:
             assert [line.get_label() for line in fig.axes[0].get_lines()][:2] == ["bit V", "head V_top"]
         for ax in fig.axes:
             fig.canvas.draw()
             assert ax.yaxis.get_offset_text().get_text() == ""  # plain tick labels, no offset
-        plotting.close(fig)
+        plt.close(fig)

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from helpers import preset_config
 
-from drilljax import integrator, simulate, simulate_batch
-from drilljax.bit_rock import bit_rock_forces, bit_rock_split, contact_sigmoid
+from drilljax import bit_rock_forces, contact_sigmoid, integrator, simulate, simulate_batch
+from drilljax.bit_rock import bit_rock_split
 
 C1, C2 = -2.0e5, -1.5  # the presets' contact constants (Appendix A)
 MASS, FRICTION, DT = 8.57, 900.0, 1e-5  # the lab bottom mass [kg], a l sigma [N], the default step [s]
