@@ -8,9 +8,9 @@ from drilljax import _settings  # noqa: I001  (first: XLA flags before JAX's bac
 
 _settings.apply()
 
-from drilljax.analysis import amplitude_spectrum, axial_vibration, dominant_frequency, trajectory_frame  # noqa: E402
-from drilljax.batch import batch_params, map_over_devices, simulate_batch  # noqa: E402
-from drilljax.bit_rock import (  # noqa: E402
+from drilljax._analysis import amplitude_spectrum, axial_vibration, dominant_frequency, trajectory_frame  # noqa: E402
+from drilljax._batch import batch_params, map_over_devices, simulate_batch  # noqa: E402
+from drilljax._bit_rock import (  # noqa: E402
     StaticLines,
     backward_rotation_factor,
     bit_rock_forces,
@@ -21,12 +21,10 @@ from drilljax.bit_rock import (  # noqa: E402
     static_lines,
     steady_depth_of_cut,
 )
-from drilljax.config import Config, ConfigError, load_config  # noqa: E402
-from drilljax.drops import simulate_drop  # noqa: E402
-from drilljax.lab_rig import friction_band_dt_limit_s  # noqa: E402
-from drilljax.maps import map_grid, stability_map  # noqa: E402
-from drilljax.parameters import FieldStringParams, LabRigParams, Settings  # noqa: E402
-from drilljax.presets import (  # noqa: E402
+from drilljax._drops import simulate_drop  # noqa: E402
+from drilljax._lab_rig import friction_band_dt_limit_s  # noqa: E402
+from drilljax._parameters import FieldStringParams, LabRigParams, Settings  # noqa: E402
+from drilljax._presets import (  # noqa: E402
     PRESETS,
     TOOL_CONSTANTS,
     TOOLS,
@@ -34,13 +32,15 @@ from drilljax.presets import (  # noqa: E402
     hydraulic_force_n,
     plates_weight_n,
 )
-from drilljax.simulation import (  # noqa: E402
+from drilljax._simulation import (  # noqa: E402
     REGIMES,
     SimulationError,
     Trajectory,
     simulate,
     summary_dict,
 )
+from drilljax.config import Config, ConfigError, load_config  # noqa: E402
+from drilljax.maps import map_grid, stability_map  # noqa: E402
 
 __all__ = [
     "Config",
@@ -89,7 +89,7 @@ def __getattr__(name):
     # plot_trajectory imports matplotlib.pyplot: loaded when first asked for, so that importing
     # drilljax (the CLI, the fit, a batch job) does not import pyplot
     if name == "plot_trajectory":
-        from drilljax.plotting import plot_trajectory
+        from drilljax._plotting import plot_trajectory
 
         globals()[name] = plot_trajectory
         return plot_trajectory

@@ -6,7 +6,7 @@
   ~1 us instead of ~40 ns.
 - ``--xla_force_host_platform_device_count=N``: one XLA CPU device per core (N = os.cpu_count(),
   or ``DRILLJAX_CPU_DEVICES``; 1 keeps JAX's default), so batches and maps run trajectories in
-  parallel (``drilljax.batch``). Set XLA_FLAGS yourself before importing drilljax to choose.
+  parallel (``drilljax._batch``). Set XLA_FLAGS yourself before importing drilljax to choose.
 - ``jax_enable_x64``: the simulator accumulates the bit angle and position without bound, and
   the tests are float64.
 

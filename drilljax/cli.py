@@ -60,15 +60,15 @@ def run_simulation(config, out_dir: Path, *, quiet: bool = False, title: str | N
     The simulation runs before anything is written, and the files are written as a set
     (``drilljax.outputs.output_set``), so a fault or an interruption leaves ``out_dir`` as it was.
     """
-    from drilljax import outputs, plotting
-    from drilljax.analysis import trajectory_frame
-    from drilljax.simulation import simulate, summary_dict
+    from drilljax import _plotting, outputs
+    from drilljax._analysis import trajectory_frame
+    from drilljax._simulation import simulate, summary_dict
 
     out_dir = Path(out_dir)
     with outputs.folder_lock(out_dir):  # a second writer is refused before the compute, not after
         trajectory = simulate(config.params, config.settings, progress=not quiet)
         summary = summary_dict(trajectory.summary)
-        fig = plotting.plot_trajectory(
+        fig = _plotting.plot_trajectory(
             trajectory,
             omega0_rad_s=float(config.params.omega_rad_s),
             window_start_s=config.window_start_s,
@@ -85,14 +85,14 @@ def run_simulation(config, out_dir: Path, *, quiet: bool = False, title: str | N
                 )
                 outputs.save_figure(tmp / "plot.png", fig)
         finally:
-            plotting.close(fig)
+            _plotting.close(fig)
     return summary
 
 
 def _cmd_simulate(args) -> int:
+    from drilljax._simulation import SimulationError
     from drilljax.config import ConfigError, load_config
     from drilljax.outputs import OutputBusy
-    from drilljax.simulation import SimulationError
 
     try:
         config = load_config(args.config, overrides=args.set)
@@ -158,7 +158,7 @@ def _plugins(group: str) -> list:
 
 def _demo_map(out: Path, quiet: bool, quick: bool = False) -> None:
     try:
-        from drilljax.cli_map import run_map
+        from drilljax._cli_map import run_map
     except ImportError:  # pragma: no cover
         return
     from drilljax.config import load_config
@@ -242,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_riser)
     try:
-        from drilljax.cli_map import add_map_command
+        from drilljax._cli_map import add_map_command
     except ImportError:  # pragma: no cover - the maps module is optional while it is built
         add_map_command = None
     if add_map_command is not None:

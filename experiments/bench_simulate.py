@@ -48,8 +48,8 @@ import drilljax  # first: it sets XLA_FLAGS (small-loop threshold, one CPU devic
 import jax
 import numpy as np
 
-from drilljax import batch as dj_batch
-from drilljax import simulation as dj_sim
+from drilljax import _batch as dj_batch  # private: this benchmark times and inspects the compiled blocks
+from drilljax import _simulation as dj_sim
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
@@ -278,7 +278,7 @@ def hlo_check_batch(strategy: str, size: int, cells: int, dt: float, n_steps: in
 
     cfg = make_config(cells, dt, n_steps)
     n_devices = min(len(jax.devices()), size)
-    # drilljax.batch's private program cache (its layout has changed before: try both).
+    # drilljax._batch's private program cache (its layout has changed before: try both).
     if hasattr(dj_batch, "_sharded") and hasattr(dj_batch, "_one_simulation"):
         fn, mesh = dj_batch._sharded(dj_batch._one_simulation(cfg.settings, True), strategy, n_devices)
         extra = (None,)
@@ -287,7 +287,7 @@ def hlo_check_batch(strategy: str, size: int, cells: int, dt: float, n_steps: in
         extra = ()
     else:
         return {"program": f"simulate_batch {strategy} (batch {size})", "history_cells": cells,
-                "skipped": "drilljax.batch has neither _sharded nor _compiled"}
+                "skipped": "drilljax._batch has neither _sharded nor _compiled"}
     params = batch_params(cfg.params, size)
     arrays = jax.device_put(jax.tree_util.tree_map(lambda x: np.asarray(x, np.float64), params),
                             NamedSharding(mesh, P("batch")))

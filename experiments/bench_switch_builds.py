@@ -2,9 +2,10 @@
 
 Each case (the 150 kN/m tool at 1500 N, the rigid tool, the field string) runs 4 s at dt = 1e-5 s,
 one trajectory, 9 interleaved repetitions; medians, and ratios to the Euler step of the same
-run. The earlier build is ``drilljax/integrator.py`` at ``--baseline`` (``git show``), loaded
-as a second module: ``drilljax.simulation`` is pointed at it for its runs, and its runs use
-a duration 1e-5 s longer so that the compiled-function cache keeps the builds apart.
+run. The earlier build is ``drilljax/_integrator.py`` (``drilljax/integrator.py`` before issue 12) at
+``--baseline`` (``git show``), loaded as a second module: ``drilljax._simulation`` is pointed at it
+for its runs, and its runs use a duration 1e-5 s longer so that the compiled-function cache keeps
+the builds apart.
 
     python experiments/bench_switch_builds.py [--baseline REV]
 """
@@ -24,8 +25,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-import drilljax.integrator as current  # noqa: E402
-import drilljax.simulation as simulation  # noqa: E402
+import drilljax._integrator as current  # noqa: E402  (private: this benchmark swaps the step's module)
+import drilljax._simulation as simulation  # noqa: E402
 from drilljax import simulate  # noqa: E402
 from experiments.common import config  # noqa: E402
 
@@ -36,8 +37,13 @@ CASES = {"150 kN/m, 1500 N": ("lab-single-strong", {"rig.tool": "custom", "rig.t
 
 
 def _module_at(rev: str, folder: Path):
-    source = subprocess.run(["git", "show", f"{rev}:drilljax/integrator.py"], capture_output=True, text=True,
-                            check=True, cwd=Path(__file__).resolve().parents[1]).stdout
+    for name in ("_integrator.py", "integrator.py"):  # the module's name from issue 12 on, and before
+        shown = subprocess.run(["git", "show", f"{rev}:drilljax/{name}"], capture_output=True, text=True,
+                               cwd=Path(__file__).resolve().parents[1])
+        if shown.returncode == 0:
+            break
+    shown.check_returncode()
+    source = shown.stdout
     path = folder / "integrator_baseline.py"
     path.write_text(source)
     spec = importlib.util.spec_from_file_location("integrator_baseline", path)
@@ -62,17 +68,17 @@ def main(argv=None) -> int:
                 cfg = config(preset, {**overrides, "numerics.duration_s": 4.0 + extra * 1e-5, "numerics.method": method,
                                       "numerics.dt_s": 1e-5, "numerics.save_every": 100,
                                       "analysis.window_start_s": 2.0})
-                simulation.integrator = module
+                simulation._integrator = module
                 jax.block_until_ready(simulate(cfg.params, cfg.settings).summary.rop_m_s)
                 runs[label] = (cfg, module)
             walls = {label: [] for label in runs}
             for _ in range(args.repeats):
                 for label, (cfg, module) in runs.items():
-                    simulation.integrator = module
+                    simulation._integrator = module
                     t0 = time.perf_counter()
                     jax.block_until_ready(simulate(cfg.params, cfg.settings).summary.rop_m_s)
                     walls[label].append(time.perf_counter() - t0)
-            simulation.integrator = current
+            simulation._integrator = current
             euler = np.median(walls["euler"])
             for label, w in walls.items():
                 n = runs[label][0].settings.n_steps

@@ -4,7 +4,7 @@ Every row of Tables 5.6/5.7 (total applied weight, BHP, measured Omega; 23.95 gp
 simulated for the tool "none" (one rigid mass, Table 5.6), "rigid" (3e7 N/m, Table 5.7),
 "single-strong" and "double-strong" (Table 5.2), from the steady start and from the rest
 start, under both semantics, 10 s with the metrics over the last 5 s. Beside each row: the
-static depth of cut d0 of Table 5.1's parameters (``drilljax.bit_rock.steady_depth_of_cut``),
+static depth of cut d0 of Table 5.1's parameters (``drilljax.steady_depth_of_cut``),
 which is what a simulation that ends in steady drilling returns, and the d the thesis's own
 simulated ROP implies (2 pi ROP/Omega), which its printed d does not always equal.
 
@@ -218,7 +218,7 @@ def main(argv=None) -> int:
 
     # ---- sensitivity of the Table 5.7 rows to dt and the parasitic elements (rigid, steady, surface)
     sens_rows = []
-    # dt below 3.9e-7 s resolves the friction contact band (drilljax.lab_rig.
+    # dt below 3.9e-7 s resolves the friction contact band (drilljax.
     # friction_band_dt_limit_s): the rigid tool's 300 Hz chatter passes V = 0 every cycle.
     variants = [("reference", {}, {}), ("dt = 5e-6 s", {"numerics.dt_s": 5e-6}, {}),
                 ("dt = 1e-6 s", {"numerics.dt_s": 1e-6, "numerics.save_every": 1000}, {}),

@@ -4,7 +4,7 @@ Drop test 1 (Fig. 5.8): the motor head alone falls on the rack, M_top V' = W_top
 Table 5.1's W_top = 362.47 N (head, swivel, top of the tool; no plates), M_top = 36.95 kg and
 R_rp = 170 N s/m. Drop test 2 (Fig. 5.9): the whole string with the drill pipe in the cell seal
 (variant-2 axial equations with WOB = 0, pump off), R_seal = 750 N s/m, for each tool of
-Table 5.2. ``drilljax.drops.simulate_drop``, dt = 1e-5 s, from rest.
+Table 5.2. ``drilljax.simulate_drop``, dt = 1e-5 s, from rest.
 
 The thesis plots the LPT record and the tuned simulation; the records are not printed. Shown
 instead: the simulated curves at the tuned values, the same with R_rp or R_seal changed by

@@ -494,7 +494,7 @@ def reference_drop(p: dict, kind: str, *, dt_s, duration_s, weight_top_n, sample
 
 # ----------------------------------------------------------------------------- verification cases
 
-#: Table 5.1 rig + rock (drilljax preset "lab-single-strong", drilljax/presets.py), hard-coded
+#: Table 5.1 rig + rock (drilljax preset "lab-single-strong", drilljax/_presets.py), hard-coded
 #: so that this script needs nothing from drilljax.
 LAB_BASE = {
     "epsilon_pa": 116.729e6, "zeta": 0.8269, "sigma_pa": 11.682e6, "gamma_mu": 7.4473 * 0.25,

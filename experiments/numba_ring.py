@@ -1,13 +1,13 @@
 """Numba reference of drilljax's angle-indexed ring history (variant 1), for benchmarking.
 
-The same algorithm as ``drilljax.history`` + ``drilljax.simulation.step`` (SPEC §2),
+The same algorithm as ``drilljax._history`` + ``drilljax._simulation.step`` (SPEC §2),
 written as one ``@njit`` loop so that ``experiments/bench_simulate.py`` can compare
 drilljax's ns/step with what a compiled scalar loop achieves:
 
 * variant 1 (field string): J W' = k_t phi - TOB, phi' = W_o - W, theta' = W,
   M V' = WOB_o - WOB, U' = V; explicit Euler, every state from the old one;
 * bit-rock law with the overflow-free sigmoids S(x) = 1/(1 + exp(c1 x + c2)) and
-  F(W) = tanh(c3 W + c4), written in the same order as ``drilljax.bit_rock``;
+  F(W) = tanh(c3 W + c4), written in the same order as ``drilljax._bit_rock``;
 * one blade sector 2 pi/n split into K cells; scalars L (previous blade's value at
   the boundary behind the bit), R (value at the boundary ahead) and W (value the
   current blade last wrote); per step exactly one write at boundary kb + 1, then
@@ -54,7 +54,7 @@ def _forces_py(p, d, omega, v):
 
 
 def steady_depth_of_cut(p: dict, newton_iterations: int = 12):
-    """(d0, V0) of steady drilling: the guarded Newton iteration of ``drilljax.bit_rock``."""
+    """(d0, V0) of steady drilling: the guarded Newton iteration of ``drilljax._bit_rock``."""
     omega0 = p["omega_rad_s"]
     a, l_ = p["radius_m"], p["wearflat_length_m"]
     m1 = p["zeta"] * p["epsilon_pa"] * a
@@ -114,7 +114,7 @@ def _run(consts, state, cells, ring, index, h, dt, n_blocks, save_every, blades,
             frac = theta / h - kb
             u_prev = behind + (ahead - behind) * frac
             d = blades * (u - u_prev)
-            # bit-rock law (same evaluation order as drilljax.bit_rock)
+            # bit-rock law (same evaluation order as drilljax._bit_rock)
             hd = 1.0 / (1.0 + math.exp(c1 * d + c2))
             hw = 1.0 / (1.0 + math.exp(c1 * omega + c2))
             hv = 1.0 / (1.0 + math.exp(c1 * v + c2))

@@ -2,7 +2,7 @@
 
 The rigid tool (Table 5.2, 3e7 N/m) chatters at ~300 Hz and its bit passes V = 0 every
 cycle. Inside the friction band (|V| ~ 1/|c1|) explicit Euler is stable only for
-dt < ``drilljax.lab_rig.friction_band_dt_limit_s`` (3.9e-7 s on the lab rig). This script
+dt < ``drilljax.friction_band_dt_limit_s`` (3.9e-7 s on the lab rig). This script
 measures, on the ``lab-rigid`` preset (Table 5.1):
 
 1. the window means over a range of dt, each twice with the start kick changed by 1e-5

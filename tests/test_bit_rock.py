@@ -2,14 +2,16 @@
 
 import jax.numpy as jnp
 import numpy as np
+from helpers import preset_config
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import drilljax  # noqa: F401  (float64)
 from drilljax import FieldStringParams
-from drilljax.bit_rock import (
+from drilljax._bit_rock import (
     backward_rotation_factor,
     bit_rock_forces,
+    bit_rock_split,
     contact_sigmoid,
     friction_line,
     parameters_from_lines,
@@ -105,3 +107,15 @@ def test_es_diagram_identity(r, d):
     e0, beta = friction_line(p)
     assert np.isclose(float(e), float(e0) + r["gamma_mu"] * float(s), rtol=1e-9)
     assert np.isclose(float(beta), r["gamma_mu"] * r["zeta"])
+
+
+def test_the_split_recombines_to_the_bit_rock_law():
+    p = preset_config("lab-single-strong").params
+    d = jnp.array([-1e-5, 0.0, 2e-6, 4e-4])
+    omega = jnp.array([-0.5, 0.0, 3.0, 30.0])
+    v = jnp.array([-2e-5, 1e-6, 0.0, 3e-3])
+    (a_w, a_t), (b_w, b_t) = bit_rock_split(p, d, omega, v)
+    s = contact_sigmoid(v, p.c1, p.c2)
+    wob, tob = bit_rock_forces(p, d, omega, v)
+    np.testing.assert_allclose(a_w + s * b_w, wob, rtol=1e-14, atol=1e-12)
+    np.testing.assert_allclose(a_t + s * b_t, tob, rtol=1e-14, atol=1e-12)

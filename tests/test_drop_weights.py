@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from helpers import preset_config
 
-from drilljax import lab_rig, simulate_drop
+from drilljax import _lab_rig as lab_rig
+from drilljax import simulate_drop
 from identification.data import load_drop_tests
 from identification.fitting import FitOptions, FitProblem, drop_weight_n, fit
 

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import drilljax  # noqa: F401
-from drilljax.history import advance, previous_position, resting_history, steady_history
+from drilljax._history import advance, previous_position, resting_history, steady_history
 
 K = 8
 H = 0.1  # cell width [rad]

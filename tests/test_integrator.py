@@ -1,4 +1,4 @@
-"""drilljax.integrator: the imex-euler step against closed forms, its own order, explicit Euler and
+"""drilljax/_integrator.py: the imex-euler step against closed forms, its own order, explicit Euler and
 the independent dt -> 0 reference of the lab rig (experiments/lab_reference.py)."""
 
 import jax
@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from helpers import preset_config
 
-from drilljax import integrator, simulate, simulate_drop
+from drilljax import _integrator as integrator
+from drilljax import simulate, simulate_drop
 from experiments.lab_reference import reference_run
 
 SOFT_TOOL = {"rig__tool": "custom", "rig__tool_stiffness_n_m": 150e3, "rig__tool_damping_ns_m": 1500.0,
@@ -133,21 +134,6 @@ def test_imex_tangents_stay_finite_and_match_central_differences_where_smooth(me
     fd = (float(f(x0 + h)) - float(f(x0 - h))) / (2 * h)
     assert np.isfinite(tangent)
     assert np.isclose(tangent, fd, rtol=1e-3)
-
-
-def test_imex_under_vmap_equals_a_loop_and_does_not_recompile():
-    cfg = preset_config("lab-single-strong", numerics__duration_s=0.2)
-    weights = jnp.array([1500.0, 1800.0, 2100.0])
-    batched = jax.vmap(lambda w: simulate(cfg.params._replace(applied_weight_n=w), cfg.settings).summary.rop_m_s)
-    together = np.asarray(jax.jit(batched)(weights))
-    alone = [float(simulate(cfg.params._replace(applied_weight_n=float(w)), cfg.settings).summary.rop_m_s)
-             for w in weights]
-    np.testing.assert_allclose(together, alone, rtol=1e-12)
-    from drilljax.simulation import _blocks_jit
-
-    before = _blocks_jit._cache_size()
-    simulate(cfg.params._replace(applied_weight_n=1900.0), cfg.settings)
-    assert _blocks_jit._cache_size() == before
 
 
 def test_kinematic_fields_take_the_new_velocities_symplectic_euler():

@@ -15,7 +15,7 @@ import pytest
 from helpers import preset_config
 
 from drilljax import simulate, summary_dict
-from drilljax.cli_map import add_map_command, parse_axis
+from drilljax._cli_map import add_map_command, parse_axis
 from drilljax.config import ConfigError, load_config
 from drilljax.maps import (
     SUMMARY_KEYS,
@@ -486,7 +486,7 @@ def test_cli_distributed_two_processes_process_0_writes(tmp_path):
     script = textwrap.dedent("""
         import argparse, sys
         import drilljax
-        from drilljax.cli_map import add_map_command
+        from drilljax._cli_map import add_map_command
         parser = argparse.ArgumentParser(prog="drilljax")
         add_map_command(parser.add_subparsers(dest="command", required=True))
         args = parser.parse_args(sys.argv[1:])

@@ -10,7 +10,7 @@ import pytest
 from helpers import preset_config
 
 import drilljax
-import drilljax.simulation as simulation
+import drilljax._simulation as simulation
 from drilljax import Settings, SimulationError, hydraulic_force_n, simulate, simulate_batch, steady_depth_of_cut
 
 
@@ -267,7 +267,7 @@ def test_interval_mean_forces_average_every_step_of_their_sample():
 ])
 def test_axial_summary_equals_numpy_on_the_full_resolution_series(preset, overrides, regime):
     # SPEC §6's axial keys from the monitor's running sums against NumPy on every step's sample.
-    from drilljax.simulation import AXIAL_STICK_THRESHOLD, REGIMES
+    from drilljax._simulation import AXIAL_STICK_THRESHOLD, REGIMES
 
     cfg = drilljax.load_config({"preset": preset}, overrides={**overrides, "numerics.save_every": 1})
     tr = drilljax.simulate(cfg.params, cfg.settings)
@@ -293,7 +293,7 @@ def test_axial_summary_equals_numpy_on_the_full_resolution_series(preset, overri
 
 
 def test_the_regime_rule_follows_specs_precedence():
-    from drilljax.simulation import REGIMES, regime_code
+    from drilljax._simulation import REGIMES, regime_code
 
     def name(stick=0.0, bounce=0.0, severity=0.0, axial_stick=0.0, axial_severity=0.0):
         return REGIMES[int(regime_code(stick, bounce, severity, axial_stick, axial_severity))]
@@ -352,3 +352,37 @@ def test_the_lab_plot_shows_the_axial_motion_in_lab_units_and_the_field_plot_ome
             fig.canvas.draw()
             assert ax.yaxis.get_offset_text().get_text() == ""  # plain tick labels, no offset
         plt.close(fig)
+
+
+def test_imex_under_vmap_equals_a_loop_and_does_not_recompile():
+    cfg = preset_config("lab-single-strong", numerics__duration_s=0.2)
+    weights = jnp.array([1500.0, 1800.0, 2100.0])
+    batched = jax.vmap(lambda w: simulate(cfg.params._replace(applied_weight_n=w), cfg.settings).summary.rop_m_s)
+    together = np.asarray(jax.jit(batched)(weights))
+    alone = [float(simulate(cfg.params._replace(applied_weight_n=float(w)), cfg.settings).summary.rop_m_s)
+             for w in weights]
+    np.testing.assert_allclose(together, alone, rtol=1e-12)
+    from drilljax._simulation import _blocks_jit
+
+    before = _blocks_jit._cache_size()
+    simulate(cfg.params._replace(applied_weight_n=1900.0), cfg.settings)
+    assert _blocks_jit._cache_size() == before
+
+
+@pytest.mark.parametrize("preset", ["lab-single-strong", "lab-rigid", "table4.1-sim2"])
+def test_each_rig_declares_the_fields_its_forces_enter(preset):
+    # imex-switch takes U as sparse from the model's ``forced``: a rate equation that gains a
+    # force term elsewhere must change the declaration, or the step would drop that term.
+    from drilljax._simulation import initial_state, rig_model
+
+    cfg = preset_config(preset)
+    model = rig_model(cfg.settings)
+    state, _, _ = initial_state(cfg.params, cfg.settings)
+    mech = state[0]
+    base = model.rates(cfg.params, mech, 0.0, 0.0)
+    for j, names in enumerate(model.forced):
+        unit = [0.0, 0.0]
+        unit[j] = 1.0
+        column = model.rates(cfg.params, mech, *unit)
+        moved = {k for k, v in column._asdict().items() if float(v) != float(getattr(base, k))}
+        assert moved == set(names), (j, moved, names)

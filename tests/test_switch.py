@@ -1,4 +1,4 @@
-"""imex-switch: the wearflat switch S(V) solved at the step's end (drilljax.integrator).
+"""imex-switch: the wearflat switch S(V) solved at the step's end (drilljax/_integrator.py).
 
 Oracles: backward Euler in the switch solved by bisection in NumPy, the implicit-function
 theorem's derivative, finite differences, the independent dt -> 0 reference, and twin runs
@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from helpers import preset_config
 
-from drilljax import bit_rock_forces, contact_sigmoid, integrator, simulate, simulate_batch
-from drilljax.bit_rock import bit_rock_split
+from drilljax import _integrator as integrator
+from drilljax import simulate, simulate_batch
 
 C1, C2 = -2.0e5, -1.5  # the presets' contact constants (Appendix A)
 MASS, FRICTION, DT = 8.57, 900.0, 1e-5  # the lab bottom mass [kg], a l sigma [N], the default step [s]
@@ -158,38 +158,7 @@ def test_imex_switch_under_vmap_matches_a_loop():
     np.testing.assert_allclose(together, [float(f(e)) for e in eps], rtol=1e-12)
 
 
-def test_the_split_recombines_to_the_bit_rock_law():
-    p = preset_config("lab-single-strong").params
-    d = jnp.array([-1e-5, 0.0, 2e-6, 4e-4])
-    omega = jnp.array([-0.5, 0.0, 3.0, 30.0])
-    v = jnp.array([-2e-5, 1e-6, 0.0, 3e-3])
-    (a_w, a_t), (b_w, b_t) = bit_rock_split(p, d, omega, v)
-    s = contact_sigmoid(v, p.c1, p.c2)
-    wob, tob = bit_rock_forces(p, d, omega, v)
-    np.testing.assert_allclose(a_w + s * b_w, wob, rtol=1e-14, atol=1e-12)
-    np.testing.assert_allclose(a_t + s * b_t, tob, rtol=1e-14, atol=1e-12)
-
-
 def test_imex_switch_needs_the_split():
     rates, forces, _ = _friction_system(400.0)
     with pytest.raises(ValueError, match="switched"):
         integrator.step("imex-switch", DT, rates, forces, {"u": jnp.asarray(0.0), "v": jnp.asarray(1e-4)})
-
-
-@pytest.mark.parametrize("preset", ["lab-single-strong", "lab-rigid", "table4.1-sim2"])
-def test_each_rig_declares_the_fields_its_forces_enter(preset):
-    # imex-switch takes U as sparse from the model's ``forced``: a rate equation that gains a
-    # force term elsewhere must change the declaration, or the step would drop that term.
-    from drilljax.simulation import initial_state, rig_model
-
-    cfg = preset_config(preset)
-    model = rig_model(cfg.settings)
-    state, _, _ = initial_state(cfg.params, cfg.settings)
-    mech = state[0]
-    base = model.rates(cfg.params, mech, 0.0, 0.0)
-    for j, names in enumerate(model.forced):
-        unit = [0.0, 0.0]
-        unit[j] = 1.0
-        column = model.rates(cfg.params, mech, *unit)
-        moved = {k for k, v in column._asdict().items() if float(v) != float(getattr(base, k))}
-        assert moved == set(names), (j, moved, names)

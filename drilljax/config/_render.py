@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from typing import Optional
 
-from drilljax import presets as _presets
+from drilljax import _presets
 from drilljax.config._format import _fmt, _toml_value
 from drilljax.config._numerics import FLOAT32_REASON
 from drilljax.config._schema import SCHEMA, SECTIONS, KeySpec, _sections_of, schema_for

@@ -20,7 +20,8 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Optional
 
-from drilljax import presets as _presets
+from drilljax import _presets
+from drilljax._parameters import Params, Settings, params_class
 from drilljax.config._format import _floor_sig, _fmt, _show, _toml_value
 from drilljax.config._numerics import _SPEED_FACTOR, FLOAT32_REASON, history_limits
 from drilljax.config._render import full_toml, user_toml
@@ -40,7 +41,6 @@ from drilljax.config._schema import (
     schema_for,
 )
 from drilljax.outputs import write_text
-from drilljax.parameters import Params, Settings, params_class
 
 # --------------------------------------------------------------------------- origins and errors
 

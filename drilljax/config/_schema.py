@@ -17,9 +17,9 @@ import dataclasses
 import difflib
 from typing import Any, Optional
 
-from drilljax import presets as _presets
+from drilljax import _presets
+from drilljax._parameters import FieldStringParams, LabRigParams
 from drilljax.config._format import _fmt, _toml_value
-from drilljax.parameters import FieldStringParams, LabRigParams
 
 
 class ConfigError(ValueError):

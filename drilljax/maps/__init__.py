@@ -5,7 +5,7 @@ of the grid ``values_y x values_x`` (cell ``i`` has ``x = values_x[i % nx]`` and
 ``y = values_y[i // nx]``: y outer, x inner) and returns one row per cell: the two
 swept keys, every SPEC §6 ``summary.json`` key, the mechanical specific energy
 ``mse_pa`` and a ``fault`` column. ``plot_map`` draws the regime map beside a
-stick-slip-severity heatmap. ``drilljax map`` (``drilljax.cli_map``) wraps both.
+stick-slip-severity heatmap. ``drilljax map`` (``drilljax._cli_map``) wraps both.
 
 Any two config keys that are *physical parameters* (fields of
 ``FieldStringParams``/``LabRigParams``) can be swept: WOB x Omega, epsilon x
@@ -14,7 +14,7 @@ sigma, wearflat x zeta, tool stiffness x applied weight, ... Static settings
 compiled program and are refused. Every swept value is validated through
 ``Config.replace`` before anything is computed.
 
-How the cells run (``drilljax.batch.simulate_batch``, ``summary_only=True``):
+How the cells run (``drilljax.simulate_batch``, ``summary_only=True``):
 on CPU each device (one per core) runs its share of a chunk one trajectory after
 another (``lax.map``); a plain ``vmap`` is 2-6x slower per trajectory-step there
 (gathers/scatters on the history). On GPU, ``vmap`` over 1e4+ cells per chunk.

@@ -14,10 +14,10 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from drilljax import presets as _presets
+from drilljax import _presets
+from drilljax._parameters import params_class
+from drilljax._simulation import Summary
 from drilljax.config import SCHEMA, Config, ConfigError, key_spec, param_key
-from drilljax.parameters import params_class
-from drilljax.simulation import Summary
 
 # SPEC §6 summary.json keys (in Summary order, regime last), the run metadata the
 # CLI also writes to summary.json, then the map's own columns.

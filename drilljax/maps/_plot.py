@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from drilljax import presets as _presets
+from drilljax import _presets
 from drilljax.maps._grid import map_metrics
 
 # Regime colours: fixed, so maps compare at a glance; grey for a faulted cell.
@@ -105,7 +105,7 @@ def plot_map(frame: pd.DataFrame, x_key: str, y_key: str, *, title: str = "", ma
     from matplotlib.colors import BoundaryNorm, ListedColormap
     from matplotlib.patches import Patch
 
-    from drilljax import plotting  # noqa: F401  (selects the headless backend)
+    from drilljax import _plotting  # noqa: F401  (selects the headless backend)
 
     xs = np.unique(frame[x_key].to_numpy(float))
     ys = np.unique(frame[y_key].to_numpy(float))

@@ -49,7 +49,7 @@ def stability_map(config: Config, x, y, *, chunk_cells: Optional[int] = None, ou
       progress: a tqdm bar counting cells.
       devices: how many of ``jax.devices()`` to shard over (default: all).
       strategy: ``"map"`` (sequential per device, the CPU default) or ``"vmap"``
-        (the GPU default); see ``drilljax.batch``.
+        (the GPU default); see ``drilljax._batch``.
       on_chunk: called as ``on_chunk(cells_done, cells_total)`` after each chunk
         is written (progress hooks; tests use it to simulate a crash).
 
@@ -62,7 +62,7 @@ def stability_map(config: Config, x, y, *, chunk_cells: Optional[int] = None, ou
       DataFrame, one row per cell (y outer, x inner): ``map_columns(xkey, ykey)``.
       Summary metrics in SI units as in summary.json, ``first_stick_time_s`` NaN
       where the bit never sticks, ``mse_pa`` [Pa] NaN where ROP <= 0, ``fault``
-      empty or the fault kind (``drilljax.simulation.FAULTS``); a faulted cell
+      empty or the fault kind (``FAULTS`` of ``drilljax/_faults.py``); a faulted cell
       has empty metrics and regime, and does not stop the map.
 
     Raises:
@@ -73,7 +73,7 @@ def stability_map(config: Config, x, y, *, chunk_cells: Optional[int] = None, ou
     import jax
     from tqdm.auto import tqdm
 
-    from drilljax.batch import default_strategy, simulate_batch
+    from drilljax._batch import default_strategy, simulate_batch
 
     base, (xkey, xs, xfield), (ykey, ys, yfield) = validate_grid(config, x, y)
     strategy = strategy or default_strategy()

@@ -21,9 +21,9 @@ import numpy as np
 import pandas as pd
 
 from drilljax._faults import FAULTS
+from drilljax._simulation import REGIMES
 from drilljax.config import Config
 from drilljax.maps._grid import SUMMARY_KEYS, mse_pa
-from drilljax.simulation import REGIMES
 
 MAP_FORMAT = 1  # bump when the CSV layout changes: old files are then refused, not misread
 

@@ -27,8 +27,8 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from drilljax._faults import describe_fault
-from drilljax.parameters import Settings
-from drilljax.simulation import SimulationError, _simulate_pure
+from drilljax._parameters import Settings
+from drilljax._simulation import SimulationError, _simulate_pure
 
 STRATEGIES = ("map", "vmap")
 

@@ -1,7 +1,7 @@
 """The one time-stepper of every rig model: ``simulate``, batches, maps, drop tests and the fit.
 
-A rig model (``drilljax.field_string.FieldString``, ``drilljax.lab_rig.LabRig``, the
-drop models of ``drilljax.drops``) gives its rates as a function of its state
+A rig model (``drilljax._field_string.FieldString``, ``drilljax._lab_rig.LabRig``, the
+drop models of ``drilljax._drops``) gives its rates as a function of its state
 and of the contact forces, x' = f(x, F), with f linear in F; the contact forces
 F(x) = (WOB, TOB) of eq. 3.3-3.11 are a closure over the angular history.
 ``step`` advances x by one step dt:

@@ -14,7 +14,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from drilljax.bit_rock import bit_rock_forces, steady_depth_of_cut
+from drilljax._bit_rock import bit_rock_forces, steady_depth_of_cut
 
 
 class FieldStringState(NamedTuple):
@@ -69,7 +69,7 @@ def extra_outputs(params, state: FieldStringState) -> dict:
 
 @dataclasses.dataclass(frozen=True)
 class FieldString:
-    """Variant 1 as a rig model driven by ``drilljax.integrator`` (no static options).
+    """Variant 1 as a rig model driven by ``drilljax._integrator`` (no static options).
 
     ``kinematic`` is empty: the field string's default is explicit Euler, and its
     imex-euler step is left as measured in ``experiments/stiff_integration.py``.

@@ -10,11 +10,11 @@ W_bot = ``params.weight_bottom_n``; ``applied_weight_n`` plays no part. Two kind
 * ``"head"``: the motor head alone on the rack, M_top V_top' = W_top - R_rp V_top;
   the recorded position is the head's. It identifies R_rp.
 * ``"string"``: everything, drill pipe in the cell seal: the variant-2 axial
-  equations (``lab_rig.derivatives``) with WOB = 0, F_hyd = 0 and W_top as above;
+  equations (``_lab_rig.derivatives``) with WOB = 0, F_hyd = 0 and W_top as above;
   the recorded position is the bit's. It identifies R_seal given R_rp (and sees
   the tool's k_s and R_d).
 
-Each kind is a rig model stepped by ``drilljax.integrator`` (the same step as
+Each kind is a rig model stepped by ``drilljax._integrator`` (the same step as
 ``simulate``) inside a ``lax.scan``: differentiable and vmappable like ``simulate``.
 """
 
@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
-from drilljax import integrator, lab_rig
+from drilljax import _integrator, _lab_rig
 
 DROP_KINDS = ("head", "string")
 
@@ -42,14 +42,14 @@ class HeadDrop:
 
     kinematic = ()
 
-    def initial_state(self, params) -> lab_rig.LabRigState:
+    def initial_state(self, params) -> _lab_rig.LabRigState:
         zero = jnp.zeros_like(jnp.asarray(params.mass_top_kg, jnp.float64))
-        return lab_rig.LabRigState(zero, zero, zero, zero, zero, zero, zero)
+        return _lab_rig.LabRigState(zero, zero, zero, zero, zero, zero, zero)
 
-    def rates(self, params, state: lab_rig.LabRigState) -> lab_rig.LabRigState:
+    def rates(self, params, state: _lab_rig.LabRigState) -> _lab_rig.LabRigState:
         accel = (params.weight_top_n - params.rack_pinion_ns_m * state.v_top) / params.mass_top_kg
         zero = jnp.zeros_like(accel)
-        return lab_rig.LabRigState(zero, zero, zero, state.v_top, accel, accel, zero)
+        return _lab_rig.LabRigState(zero, zero, zero, state.v_top, accel, accel, zero)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,17 +57,17 @@ class StringDrop:
     """Everything in the cell seal: the variant-2 axial equations with WOB = 0, F_hyd = 0 (a rig model)."""
 
     rigid_coupling: bool = False
-    kinematic = lab_rig.LabRig.kinematic
+    kinematic = _lab_rig.LabRig.kinematic
 
-    def initial_state(self, params) -> lab_rig.LabRigState:
+    def initial_state(self, params) -> _lab_rig.LabRigState:
         zero = jnp.zeros_like(jnp.asarray(params.mass_top_kg, jnp.float64))
         x0 = zero if self.rigid_coupling else -params.weight_bottom_n / params.tool_stiffness_n_m
-        return lab_rig.LabRigState(zero, zero, zero, zero, zero, zero, x0)
+        return _lab_rig.LabRigState(zero, zero, zero, zero, zero, zero, x0)
 
-    def rates(self, params, state: lab_rig.LabRigState) -> lab_rig.LabRigState:
+    def rates(self, params, state: _lab_rig.LabRigState) -> _lab_rig.LabRigState:
         zero = jnp.zeros_like(state.v)
-        return lab_rig.derivatives(params, state, zero, zero, self.rigid_coupling, hydraulic_force=0.0,
-                                   top_weight=params.weight_top_n)
+        return _lab_rig.derivatives(params, state, zero, zero, self.rigid_coupling, hydraulic_force=0.0,
+                                    top_weight=params.weight_top_n)
 
 
 def drop_model(kind: str, rigid_coupling: bool = False):
@@ -87,7 +87,7 @@ def simulate_drop(params, *, kind: str, dt_s: float, n_steps: int, save_every: i
         R_rp, R_seal, k_s, R_d are used; applied_weight_n is not). For a drop under
         another weight, ``params._replace(weight_top_n=w)``.
       kind: ``"head"`` or ``"string"``.
-      method: the ``drilljax.integrator`` method, as ``simulate``'s. A drop has
+      method: the ``drilljax._integrator`` method, as ``simulate``'s. A drop has
         no contact forces: both methods take the explicit Euler step, except that
         imex-euler advances a string drop's tool compression with the new
         velocities, as it does in ``simulate``.
@@ -99,8 +99,8 @@ def simulate_drop(params, *, kind: str, dt_s: float, n_steps: int, save_every: i
     params = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float64), params)
 
     def one_step(_, s):
-        new, _ = integrator.step(method, dt_s, lambda m, f: model.rates(params, m), lambda m: (), s,
-                                 kinematic=model.kinematic)
+        new, _ = _integrator.step(method, dt_s, lambda m, f: model.rates(params, m), lambda m: (), s,
+                                  kinematic=model.kinematic)
         return new
 
     def block(s, _):

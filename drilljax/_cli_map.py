@@ -83,7 +83,7 @@ def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, tit
     """
     import jax
 
-    from drilljax import outputs, plotting
+    from drilljax import _plotting, outputs
     from drilljax.maps import plot_map, stability_map, validate_grid
 
     out_dir = Path(out_dir)
@@ -102,7 +102,7 @@ def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, tit
         fig = plot_map(frame, x[0], y[0], title=title or f"{where}: {config.duration_s:g} s per cell, "
                        f"window from {config.window_start_s:g} s", metric=metric)
         outputs.save_figure(out_dir / "map.png", fig)
-        plotting.close(fig)
+        _plotting.close(fig)
     return frame
 
 

@@ -2,7 +2,7 @@
 
 A run is explicit Euler (thesis Chapter 4, dt = 1e-5 s by default) of a variant's
 equations coupled through the bit-rock law, as a jit-compiled ``lax.scan`` whose
-carry holds the mechanical state, the angular history (``drilljax.history``) and
+carry holds the mechanical state, the angular history (``drilljax._history``) and
 running monitors. The monitors give the SPEC §6 summary at full time resolution
 (not from the decimated samples) and record the first fault: a non-finite state,
 or a step that crossed more than one history cell.
@@ -24,12 +24,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from drilljax import field_string, integrator, lab_rig
+from drilljax import _field_string, _integrator, _lab_rig
+from drilljax._bit_rock import bit_rock_forces, bit_rock_split, contact_argument
 from drilljax._faults import CROSSED_CELLS, NO_FAULT, NON_FINITE, Fault, describe_fault
-from drilljax._faults import FAULTS as FAULTS  # public here: drilljax.simulation.FAULTS
-from drilljax.bit_rock import bit_rock_forces, bit_rock_split, contact_argument
-from drilljax.history import History, advance, previous_position, resting_history, steady_history
-from drilljax.parameters import Settings
+from drilljax._history import History, advance, previous_position, resting_history, steady_history
+from drilljax._parameters import Settings
 
 STICK_THRESHOLD = 0.05  # stuck when Omega <= 0.05 Omega_o (SPEC §6)
 SEVERITY_THRESHOLD = 0.05  # torsional oscillation when severity >= 0.05
@@ -158,10 +157,10 @@ class Trajectory(NamedTuple):
 
 
 def rig_model(settings: Settings):
-    """The rig model of ``settings.variant`` that ``drilljax.integrator`` drives."""
+    """The rig model of ``settings.variant`` that ``drilljax._integrator`` drives."""
     if settings.variant == 1:
-        return field_string.FieldString()
-    return lab_rig.LabRig(rigid_coupling=settings.rigid_coupling)
+        return _field_string.FieldString()
+    return _lab_rig.LabRig(rigid_coupling=settings.rigid_coupling)
 
 
 def initial_state(params, settings: Settings):
@@ -175,7 +174,7 @@ def initial_state(params, settings: Settings):
 
 
 def step(params, state: State, *, settings: Settings, hold_depth_of_cut):
-    """One step of ``settings.method`` (``drilljax.integrator``), (params, state) -> (state, output).
+    """One step of ``settings.method`` (``drilljax._integrator``), (params, state) -> (state, output).
 
     d = n (U - U_prev) with U_prev from the angular history (eq. 3.5-3.7); a rest
     start holds d = d0 while theta < 2 pi/n (Appendix A). Forces from eq. 3.3-3.11
@@ -204,10 +203,10 @@ def step(params, state: State, *, settings: Settings, hold_depth_of_cut):
     def split(m):  # F = A + S(V) B: the wearflat friction's velocity switch Hv apart (imex-switch)
         return bit_rock_split(params, depth_of_cut(m), m.omega, m.v)
 
-    switched = integrator.Switched(split, lambda m: contact_argument(m.v, params.c1, params.c2), fields=("v",))
-    new_mech, (wob, tob) = integrator.step(settings.method, settings.dt_s, rates, forces, mech,
-                                           linearised=linearised, kinematic=model.kinematic, switched=switched,
-                                           forced=model.forced)
+    switched = _integrator.Switched(split, lambda m: contact_argument(m.v, params.c1, params.c2), fields=("v",))
+    new_mech, (wob, tob) = _integrator.step(settings.method, settings.dt_s, rates, forces, mech,
+                                            linearised=linearised, kinematic=model.kinematic, switched=switched,
+                                            forced=model.forced)
     history, crossings = advance(
         history,
         mech.theta,

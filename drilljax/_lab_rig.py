@@ -20,8 +20,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from drilljax.bit_rock import bit_rock_forces, steady_depth_of_cut
-from drilljax.presets import hydraulic_force_n
+from drilljax._bit_rock import bit_rock_forces, steady_depth_of_cut
+from drilljax._presets import hydraulic_force_n
 
 
 class LabRigState(NamedTuple):
@@ -142,12 +142,12 @@ def friction_band_dt_limit_s(params, rigid_coupling: bool) -> float:
 
 @dataclasses.dataclass(frozen=True)
 class LabRig:
-    """Variant 2 as a rig model driven by ``drilljax.integrator``.
+    """Variant 2 as a rig model driven by ``drilljax._integrator``.
 
     ``rigid_coupling`` (static): tool "none", top and bottom move as one mass.
     ``kinematic``: the tool compression, x' = V_top - V, which imex-euler advances
     with the step's new velocities (symplectic Euler in the tool spring; see
-    ``drilljax.integrator``).
+    ``drilljax._integrator``).
     """
 
     kinematic = ("tool_compression",)
@@ -156,7 +156,7 @@ class LabRig:
 
     @property
     def forced(self):
-        """The fields whose rates WOB and TOB enter (``drilljax.integrator.step``'s ``forced``)."""
+        """The fields whose rates WOB and TOB enter (``drilljax._integrator.step``'s ``forced``)."""
         return (("v", "v_top") if self.rigid_coupling else ("v",)), ("omega",)
 
     def initial_state(self, params, start: str):
