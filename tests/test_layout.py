@@ -4,6 +4,7 @@ the command line reaches identification's commands through entry points (pyproje
 from __future__ import annotations
 
 import ast
+import json
 import os
 import subprocess
 import sys
@@ -31,6 +32,68 @@ def test_drilljax_never_imports_identification():
                                                    if m.split(".")[0] == "identification")
                  for p in (ROOT / "drilljax").rglob("*.py")}
     assert not {k: v for k, v in offenders.items() if v}
+
+
+# drilljax's modules before issue 12 made them private (drilljax/_analysis.py, ...): still an error
+# in a file that no test runs (an experiment, a notebook)
+RENAMED = {"analysis", "batch", "bit_rock", "cli_map", "drops", "field_string", "history", "integrator", "lab_rig",
+           "parameters", "plotting", "presets", "simulation"}
+# Benchmarks of drilljax's compiled programs, not users of its API: they time and print the HLO of
+# the private jitted blocks (bench_simulate) and swap the step's module for an earlier build
+# (bench_switch_builds), as a test of one private module may import it.
+READS_PRIVATES = {"experiments/bench_simulate.py", "experiments/bench_switch_builds.py"}
+
+
+def _private_drilljax(module: str) -> bool:
+    parts = module.split(".")
+    return parts[0] == "drilljax" and any(p.startswith("_") or (i == 1 and p in RENAMED)
+                                          for i, p in enumerate(parts[1:], 1))
+
+
+def _private_drilljax_uses(source: str) -> list:
+    """``drilljax._x`` (or a renamed module) imported, or reached as an attribute of drilljax."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found += [a.name for a in node.names if _private_drilljax(a.name)]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            if _private_drilljax(node.module):
+                found.append(node.module)
+            elif node.module == "drilljax":
+                found += [f"drilljax.{a.name}" for a in node.names if _private_drilljax(f"drilljax.{a.name}")]
+        elif isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "drilljax":
+            if _private_drilljax(f"drilljax.{node.attr}"):
+                found.append(f"drilljax.{node.attr}")
+    return found
+
+
+def _notebook_code(path: Path) -> str:
+    cells = json.loads(path.read_text(encoding="utf-8"))["cells"]
+    lines = [line for c in cells if c["cell_type"] == "code" for line in "".join(c["source"]).splitlines()]
+    # IPython magics and shell escapes are not Python
+    return "\n".join("" if line.lstrip().startswith(("%", "!")) else line for line in lines)
+
+
+def test_nothing_outside_drilljax_imports_its_private_modules():
+    # issue 12: identification, the experiments and the notebooks use drilljax's public API
+    # (drilljax/__init__.py, drilljax.config, .maps, .riser, .outputs, .cli)
+    sources = {str(p.relative_to(ROOT)): p.read_text(encoding="utf-8")
+               for folder in ("identification", "experiments") for p in sorted((ROOT / folder).rglob("*.py"))}
+    sources.update({str(p.relative_to(ROOT)): _notebook_code(p) for p in sorted((ROOT / "notebooks").glob("*.ipynb"))})
+    assert len(sources) > 40 and any(k.endswith(".ipynb") for k in sources)
+    offenders = {name: uses for name, source in sources.items()
+                 if name not in READS_PRIVATES and (uses := _private_drilljax_uses(source))}
+    assert not offenders, offenders
+
+
+def test_the_private_import_check_sees_each_form():
+    for line in ("import drilljax._simulation", "import drilljax.simulation as s", "from drilljax._batch import x",
+                 "from drilljax import _history", "from drilljax import integrator", "drilljax._plotting.close(f)",
+                 "from drilljax.config._schema import SCHEMA", "from drilljax.riser._model import drag_force"):
+        assert _private_drilljax_uses(line), line
+    for line in ("import drilljax", "from drilljax import simulate, outputs", "from drilljax.config import Config",
+                 "from drilljax.maps import stability_map", "drilljax.simulate(p, s)", "from drilljax.cli import main"):
+        assert not _private_drilljax_uses(line), line
 
 
 def test_the_command_line_finds_identifications_commands_through_entry_points():
