@@ -10,11 +10,8 @@ import pytest
 from helpers import preset_config
 
 import drilljax
-import drilljax.simulation as simulation
-from drilljax import SimulationError, simulate, simulate_batch
-from drilljax.bit_rock import steady_depth_of_cut
-from drilljax.parameters import Settings
-from drilljax.presets import hydraulic_force_n
+import drilljax._simulation as simulation
+from drilljax import Settings, SimulationError, hydraulic_force_n, simulate, simulate_batch, steady_depth_of_cut
 
 
 @pytest.mark.parametrize("preset", ["table4.1-sim2", "lab-single-strong", "lab-rigid", "lab-none"])
@@ -67,7 +64,7 @@ def _energy_terms(cfg, dt):
     omega, v, u = (np.asarray(x) for x in (tr.omega, tr.v, tr.u))
     wob, tob = np.asarray(tr.wob), np.asarray(tr.tob)
     # The twist is not sampled; integrate phi' = Omega_o - Omega the same way the simulator does.
-    _, tob0 = simulation.bit_rock_forces(p, float(tr.depth_of_cut[0]), p.omega_rad_s, float(v[0]))
+    _, tob0 = drilljax.bit_rock_forces(p, float(tr.depth_of_cut[0]), p.omega_rad_s, float(v[0]))
     twist_change = np.concatenate([[0.0], np.cumsum(dt * (p.omega_rad_s - omega[:-1]))])
     phi = float(tob0) / p.torsional_stiffness_nm_rad + twist_change
     energy = 0.5 * p.inertia_kgm2 * omega**2 + 0.5 * p.mass_kg * v**2 + 0.5 * p.torsional_stiffness_nm_rad * phi**2
@@ -270,7 +267,7 @@ def test_interval_mean_forces_average_every_step_of_their_sample():
 ])
 def test_axial_summary_equals_numpy_on_the_full_resolution_series(preset, overrides, regime):
     # SPEC §6's axial keys from the monitor's running sums against NumPy on every step's sample.
-    from drilljax.simulation import AXIAL_STICK_THRESHOLD, REGIMES
+    from drilljax._simulation import AXIAL_STICK_THRESHOLD, REGIMES
 
     cfg = drilljax.load_config({"preset": preset}, overrides={**overrides, "numerics.save_every": 1})
     tr = drilljax.simulate(cfg.params, cfg.settings)
@@ -296,7 +293,7 @@ def test_axial_summary_equals_numpy_on_the_full_resolution_series(preset, overri
 
 
 def test_the_regime_rule_follows_specs_precedence():
-    from drilljax.simulation import REGIMES, regime_code
+    from drilljax._simulation import REGIMES, regime_code
 
     def name(stick=0.0, bounce=0.0, severity=0.0, axial_stick=0.0, axial_severity=0.0):
         return REGIMES[int(regime_code(stick, bounce, severity, axial_stick, axial_severity))]
@@ -341,17 +338,51 @@ def test_batch_params_varies_the_named_fields_and_keeps_the_rest():
 def test_the_lab_plot_shows_the_axial_motion_in_lab_units_and_the_field_plot_omega(lab, sim2):
     # The lab plot showed Omega (imposed, a flat line) on a 0-25 scale behind the legend, WOB in kN
     # with ticks like 1.5418, and neither the tool deflection nor the head's velocity.
-    from drilljax import plotting
+    import matplotlib.pyplot as plt
 
     for cfg, expected in ((lab, ["velocity [mm/s]", "d [mm/rev]", "tool deflection x [µm]", "WOB [N]", "TOB [N·m]"]),
                           (sim2, ["Ω [rad/s]", "V [mm/s]", "d [mm/rev]", "WOB [kN]", "TOB [N·m]"])):
         short = cfg.replace({"numerics.duration_s": 0.2})
         tr = simulate(short.params, short.settings)
-        fig = plotting.plot_trajectory(tr, omega0_rad_s=float(short.params.omega_rad_s), window_start_s=0.1)
+        fig = drilljax.plot_trajectory(tr, omega0_rad_s=float(short.params.omega_rad_s), window_start_s=0.1)
         assert [ax.get_ylabel() for ax in fig.axes] == expected
         if cfg is lab:
             assert [line.get_label() for line in fig.axes[0].get_lines()][:2] == ["bit V", "head V_top"]
         for ax in fig.axes:
             fig.canvas.draw()
             assert ax.yaxis.get_offset_text().get_text() == ""  # plain tick labels, no offset
-        plotting.close(fig)
+        plt.close(fig)
+
+
+def test_imex_under_vmap_equals_a_loop_and_does_not_recompile():
+    cfg = preset_config("lab-single-strong", numerics__duration_s=0.2)
+    weights = jnp.array([1500.0, 1800.0, 2100.0])
+    batched = jax.vmap(lambda w: simulate(cfg.params._replace(applied_weight_n=w), cfg.settings).summary.rop_m_s)
+    together = np.asarray(jax.jit(batched)(weights))
+    alone = [float(simulate(cfg.params._replace(applied_weight_n=float(w)), cfg.settings).summary.rop_m_s)
+             for w in weights]
+    np.testing.assert_allclose(together, alone, rtol=1e-12)
+    from drilljax._simulation import _blocks_jit
+
+    before = _blocks_jit._cache_size()
+    simulate(cfg.params._replace(applied_weight_n=1900.0), cfg.settings)
+    assert _blocks_jit._cache_size() == before
+
+
+@pytest.mark.parametrize("preset", ["lab-single-strong", "lab-rigid", "table4.1-sim2"])
+def test_each_rig_declares_the_fields_its_forces_enter(preset):
+    # imex-switch takes U as sparse from the model's ``forced``: a rate equation that gains a
+    # force term elsewhere must change the declaration, or the step would drop that term.
+    from drilljax._simulation import initial_state, rig_model
+
+    cfg = preset_config(preset)
+    model = rig_model(cfg.settings)
+    state, _, _ = initial_state(cfg.params, cfg.settings)
+    mech = state[0]
+    base = model.rates(cfg.params, mech, 0.0, 0.0)
+    for j, names in enumerate(model.forced):
+        unit = [0.0, 0.0]
+        unit[j] = 1.0
+        column = model.rates(cfg.params, mech, *unit)
+        moved = {k for k, v in column._asdict().items() if float(v) != float(getattr(base, k))}
+        assert moved == set(names), (j, moved, names)

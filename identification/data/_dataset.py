@@ -12,8 +12,8 @@ from typing import Optional, Union
 import numpy as np
 import pandas as pd
 
+from drilljax import TOOLS
 from drilljax.outputs import write_csv
-from drilljax.presets import TOOLS
 from identification import estimators
 from identification.data._calibration import TorqueCalibration
 from identification.data._files import DataError, Table, _choices, _ids, _nonnegative, read_table
