@@ -3,7 +3,7 @@
 Every drill-off test is simulated with the variant-2 rig model at its own applied
 weight, speed, pressure and flow (one compiled function for the whole dataset,
 sharded over devices), and every drop test with the same equations
-(``drilljax.drops``). One joint weighted least-squares loss
+(``drilljax.simulate_drop``). One joint weighted least-squares loss
 
     L(z) = 1/2 sum_i r_i(z)^2,   r_i = (simulated_i - measured_i) / sigma_i
 
@@ -102,7 +102,7 @@ def _friction_band_advice(config) -> str:
     if config.settings.method == "euler" and config.dt_s > limit:
         return (f" Note: numerics.method = \"euler\" at numerics.dt_s = {config.dt_s:g} s is above {limit:.2g} s, "
                 "the explicit-Euler stability limit inside the friction contact band "
-                "(drilljax.lab_rig.friction_band_dt_limit_s); where the bit vibrates through V = 0 this chaos may be "
+                "(drilljax.friction_band_dt_limit_s); where the bit vibrates through V = 0 this chaos may be "
                 "an integration artifact (on the rigid tool it is): use numerics.method = \"imex-euler\".")
     return (" Such chaos can be the rig's own: the rigid tool at 1900 N, 31.41 rad/s is chaotic in the "
             "continuous model (docs/integration.md); fit tests from a regular range of weights.")

@@ -29,7 +29,7 @@ thresholds behind the "evidently wrong unit" ones (module constants, SI):
   a look-alike the file has); at least one data row (:data:`MIN_SAMPLES` rows in a
   time series); every row with as many fields as the header;
 * cells: numeric where a number is expected, and finite (no NaN/inf);
-  ``test_id`` non-empty and unique; ``tool`` one of :data:`drilljax.presets.TOOLS`;
+  ``test_id`` non-empty and unique; ``tool`` one of :data:`drilljax.TOOLS`;
   drop ``kind`` one of ``head``, ``string``; a drop's ``weight_n`` > 0;
   referenced files exist;
 * time: strictly increasing and uniform to within DAQ jitter: every step within
