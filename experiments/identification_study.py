@@ -35,7 +35,7 @@ Each draw is then identified twice, as a lab user would:
 * the closed-form regression (``identification.regression.regress``) on the loaders'
   steady summaries;
 * the default fit: what ``drilljax fit --drilloff drilloff.csv --drop drops.csv
-  --config rig.toml`` does (``identification.commands.run_fit``), every parameter the
+  --config rig.toml`` does (``identification.run_fit``), every parameter the
   default frees free, no numerics given.
 
 Writes, under ``--out`` (default results/):
@@ -291,11 +291,11 @@ def _existing(folder: Path, size: dict):
 def identify(tool: str, seed: int, folder: Path, truth: dict, options=None) -> list:
     """Regression and the default fit on one draw; one row per parameter the default fit frees.
 
-    ``options`` None: ``identification.commands.run_fit`` (the CLI's path, default FitOptions);
+    ``options`` None: ``identification.run_fit`` (the CLI's path, default FitOptions);
     else ``identification.fitting.fit`` with these options (--quick: one iteration per pass).
     """
     from drilljax.config import load_config
-    from identification.commands import run_fit
+    from identification import run_fit
     from identification.data import load_drop_tests
     from identification.fitting import default_free, fit
 
@@ -379,7 +379,7 @@ def summary_markdown(frame: pd.DataFrame, size: dict, wall_s: float, partial: bo
              f"Data: experiments.lab_reference (numba explicit Euler), dt = {size['dt_s']:g} s, 'lab' start with a "
              f"random 0.5-3 % kick, {size['n_tests']} drill-off tests of {size['duration_s']:g} s, 4 drops under "
              "W_top = 362.47 N, SPEC §5 files with identification.synthetic's sensor noise. Fit: the default "
-             "`drilljax fit` (identification.commands.run_fit), default free parameters, the preset config. "
+             "`drilljax fit` (identification.run_fit), default free parameters, the preset config. "
              + ("QUICK (CI size; the fit stops after one iteration per pass; numbers not meaningful). "
                 if size["fit_options"] is not None else "")
              + (f"PARTIAL (the study is still running): {wall_s / 60:.1f} min so far." if partial

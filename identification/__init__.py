@@ -10,6 +10,10 @@ The public API (imported on first use, so that ``drilljax --help`` does not load
 - the fit of the lab-rig model: :func:`fit`, :class:`FitOptions`, :class:`FitResult`,
   :class:`FitError`, :func:`default_free`, :func:`jackknife_covariance`, and :class:`FitProblem`, the
   fit's model of a dataset (its features, residuals and sensitivities at any parameters);
+- what the commands do, as functions: :func:`run_regression` (``drilljax regress``), :func:`run_fit`
+  (``drilljax fit``), :func:`run_cuttings` (``drilljax cuttings``), each loading, computing and writing
+  its output set; :func:`plot_fit` (``fit.png``); :func:`load_summary_or_manifest` (a drill-off
+  summary CSV, or a time-series manifest reduced to one);
 - :class:`Estimate`: what ``result.parameters[name]`` holds for both (``.value``, ``.stderr``);
   each result's ``to_frame()`` is the parameter table.
 """
@@ -33,6 +37,11 @@ _EXPORTS = {
     "default_free": "identification.fitting",
     "jackknife_covariance": "identification.fitting",
     "Estimate": "identification._estimates",
+    "load_summary_or_manifest": "identification._commands",
+    "run_regression": "identification._commands",
+    "run_fit": "identification._commands",
+    "plot_fit": "identification._commands",
+    "run_cuttings": "identification._cuttings_command",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -15,7 +15,6 @@ enter as z = log(p / p_reference) (:func:`apply_z`), so that every step stays po
 from __future__ import annotations
 
 import functools
-import math
 
 import jax
 import jax.numpy as jnp
@@ -25,7 +24,7 @@ from drilljax import simulate
 from identification import estimators
 
 __all__ = ["FEATURES", "AXIAL", "HEAD_HARMONICS", "apply_z", "features", "drilloff_functions",
-           "spread_standard_error", "measured_features", "test_taper"]
+           "measured_features", "test_taper"]
 
 FEATURES = ("wob_n", "tob_nm", "rop_m_s", "deflection_std_m", "head_vibration_std_m")
 AXIAL = slice(3, 5)  # the features measured only where the files carry the tool deflection / head position
@@ -100,17 +99,6 @@ def drilloff_functions(settings, harmonics: int, calibration, free: tuple):
     return functools.partial(_drilloff_value, **kw), functools.partial(_drilloff_jacobian, **kw)
 
 
-def spread_standard_error(spread, noise_var, n_effective):
-    """Standard error [m] of a noise-corrected spread s (:func:`estimators.vibration_std`) from white noise.
-
-    var(s) is estimated as var(x) - var(Δx)/2: its error from noise of variance n² is
-    SE(var) ≈ sqrt((4 s² n² + 2 n⁴)/N), so SE(s) ≈ SE(var)/(2s) (n/sqrt(N) for s >> n), and
-    sqrt(SE(var)) where the vibration hides in the noise (s -> 0; a relative sigma would be
-    ~0 there and swamp the loss). A floor for the feature's sigma.
-    """
-    se_var = math.sqrt((4.0 * spread**2 * noise_var + 2.0 * noise_var**2) / n_effective)
-    return se_var / (2.0 * spread + math.sqrt(se_var))
-
 
 def test_taper(test, taper: str):
     """The window weights of ``test``'s steady part (:func:`identification.estimators.window_taper`)."""
@@ -125,7 +113,7 @@ def measured_features(tests, harmonics: int, taper: str, compliant: bool) -> tup
 
     Returns (features, shape (n_tests, len(FEATURES)), NaN where not measured; the mask of the
     measured ones, same shape; each axial spread's standard error from the sensor noise
-    (:func:`spread_standard_error`), shape (n_tests, 2), a floor for its sigma).
+    (:func:`identification.estimators.spread_standard_error`), shape (n_tests, 2), a floor for its sigma).
     """
     rows, masks, floors = [], [], []
     for t in tests:
@@ -149,7 +137,7 @@ def measured_features(tests, harmonics: int, taper: str, compliant: bool) -> tup
             series.append((1, t.head_position_m[window], weight, theta, min(HEAD_HARMONICS, harmonics)))
         for j, x, w, angle, orders in series:
             spreads[j] = float(estimators.vibration_std(time, x, w, np, angle, orders))
-            floor[j] = spread_standard_error(spreads[j], float(np.var(np.diff(x)) / 2),
+            floor[j] = estimators.spread_standard_error(spreads[j], float(np.var(np.diff(x)) / 2),
                                              float(estimators.effective_samples(w)))
         rows.append([wob, tob, rop, *spreads])
         masks.append([True, True, True, *np.isfinite(spreads)])

@@ -25,7 +25,8 @@ in mm (every sieve below :data:`MESH_MIN_UM`), and, with a samples file, duplica
 ids, negative depth, WOB, ROP, rpm <= 0, WOB evidently in kN or ROP evidently in m/s, and a
 sieved sample missing from the samples file. Extra columns are ignored with one warning
 (:class:`CuttingsWarning`) naming them and the closest known column. The four figures are
-in :mod:`identification.cuttings_plots`, the command in :mod:`identification.cuttings_command`.
+in :mod:`identification.cuttings_plots`; the command (``drilljax cuttings``,
+:func:`identification.run_cuttings`) in ``identification/_cuttings_command.py``.
 """
 
 from __future__ import annotations

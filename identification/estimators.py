@@ -160,3 +160,15 @@ def vibration_std(time_s, x, weight, xp=np, theta=None, harmonics: int = 0):
     diff_var = xp.sum(pair * dr * dr) / xp.maximum(xp.sum(pair), 1.0) - (
         xp.sum(pair * dr) / xp.maximum(xp.sum(pair), 1.0)) ** 2
     return xp.sqrt(xp.maximum(var - 0.5 * diff_var, 0.0) + 1e-30)
+
+
+def spread_standard_error(spread, noise_var, n_effective):
+    """Standard error [m] of a noise-corrected spread s (:func:`estimators.vibration_std`) from white noise.
+
+    var(s) is estimated as var(x) - var(Δx)/2: its error from noise of variance n² is
+    SE(var) ≈ sqrt((4 s² n² + 2 n⁴)/N), so SE(s) ≈ SE(var)/(2s) (n/sqrt(N) for s >> n), and
+    sqrt(SE(var)) where the vibration hides in the noise (s -> 0; a relative sigma would be
+    ~0 there and swamp the loss). A floor for the feature's sigma.
+    """
+    se_var = math.sqrt((4.0 * spread**2 * noise_var + 2.0 * noise_var**2) / n_effective)
+    return se_var / (2.0 * spread + math.sqrt(se_var))

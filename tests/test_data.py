@@ -947,8 +947,7 @@ def test_detector_block_statistics_are_the_window_estimators():
 def test_spread_standard_error_matches_monte_carlo():
     # The fit's floor on the sigma of a spread feature (its white-noise standard error) against the
     # scatter of the estimate over noise draws, for a vibration well above and one lost in the noise.
-    from identification._features import spread_standard_error
-    from identification.estimators import effective_samples, vibration_std, window_taper
+    from identification.estimators import effective_samples, spread_standard_error, vibration_std, window_taper
 
     rng = np.random.default_rng(11)
     t = np.arange(0.0, 1.0, 1e-3)

@@ -22,7 +22,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from drilljax import simulate_drop
-from identification.commands import load_summary_or_manifest
+from identification import load_summary_or_manifest
 from identification.data import DataError, DataWarning, load_drilloff_series, load_drop_tests
 from identification.fitting import FitOptions, fit
 
@@ -216,7 +216,7 @@ def test_a_drop_with_jittered_time_stamps_is_fitted_at_its_recorded_times(tmp_pa
 def test_the_configs_calibration_turns_motor_current_into_torque(tmp_path):
     # [calibration] (SPEC §4): regress reads the motor current through the config's eq. B.4.
     from drilljax.config import load_config
-    from identification.commands import run_regression
+    from identification import run_regression
 
     rows = "".join(f"{i * 1e-3!r},{1500 + 100 * k},25,{0.3 + (1.5 + 0.4 * k) * 1e-6 * i!r},{1.5 + 0.1 * k}\n"
                    for k in range(3) for i in range(400))

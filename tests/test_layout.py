@@ -86,6 +86,25 @@ def test_nothing_outside_drilljax_imports_its_private_modules():
     assert not offenders, offenders
 
 
+def test_nothing_outside_identification_imports_its_private_modules():
+    # the experiments, the notebooks and the tests use identification's public names
+    # (identification.__all__ and its public modules: data, estimators, fitting, regression, ...)
+    sources = {str(p.relative_to(ROOT)): p.read_text(encoding="utf-8")
+               for folder in ("experiments", "tests") for p in sorted((ROOT / folder).rglob("*.py"))}
+    sources.update({str(p.relative_to(ROOT)): _notebook_code(p) for p in sorted((ROOT / "notebooks").glob("*.ipynb"))})
+    offenders = {}
+    for name, source in sources.items():
+        for node in ast.walk(ast.parse(source)):
+            modules = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                       else [node.module or ""] + [f"{node.module}.{a.name}" for a in node.names]
+                       if isinstance(node, ast.ImportFrom) else [])
+            bad = [m for m in modules if m.startswith("identification.") and any(
+                part.startswith("_") for part in m.split(".")[1:])]
+            if bad:
+                offenders[name] = bad
+    assert not offenders, offenders
+
+
 def test_the_private_import_check_sees_each_form():
     for line in ("import drilljax._simulation", "import drilljax.simulation as s", "from drilljax._batch import x",
                  "from drilljax import _history", "from drilljax import integrator", "drilljax._plotting.close(f)",

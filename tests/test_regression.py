@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -15,9 +14,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drilljax import bit_rock_forces, static_lines
+from drilljax import bit_rock_forces, cli, static_lines
 from drilljax.config import load_config
-from identification.commands import add_regress_command, run_regression
+from identification import run_regression
 from identification.regression import (
     DERIVED_NAMES,
     PARAMETER_NAMES,
@@ -268,15 +267,8 @@ def test_plot_has_three_labelled_panels():
 # --------------------------------------------------------------------------- command
 
 
-def _parser():
-    parser = argparse.ArgumentParser(prog="drilljax")
-    add_regress_command(parser.add_subparsers(dest="command", required=True))
-    return parser
-
-
 def _run(argv):
-    args = _parser().parse_args(argv)
-    return args.func(args)
+    return cli.main(argv)
 
 
 @pytest.fixture

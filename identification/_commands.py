@@ -474,7 +474,7 @@ DEMO_DATA = Path(__file__).resolve().parents[1] / "data" / "examples"
 def register(subparsers) -> None:
     """Add regress, fit, synth and cuttings to the ``drilljax`` command line (entry point
     ``drilljax.commands``)."""
-    from identification.cuttings_command import add_cuttings_command  # SPEC §7; heavy imports stay in its handler
+    from identification._cuttings_command import add_cuttings_command  # SPEC §7; heavy imports stay in its handler
 
     add_regress_command(subparsers)
     add_fit_command(subparsers)
