@@ -31,7 +31,11 @@ class FitOptions:
       where a step on an updated one is rejected, where a stopping rule would fire on one, and at
       each pass's end, so the errors and the roughness are computed from true Jacobians
       (:func:`identification.fitting.levenberg_marquardt`). A step costs one evaluation (p + 1
-      with a fresh secant). False: a true Jacobian at every accepted point.
+      with a fresh secant). Off by default: on the 600 kN/m study's draws 1-3 it took 738, 906
+      and 1194 test simulations (draw 1 without it: 1056) and fitted draws 1 and 2 as well or
+      better (draw 2: k_s -2.8 % against -5.9 %), but stopped draw 3 in the k_s-R_d valley
+      (k_s -7.3 % at 4.5 standard errors, against +2.5 %): the updated Jacobian led pass 1 along
+      another path of a rough loss (docs/identification.md).
     secant_step: step h in z of the secant used where forward-mode
       derivatives are meaningless (0.02: +-2 % in the parameter).
     jacobian_limit: a forward-mode relative sensitivity d ln f/d z of a window mean
@@ -96,7 +100,7 @@ class FitOptions:
     loss_resolution: float = 0.01
     secant_step: float = 0.02
     secant: str = "forward"
-    broyden: bool = True
+    broyden: bool = False
     jacobian_limit: float = 1e3
     rough_tolerance: float = 0.3
     max_step: float = 0.1
