@@ -219,13 +219,18 @@ def test_rigid_tool_chaos_of_explicit_euler_is_refused_and_gone_with_imex_euler(
     assert np.all(chaos.shrink < 0.2)  # moves in proportion to the kick: smooth, not chaotic
 
 
-def test_a_true_jacobian_at_the_same_point_is_not_simulated_twice(small_dataset):
-    # A pass starts where the last ended: the same z, other sigmas, the same features and Jacobian.
+def _sigma_problem(small_dataset):
+    """The small dataset's FitProblem with sigma free (and the config and tests it was made of)."""
     out, true, _ = small_dataset
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds = load_drilloff_series(out / "drilloff.csv")
-    problem = FitProblem(true, ds, None, ("sigma_pa",), SAME_START, {"sigma_pa": true.params.sigma_pa})
+    return FitProblem(true, ds, None, ("sigma_pa",), SAME_START, {"sigma_pa": true.params.sigma_pa}), true, ds
+
+
+def test_a_true_jacobian_at_the_same_point_is_not_simulated_twice(small_dataset):
+    # A pass starts where the last ended: the same z, other sigmas, the same features and Jacobian.
+    problem, _, _ = _sigma_problem(small_dataset)
     z = jax.numpy.zeros(1)
     first = problem.drilloff(z, jacobian=True)
     runs = problem.simulations
@@ -238,11 +243,7 @@ def test_a_true_jacobian_at_the_same_point_is_not_simulated_twice(small_dataset)
 
 
 def test_a_forward_derivative_that_disagrees_with_the_secant_marks_the_test_rough(small_dataset):
-    out, true, _ = small_dataset
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        ds = load_drilloff_series(out / "drilloff.csv")
-    problem = FitProblem(true, ds, None, ("sigma_pa",), SAME_START, {"sigma_pa": true.params.sigma_pa})
+    problem, true, ds = _sigma_problem(small_dataset)
     z = jax.numpy.zeros(1)
     value, jac, _, methods = problem.drilloff(z, jacobian=True)
     smooth = [i for i, m in enumerate(methods) if m == "forward-mode"]
