@@ -79,6 +79,7 @@ import pandas as pd
 import drilljax
 import drilljax.outputs as dio
 from identification.data import TorqueCalibration, load_drilloff_series
+from identification.fitting import FitOptions
 from identification.regression import regress
 from identification.synthetic import SAMPLE_RATE_HZ, SensorNoise
 
@@ -288,10 +289,10 @@ def _existing(folder: Path, size: dict):
 
 # ---------------------------------------------------------------- identification
 
-def identify(tool: str, seed: int, folder: Path, truth: dict, options=None) -> list:
+def identify(tool: str, seed: int, folder: Path, truth: dict, options=None, run_options=None) -> list:
     """Regression and the default fit on one draw; one row per parameter the default fit frees.
 
-    ``options`` None: ``identification.run_fit`` (the CLI's path, default FitOptions);
+    ``options`` None: ``identification.run_fit`` (the CLI's path, with ``run_options``, default FitOptions);
     else ``identification.fitting.fit`` with these options (--quick: one iteration per pass).
     """
     from drilljax.config import load_config
@@ -320,7 +321,7 @@ def identify(tool: str, seed: int, folder: Path, truth: dict, options=None) -> l
             warnings.simplefilter("always")
             if options is None:  # exactly what ``drilljax fit`` does
                 result, _ = run_fit(folder / "rig.toml", folder / "drilloff.csv", folder / "drops.csv",
-                                    folder / "fit", progress=False)
+                                    folder / "fit", progress=False, options=run_options)
             else:  # --quick: the same fit, fewer iterations
                 start = {k: v for k, (v, _) in reg_values.items()}
                 result = fit(cfg, dataset, drops, start=start, options=options, progress=False)
@@ -440,6 +441,8 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=2, help="threads generating the data (default 2)")
     ap.add_argument("--data", default=None,
                     help="folder of the draws' datasets (default: OUT/identification_study_data)")
+    ap.add_argument("--broyden", action="store_true",
+                    help="fit with FitOptions(broyden=True) (Broyden updates of the secant rows; off by default)")
     ap.add_argument("--reuse-data", action="store_true",
                     help="fit a draw's dataset already in --data (same dt, duration, tests) instead of making it again")
     ap.add_argument("--combine", default=None, metavar="CSV,CSV",
@@ -448,8 +451,6 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     size = dict(QUICK if args.quick else FULL)
     if size["fit_options"] == "quick":
-        from identification.fitting import FitOptions
-
         size["fit_options"] = FitOptions(max_iterations=1, settle_s=0.0)
     tools = args.tools.split(",") if args.tools else (["double-strong"] if args.quick else list(TOOLS))
     unknown = [t for t in tools if t not in TOOLS]
@@ -492,7 +493,8 @@ def main(argv=None) -> int:
 
     rows = []
     for (tool, seed), folder in folders.items():
-        new = identify(tool, seed, folder, truths[(tool, seed)], options=size["fit_options"])
+        new = identify(tool, seed, folder, truths[(tool, seed)], options=size["fit_options"],
+                       run_options=FitOptions(broyden=True) if args.broyden else None)
         rows += new
         r0 = new[0] if new else {}
         print(f"== fit {tool}, seed {seed}: {r0.get('fit_seconds', 0):.0f} s, "
