@@ -197,8 +197,9 @@ def step(method: str, dt_s, rates: Callable, forces: Callable, state, *, lineari
       switched: the forces' switch (``Switched``), needed by ``"imex-switch"``
         where there are forces.
       forced: for each force, the names of the state fields whose rates it enters
-        (static; a rig model's ``forced``). ``"imex-switch"`` then takes U as sparse:
-        each of its dot products touches one or two fields instead of the whole state.
+        (static; a rig model's ``forced``). Both imex methods then take U as sparse:
+        each of its dot products touches one or two fields instead of the whole state
+        (the same sums: the fields left out added exact zeros).
 
     Returns:
       (new_state, forces(state)).
@@ -234,6 +235,8 @@ def step(method: str, dt_s, rates: Callable, forces: Callable, state, *, lineari
             columns = [_sparse(c, names) for c, names in zip(columns, forced)]
         new = _switched_step(dt_s, state, switched, (a_forces, b_forces), columns, gradients, f_rate)
         return _kinematic_update(dt_s, rates, f_value, state, new, kinematic), f_value
+    if forced is not None:
+        columns = [_sparse(c, names) for c, names in zip(columns, forced)]
     new = _axpy(1.0, _woodbury(dt_s, gradients, columns, f_rate), state)
     return _kinematic_update(dt_s, rates, f_value, state, new, kinematic), f_value
 
@@ -253,10 +256,18 @@ def _woodbury(dt_s, gradients, columns, f_rate):
     """x+ - x = dt (I - dt U G)^{-1} f = dt [f + dt U (I_m - dt G U)^{-1} G f] (see the module docstring)."""
     m = len(columns)
     g_f = [_dot(g, f_rate) for g in gradients]  # G f
-    a = [[(1.0 if i == j else 0.0) - dt_s * _dot(gradients[i], columns[j]) for j in range(m)] for i in range(m)]
+    a = [[(1.0 if i == j else 0.0) - dt_s * _sdot(gradients[i], columns[j]) for j in range(m)] for i in range(m)]
     z = _solve(a, g_f)  # (I_m - dt G U) z = G f
-    correction = jax.tree_util.tree_map(lambda *cs: sum(zj * c for zj, c in zip(z, cs)), *columns)
-    return jax.tree_util.tree_map(lambda x: dt_s * x, _axpy(dt_s, correction, f_rate))
+    # U z field by field, summed in the columns' order; a _Sparse column (``forced``) adds
+    # nothing outside its fields, which is what its exact zeros added: the same numbers.
+    values = dict(_field_items(f_rate))
+    columns = [c if isinstance(c, _Sparse) else dict(_field_items(c)) for c in columns]
+    correction = {}
+    for k in values:
+        terms = [zj * c[k] for zj, c in zip(z, columns) if k in c]
+        correction[k] = sum(terms) if terms else None
+    rate = {k: v if correction[k] is None else v + dt_s * correction[k] for k, v in values.items()}
+    return jax.tree_util.tree_map(lambda x: dt_s * x, _replace(f_rate, rate))
 
 
 def _switched_step(dt_s, state, switched: Switched, split, columns, gradients, f_rate):
