@@ -135,6 +135,7 @@ class FitProblem:
         self.secant_reason = {}  # test index -> why its Jacobian is a secant (kept for the whole fit)
         self.simulations = 0  # drill-off test runs so far (the fit's cost, machine-independent)
         self._last_jacobian = None  # (state key, drilloff(z, jacobian=True)) of the last true Jacobian
+        self._runs = {}  # z's bytes -> (features, the windows' spread, fault step) of every test at z
         self.rough_checked = False
         self.chaos = np.zeros_like(self.measured) if self.tests else None
         self.phase = np.zeros_like(self.measured) if self.tests else None  # see _phase_scatter
@@ -195,10 +196,8 @@ class FitProblem:
             return None
         shared = (z, self.reference)
         if not jacobian:
-            n = len(self.tests)
-            members = (self.base, self.sensors, jnp.broadcast_to(z, (n, z.size)))
-            value, _, fault = self._batch(self.value_fn, members, self.reference)
-            return np.asarray(value), None, np.asarray(fault), None
+            value, _, fault = self._run(z)
+            return value.copy(), None, fault.copy(), None
         n = len(self.tests)
         secant_name = (f"secant (+-{self.options.secant_step:g} in log p)" if self.options.secant == "central"
                        else f"secant (+{self.options.secant_step:g} in log p)")
@@ -245,6 +244,21 @@ class FitProblem:
             tests = list(self.secant_reason)
             jac[tests] = self.secant(z, tests, value[tests])
         return value, jac, fault, self._methods(secant_name)
+
+    def _run(self, z):
+        """Every test's (features, the phase windows' spread, fault step) at z, as ``value_fn`` gives them,
+        remembered for the last few z: a Levenberg-Marquardt step's trial point is where the next Jacobian
+        is taken, and the chaos, sigma and roughness stages start at the pass's end point, so each would
+        otherwise simulate the same runs again (the same compiled batch of the same inputs: the same
+        numbers)."""
+        key = np.asarray(z, np.float64).tobytes()
+        if key not in self._runs:
+            n = len(self.tests)
+            members = (self.base, self.sensors, jnp.broadcast_to(jnp.asarray(z), (n, np.size(z))))
+            self._runs[key] = tuple(np.asarray(x) for x in self._batch(self.value_fn, members, self.reference))
+            while len(self._runs) > 8:
+                self._runs.pop(next(iter(self._runs)))
+        return self._runs[key]
 
     def _batch(self, fn, members, shared):
         """``map_over_devices`` over the tests in ``members``, counted in ``simulations`` (test runs at
@@ -404,8 +418,7 @@ class FitProblem:
             twin = (self.base._replace(perturbation=self.base.perturbation * (1 + k) + k), *members[1:])
             return np.asarray(self._batch(self.value_fn, twin, self.reference)[0])
 
-        a, phase, _ = self._batch(self.value_fn, members, self.reference)
-        a = np.asarray(a)
+        a, phase, _ = self._run(z)
         b, c = kicked(kick), kicked(0.1 * kick)
         scale = np.maximum(np.abs(a), 1e-300)
         big, small = (np.abs(a - b) / scale)[:, :3].max(axis=1), (np.abs(a - c) / scale)[:, :3].max(axis=1)
@@ -425,9 +438,7 @@ class FitProblem:
         is added in quadrature. Returns (the new ``sigma``, the phase scatter at z)."""
         phase = self.phase
         if self.tests:
-            n = len(self.tests)
-            members = (self.base, self.sensors, jnp.broadcast_to(z, (n, z.size)))
-            phase = self.phase_scatter(self._batch(self.value_fn, members, self.reference)[1])
+            phase = self.phase_scatter(self._run(z)[1])
         r, _, info = self.residuals(z, jacobian=False)
         n_total = r.size
         correction = max(1.0 - n_free / max(n_total, 1), 0.1)

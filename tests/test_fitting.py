@@ -242,6 +242,28 @@ def test_a_true_jacobian_at_the_same_point_is_not_simulated_twice(small_dataset)
     assert problem.simulations > runs
 
 
+def test_runs_at_a_point_already_simulated_are_not_simulated_again(small_dataset):
+    # A Levenberg-Marquardt trial point is where the next Jacobian is taken, and the chaos and sigma
+    # stages start at a pass's end point: the features there are the runs already made, unchanged.
+    problem, true, ds = _sigma_problem(small_dataset)
+    n = len(problem.tests)
+    z = jax.numpy.asarray([2e-3])
+    value, _, fault, _ = problem.drilloff(z, jacobian=False)
+    runs = problem.simulations
+    assert runs == n
+    problem.secant_reason = {i: "every test on the secant" for i in range(n)}
+    _, jac, _, _ = problem.drilloff(z, jacobian=True)
+    assert problem.simulations - runs == n * z.size  # the secant's own runs only
+    assert np.all(np.isfinite(jac))
+    runs = problem.simulations
+    problem.measure_chaos(z)
+    assert problem.simulations - runs == 2 * n  # the two kicked twins, not the point itself
+    fresh = FitProblem(true, ds, None, ("sigma_pa",), SAME_START, {"sigma_pa": true.params.sigma_pa})
+    again, _, fault_again, _ = fresh.drilloff(z, jacobian=False)
+    np.testing.assert_array_equal(value, again)
+    np.testing.assert_array_equal(fault, fault_again)
+
+
 def test_a_forward_derivative_that_disagrees_with_the_secant_marks_the_test_rough(small_dataset):
     problem, true, ds = _sigma_problem(small_dataset)
     z = jax.numpy.zeros(1)
