@@ -65,12 +65,12 @@ F(x) = (WOB, TOB) of eq. 3.3-3.11 are a closure over the angular history.
     to round-off the step is a smooth function of the start and the twins' differences
     scale with the kick. Tangents: the root is cut from differentiation and one
     differentiable Newton step follows, the implicit-function-theorem derivative (jvp,
-    jacfwd and grad all work).
-    Cost: 2.0-2.6x an Euler step on the CPU (docs/integration.md), against ~1.5x for
-    imex-euler, so imex-euler stays the lab default. Still linearised: S(d) (bit bounce)
-    and S(Omega), F(Omega) (a stick); and G's theta column, the history's slope, jumps at
-    every cell boundary, so on a limit cycle the tangent of a window mean is ~5 % off
-    its central differences.
+    jacfwd and grad all work). G~ (G with the switch frozen) is differentiated along the
+    trajectory, unlike imex-euler's G: on a limit cycle the tangent of a 12 s window mean
+    then matches converged central differences to 5e-4 (it was 5 % off with G~ cut).
+    Cost: 2.3-2.7x an Euler step on the CPU, against ~1.5x for imex-euler
+    (docs/integration.md), so imex-euler stays the lab default.
+    Still linearised: S(d) (bit bounce) and S(Omega), F(Omega) (a stick).
 
 Why this scheme (measured in ``experiments/stiff_integration.py``): the stiffness
 sits only in the two contact forces; the rig's own elements are mild at the
@@ -222,19 +222,31 @@ def step(method: str, dt_s, rates: Callable, forces: Callable, state, *, lineari
     if m == 0:
         return _kinematic_update(dt_s, rates, f_value, state, _axpy(dt_s, f_rate, state), kinematic), f_value
     columns = _force_columns(rates, state, f_value)
+    if method == "imex-switch":
+        if switched is None:
+            raise ValueError('integrator method "imex-switch" needs switched=Switched(split, argument)')
+        if forced is not None:
+            columns = [_sparse(c, names) for c, names in zip(columns, forced)]
+        # G~ = d(A + s B)/dx with the switch s frozen (it is solved at the step's end instead), taken
+        # along the trajectory: the step's tangent then includes G~'s own variation, dt^2 U (dG~/dx) f
+        # per step. Cut from differentiation (as imex-euler's G), that term was missing, and on the
+        # 150 kN/m tool's limit cycle the tangent of the window-mean ROP was 5 % off its central
+        # differences (tests/test_switch.py). Without the switch's slope, G~ has no c1^2 term on a
+        # limit cycle of the axial vibration.
+        def frozen_switch(x):
+            a_x, b_x = switched.split(x)
+            s_x = jax.lax.stop_gradient(jax.nn.sigmoid(switched.argument(x)))
+            return tuple(a + s_x * b for a, b in zip(a_x, b_x))
+
+        gradients = jax.jacrev(frozen_switch)(state)
+        new = _switched_step(dt_s, state, switched, (a_forces, b_forces), columns, gradients, f_rate)
+        return _kinematic_update(dt_s, rates, f_value, state, new, kinematic), f_value
     # G = dF/dx at a state cut from differentiation (stop_gradient), parameters kept:
     # tangents then follow the same scheme applied to the continuous variational
     # equation. Differentiating G along the trajectory instead adds
     # dt^2 U (dG/dx) f, O(dt^2) but scaled by c1^2 inside the bands: 12 s tangents
     # grew to 1e100 on limit cycles that are not chaotic.
     gradients = jax.jacrev(linearised or forces)(jax.lax.stop_gradient(state))
-    if method == "imex-switch":
-        if switched is None:
-            raise ValueError('integrator method "imex-switch" needs switched=Switched(split, argument)')
-        if forced is not None:
-            columns = [_sparse(c, names) for c, names in zip(columns, forced)]
-        new = _switched_step(dt_s, state, switched, (a_forces, b_forces), columns, gradients, f_rate)
-        return _kinematic_update(dt_s, rates, f_value, state, new, kinematic), f_value
     if forced is not None:
         columns = [_sparse(c, names) for c, names in zip(columns, forced)]
     new = _axpy(1.0, _woodbury(dt_s, gradients, columns, f_rate), state)
@@ -270,8 +282,10 @@ def _woodbury(dt_s, gradients, columns, f_rate):
     return jax.tree_util.tree_map(lambda x: dt_s * x, _replace(f_rate, rate))
 
 
-def _switched_step(dt_s, state, switched: Switched, split, columns, gradients, f_rate):
+def _switched_step(dt_s, state, switched: Switched, split, columns, reduced, f_rate):
     """imex-switch: imex-euler with the switch s = sigmoid(w) taken at the step's end, solved.
+
+    ``reduced``: G~, the forces' gradient with the switch frozen (one state-shaped row per force).
 
     With F = A + s B, the step's end forces are those of imex-euler with the switch's own
     slope taken out of G and the switch itself taken at the end,
@@ -293,10 +307,6 @@ def _switched_step(dt_s, state, switched: Switched, split, columns, gradients, f
     e = jax.grad(switched.argument)(jax.lax.stop_gradient(state))  # w is linear in the state
     if switched.fields is not None:
         e = _sparse(e, switched.fields)
-    slope = jax.lax.stop_gradient(s_start * (1 - s_start))
-    # G~: the switch's own slope out of G (evaluated where G is, cut from differentiation).
-    b_frozen = jax.lax.stop_gradient(b_forces)
-    reduced = [_sadd(gradients[i], [(-slope * bi, e)]) for i, bi in enumerate(b_frozen)]
     u_b = [(bj, c) for bj, c in zip(b_forces, columns)]  # U B, as its terms
     f_base = _sadd(f_rate, [(-s_start * bj, c) for bj, c in u_b])  # f at s = 0
 

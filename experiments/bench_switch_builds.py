@@ -1,4 +1,4 @@
-"""ns per step of euler, imex-euler and imex-switch, with imex-switch also at an earlier revision, side by side.
+"""ns per step of euler, imex-euler and imex-switch, with both imex methods also at an earlier revision, side by side.
 
 Each case (the 150 kN/m tool at 1500 N, the rigid tool, the field string) runs 4 s at dt = 1e-5 s,
 one trajectory, 9 interleaved repetitions; medians, and ratios to the Euler step of the same
@@ -54,12 +54,13 @@ def _module_at(rev: str, folder: Path):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--baseline", default="ae07143", help="git revision of the earlier imex-switch (default ae07143)")
+    ap.add_argument("--baseline", default="ae07143", help="git revision of the earlier imex builds (default ae07143)")
     ap.add_argument("--repeats", type=int, default=9)
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         baseline = _module_at(args.baseline, Path(tmp))
-        variants = (("euler", current, 0, "euler"), ("imex-euler", current, 1, "imex-euler"),
+        variants = (("euler", current, 0, "euler"), (f"imex-euler {args.baseline}", baseline, 4, "imex-euler"),
+                    ("imex-euler", current, 1, "imex-euler"),
                     (f"imex-switch {args.baseline}", baseline, 2, "imex-switch"),
                     ("imex-switch", current, 3, "imex-switch"))
         for name, (preset, overrides) in CASES.items():

@@ -108,14 +108,14 @@ def test_twin_runs_move_with_the_kick_under_imex_switch_and_not_under_imex_euler
 
 def test_on_the_limit_cycle_imex_switch_responds_smoothly_where_imex_euler_jitters():
     # Relative sensitivity of the window-mean ROP to epsilon on the axial limit cycle.
-    # imex-euler (measured): tangent -22.7, central differences -0.82, +1.04, -16.4 for
-    # h = 1e-3, 1e-4, 1e-5: its map jitters where V passes 0. imex-switch: differences
-    # -0.8309, -0.8300, -0.8354; its tangent, -0.792, is 5 % off them: G's theta column
-    # (the history's slope, piecewise constant in theta) jumps at every cell boundary,
-    # which the tangent cannot see (freezing it restores -0.8316 but breaks the exact
-    # steady state).
-    def sensitivity(method, rel):
-        cfg = preset_config("lab-single-strong", numerics__duration_s=4.0, analysis__window_start_s=3.0,
+    # imex-euler (measured, 4 s, window 3-4 s): tangent -22.7, central differences -0.82,
+    # +1.04, -16.4 for h = 1e-3, 1e-4, 1e-5: its map jitters where V passes 0.
+    # imex-switch (12 s, window 8-12 s): differences -0.83475, -0.83473; tangent -0.83434.
+    # With G~ cut from differentiation (as imex-euler's G) the tangent was 5 % off them
+    # (-0.796 against -0.831 over 4 s): it missed the variation of G~ along the trajectory.
+    def sensitivity(method, rel, duration_s):
+        cfg = preset_config("lab-single-strong", numerics__duration_s=duration_s,
+                            analysis__window_start_s=duration_s - (4.0 if duration_s > 4 else 1.0),
                             numerics__method=method, numerics__save_every=1000, **SOFT_TOOL)
         f = jax.jit(lambda eps: simulate(cfg.params._replace(epsilon_pa=eps), cfg.settings).summary.rop_m_s)
         x0 = cfg.params.epsilon_pa
@@ -124,10 +124,10 @@ def test_on_the_limit_cycle_imex_switch_responds_smoothly_where_imex_euler_jitte
         h = rel * x0
         return (float(f(x0 + h)) - float(f(x0 - h))) / (2 * h) * x0 / float(f(x0))
 
-    coarse, fine = sensitivity("imex-switch", 1e-3), sensitivity("imex-switch", 1e-4)
-    assert fine == pytest.approx(coarse, rel=1e-2)
-    assert sensitivity("imex-switch", None) == pytest.approx(fine, rel=0.1)
-    assert abs(sensitivity("imex-euler", 1e-4) - sensitivity("imex-euler", 1e-3)) > 0.1
+    coarse, fine = sensitivity("imex-switch", 1e-3, 12.0), sensitivity("imex-switch", 1e-4, 12.0)
+    assert fine == pytest.approx(coarse, rel=1e-4)  # smooth here: the 1e-3 target applies
+    assert sensitivity("imex-switch", None, 12.0) == pytest.approx(fine, rel=1e-3)
+    assert abs(sensitivity("imex-euler", 1e-4, 4.0) - sensitivity("imex-euler", 1e-3, 4.0)) > 0.1
 
 
 def test_imex_switch_meets_the_dt_to_0_reference_on_the_limit_cycle():
