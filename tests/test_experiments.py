@@ -1,5 +1,5 @@
 """Every thesis-reproduction script (experiments/fig4_*, fig5_*, table4_3, rigid_tool_dt, fit_window_roughness,
-appendix_d_cuttings) runs with --quick.
+stiff_integration_gradients, appendix_d_cuttings) runs with --quick.
 
 Each is imported and its ``main(["--quick", "--out", tmp])`` called in-process (the compiled
 simulators are shared between scripts of one worker). A script passes if it returns 0, writes
@@ -44,6 +44,7 @@ SCRIPTS = {
                              "fig5_18_20_unbalance.png"],
     "rigid_tool_dt": ["rigid_tool_dt.csv", "rigid_tool_roughness.csv", "rigid_tool_dt.png"],
     "fit_window_roughness": ["fit_window_roughness.csv", "fit_window_roughness.png"],
+    "stiff_integration_gradients": ["stiff_integration_gradients.csv", "stiff_integration_gradients_presets.csv"],
     "appendix_d_cuttings": ["appendix_d_table1.csv", "appendix_d_summary.csv", "appendix_d_section.csv",
                             "appendix_d_threshold.csv", "appendix_d_table1.png", "appendix_d_bar_psd.png"],
 }
