@@ -21,7 +21,7 @@ NO_FAULT, NON_FINITE, CROSSED_CELLS = 0, 1, 2
 
 # Code -> (name, what to change). The name is what map.csv's fault column holds.
 _KINDS = {
-    NON_FINITE: ("non-finite state", "The Euler step is probably unstable here: reduce numerics.dt_s."),
+    NON_FINITE: ("non-finite state", "The {method} step is probably unstable here: reduce numerics.dt_s."),
     CROSSED_CELLS: ("step crossed more than one history cell", "Reduce numerics.dt_s or numerics.history_cells."),
 }
 FAULTS = {NO_FAULT: None, **{code: name for code, (name, _) in _KINDS.items()}}
@@ -69,7 +69,7 @@ def describe_fault(fault: Fault, settings, *, trajectory=None, member: Optional[
     if trajectory is not None:
         good = _last_finite_sample(trajectory, step, settings.save_every)
         parts.append(f"Last finite sample: {_fields_text(good)}." if good else "No sample before it is finite.")
-    parts.append(hint)
+    parts.append(hint.format(method=settings.method))
     return " ".join(parts)
 
 

@@ -203,7 +203,14 @@ def test_nonfinite_state_stops_with_time_and_state(sim2):
     assert "(non-finite: omega, twist, v)" in msg
     # Sample 0's TOB is already NaN (sigma): it is not reported as a finite sample ("wob=nan").
     assert "No sample before it is finite" in msg and "Last finite sample" not in msg
-    assert "reduce numerics.dt_s" in msg
+    assert "The euler step is probably unstable here: reduce numerics.dt_s" in msg
+
+
+def test_nonfinite_hint_names_the_runs_own_method(lab):
+    # It said "The Euler step" under imex-euler too.
+    p = lab.params._replace(sigma_pa=float("nan"))
+    with pytest.raises(SimulationError, match="The imex-euler step is probably unstable"):
+        simulate(p, lab.replace({"numerics.duration_s": 0.01}).settings)
 
 
 def test_throw_raises_under_jit_and_vmap_and_changes_nothing_else(sim2):
