@@ -2,7 +2,7 @@
 
 A run records its first fault in the scan (``Fault``): the step, the code and
 the state that step left. Code 1: the state went non-finite (NaN or inf; the
-explicit step is unstable there). Code 2: a step crossed more than one cell of
+step is unstable there). Code 2: a step crossed more than one cell of
 the angular history, which the history's layout cannot represent
 (``drilljax._history``). ``FAULTS`` names each code as map.csv's ``fault``
 column writes it; ``describe_fault`` is the message of every ``SimulationError``
