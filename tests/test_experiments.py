@@ -81,7 +81,7 @@ EXTRA_CHECKS = {"fig5_11_14_performance": _check_table_5_7, "fig5_15_20_frequenc
 
 def test_every_script_is_listed():
     patterns = ("fig4_*.py", "fig5_*.py", "table4_3.py", "rigid_tool_dt.py", "fit_window_roughness.py",
-                "appendix_d_cuttings.py")
+                "stiff_integration_gradients.py", "appendix_d_cuttings.py")
     found = {p.stem for pattern in patterns for p in (ROOT / "experiments").glob(pattern)}
     assert found == set(SCRIPTS)
 
