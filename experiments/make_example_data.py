@@ -17,11 +17,12 @@ names the tool "double-strong" as a lab would. ``data/examples/rig.toml`` is the
 rig a user starts from: the ``lab-double-strong`` preset and nothing else. ``truth.json``
 holds the true values, the seeds and how the data were made.
 
-    python experiments/make_example_data.py   # ~1-3 min on 2 cores
+    python experiments/make_example_data.py [--out DIR]   # ~1-3 min on 2 cores
 """
 
 from __future__ import annotations  # noqa: I001  (drilljax before jax: it sets the XLA flags)
 
+import argparse
 import dataclasses
 import shutil
 import sys
@@ -69,7 +70,10 @@ preset = "{PRESET}"
 '''
 
 
-def main() -> int:
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=OUT, help=f"output folder (default: {OUT})")
+    out = ap.parse_args(argv).out
     t0 = time.perf_counter()
     truth = drilljax.load_config({"preset": PRESET}, overrides=TRUE)
     kick_seeds = [study._seed_int(SEED, 7, i) for i in range(len(WEIGHTS_N))]
@@ -105,11 +109,11 @@ def main() -> int:
         "decimals_written": DECIMALS,
     }
     for sub in ("drilloff", "drops"):  # no stale files of an older, larger set
-        shutil.rmtree(OUT / sub, ignore_errors=True)
-    study.write_lab_data(OUT, data, record, decimals=DECIMALS)
-    dio.write_text(OUT / "rig.toml", RIG_TOML)
+        shutil.rmtree(out / sub, ignore_errors=True)
+    study.write_lab_data(out, data, record, decimals=DECIMALS)
+    dio.write_text(out / "rig.toml", RIG_TOML)
     kicks = ", ".join(f"{t['kick']:+.3f}" for t in data["tests"])
-    print(f"wrote {OUT} in {time.perf_counter() - t0:.0f} s (kicks {kicks})")
+    print(f"wrote {out} in {time.perf_counter() - t0:.0f} s (kicks {kicks})")
     return 0
 
 

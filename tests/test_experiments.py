@@ -116,3 +116,28 @@ def test_identification_study_runs_quick(tmp_path):
     assert set(frame.seed) == {1, 2}
     assert {"epsilon_pa", "zeta", "sigma_pa", "gamma_mu"} <= set(frame.parameter)
     assert frame.fit.notna().all() and (frame.fit_stderr > 0).all()
+
+
+def test_make_example_data_help_writes_nothing(capsys):
+    # It ignored its arguments: --help regenerated data/examples.
+    mod = importlib.import_module("experiments.make_example_data")
+    with pytest.raises(SystemExit) as err:
+        mod.main(["--help"])
+    assert err.value.code == 0 and "--out" in capsys.readouterr().out
+
+
+def test_the_shipped_example_truth_is_what_make_example_data_writes(tmp_path):
+    # data/examples/truth.json lagged the five hydraulics parameters the script writes. (The
+    # record's simulated statistics are compared loosely: another CPU may round differently.)
+    import json
+
+    mod = importlib.import_module("experiments.make_example_data")
+    assert mod.main(["--out", str(tmp_path)]) == 0
+    made = json.loads((tmp_path / "truth.json").read_text())
+    shipped = json.loads((ROOT / "data" / "examples" / "truth.json").read_text())
+    assert made.keys() == shipped.keys()
+    assert made["parameters"] == shipped["parameters"]
+    for a, b in zip(made["tests"], shipped["tests"], strict=True):
+        assert a.keys() == b.keys()
+        for k, v in a.items():
+            assert v == (b[k] if isinstance(v, str) else pytest.approx(b[k], rel=1e-6)), k
