@@ -113,9 +113,9 @@ def test_on_the_limit_cycle_imex_switch_responds_smoothly_where_imex_euler_jitte
     # imex-switch (12 s, window 8-12 s): differences -0.83475, -0.83473; tangent -0.83434.
     # With G~ cut from differentiation (as imex-euler's G) the tangent was 5 % off them
     # (-0.796 against -0.831 over 4 s): it missed the variation of G~ along the trajectory.
-    def sensitivity(method, rel, duration_s):
+    def sensitivity(method, rel, duration_s, window_start_s):
         cfg = preset_config("lab-single-strong", numerics__duration_s=duration_s,
-                            analysis__window_start_s=duration_s - (4.0 if duration_s > 4 else 1.0),
+                            analysis__window_start_s=window_start_s,
                             numerics__method=method, numerics__save_every=1000, **SOFT_TOOL)
         f = jax.jit(lambda eps: simulate(cfg.params._replace(epsilon_pa=eps), cfg.settings).summary.rop_m_s)
         x0 = cfg.params.epsilon_pa
@@ -124,10 +124,10 @@ def test_on_the_limit_cycle_imex_switch_responds_smoothly_where_imex_euler_jitte
         h = rel * x0
         return (float(f(x0 + h)) - float(f(x0 - h))) / (2 * h) * x0 / float(f(x0))
 
-    coarse, fine = sensitivity("imex-switch", 1e-3, 12.0), sensitivity("imex-switch", 1e-4, 12.0)
+    coarse, fine = sensitivity("imex-switch", 1e-3, 12.0, 8.0), sensitivity("imex-switch", 1e-4, 12.0, 8.0)
     assert fine == pytest.approx(coarse, rel=1e-4)  # smooth here: the 1e-3 target applies
-    assert sensitivity("imex-switch", None, 12.0) == pytest.approx(fine, rel=1e-3)
-    assert abs(sensitivity("imex-euler", 1e-4, 4.0) - sensitivity("imex-euler", 1e-3, 4.0)) > 0.1
+    assert sensitivity("imex-switch", None, 12.0, 8.0) == pytest.approx(fine, rel=1e-3)
+    assert abs(sensitivity("imex-euler", 1e-4, 4.0, 3.0) - sensitivity("imex-euler", 1e-3, 4.0, 3.0)) > 0.1
 
 
 def test_imex_switch_meets_the_dt_to_0_reference_on_the_limit_cycle():
