@@ -1,9 +1,10 @@
 """The fit's feature model: what a drill-off test's window says, on the simulated side and the data's.
 
-Per test five features (:data:`FEATURES`): mean WOB, TOB (mean, or eq. B.4 from the mean speed
+Per test six features (:data:`FEATURES`): mean WOB, TOB (mean, or eq. B.4 from the mean speed
 and RMS motor current), ROP (the slope of the bit position with the 1x-6x angle harmonics fitted
-out), and, where the files carry them, the detrended spread of the tool deflection and the head
-position's vibration about its trend and 1x-3x unbalance harmonics. Both sides use the loaders'
+out), and, where the files carry the tool deflection, its detrended spread, the head position's
+vibration about its trend and 1x-3x unbalance harmonics, and the covariance of the WOB with the
+deflection's rate (the tool's damping seen through the limit cycle). Both sides use the loaders'
 estimators (:mod:`identification.estimators`) with the same window weights, so every estimator
 bias is the same on both sides and cancels.
 
@@ -26,8 +27,9 @@ from identification import estimators
 __all__ = ["FEATURES", "AXIAL", "HEAD_HARMONICS", "apply_z", "features", "drilloff_functions",
            "measured_features", "test_taper"]
 
-FEATURES = ("wob_n", "tob_nm", "rop_m_s", "deflection_std_m", "head_vibration_std_m")
-AXIAL = slice(3, 5)  # the features measured only where the files carry the tool deflection / head position
+FEATURES = ("wob_n", "tob_nm", "rop_m_s", "deflection_std_m", "head_vibration_std_m",
+            "wob_deflection_rate_cov_n_m_s")
+AXIAL = slice(3, 6)  # the features measured only where the files carry the tool deflection / head position
 # The head position's trend carries the rotor unbalance at 1x-3x Omega (thesis Fig. 5.18-5.19), fitted
 # out beside it; higher orders would take the axial vibration itself (it is near 4x on the lab rig).
 HEAD_HARMONICS = 3
@@ -39,7 +41,7 @@ def apply_z(base, z, reference, free: tuple):
 
 
 def window_features(tr, weight, from_current, harmonics: int, calibration):
-    """The five features of one window (``weight``, shape (n_samples,)) of a simulated trajectory."""
+    """The six features of one window (``weight``, shape (n_samples,)) of a simulated trajectory."""
     t, theta = tr.t, tr.theta
     wob = estimators.weighted_mean(tr.wob, weight, jnp)
     current = calibration.current_rms(tr.tob, tr.omega)
@@ -48,7 +50,8 @@ def window_features(tr, weight, from_current, harmonics: int, calibration):
     rop = estimators.rop_slope(t, theta, tr.u, weight, harmonics, jnp)
     deflection = estimators.vibration_std(t, tr.tool_compression, weight, jnp)
     head = estimators.vibration_std(t, tr.head_position, weight, jnp, theta, min(HEAD_HARMONICS, harmonics))
-    return jnp.stack([wob, tob, rop, deflection, head])
+    damping = estimators.force_deflection_rate_covariance(t, tr.wob, tr.tool_compression, weight, jnp)
+    return jnp.stack([wob, tob, rop, deflection, head, damping])
 
 
 def features(params, settings, sensors, harmonics: int, calibration):
@@ -60,11 +63,12 @@ def features(params, settings, sensors, harmonics: int, calibration):
     current. The estimators are the loaders' own (:mod:`identification.estimators`):
     mean WOB, TOB (mean, or eq. B.4 from mean speed and RMS current), ROP (slope with
     angle harmonics), the detrended standard deviation of the tool deflection over the
-    window, and that of the head position about its trend and 1x-3x angle harmonics
-    (the unbalance).
+    window, that of the head position about its trend and 1x-3x angle harmonics
+    (the unbalance), and the WOB's covariance with the deflection's rate
+    (:func:`identification.estimators.force_deflection_rate_covariance`).
 
-    Returns (features averaged over the windows, shape (5,); their standard deviation
-    over the windows, shape (5,), 0 for one window; fault step).
+    Returns (features averaged over the windows, shape (6,); their standard deviation
+    over the windows, shape (6,), 0 for one window; fault step).
     """
     weights, from_current = sensors
     tr = simulate(params, settings, check=False)  # the fault is read below, under jit/vmap
@@ -112,8 +116,10 @@ def measured_features(tests, harmonics: int, taper: str, compliant: bool) -> tup
     where the files carry them and the tool is compliant.
 
     Returns (features, shape (n_tests, len(FEATURES)), NaN where not measured; the mask of the
-    measured ones, same shape; each axial spread's standard error from the sensor noise
-    (:func:`identification.estimators.spread_standard_error`), shape (n_tests, 2), a floor for its sigma).
+    measured ones, same shape; each axial feature's standard error from the sensor noise
+    (:func:`identification.estimators.spread_standard_error`,
+    :func:`identification.estimators.covariance_standard_error`), shape (n_tests, 3), a floor
+    for its sigma).
     """
     rows, masks, floors = [], [], []
     for t in tests:
@@ -128,18 +134,20 @@ def measured_features(tests, harmonics: int, taper: str, compliant: bool) -> tup
                                                     t.calibration))
         else:
             tob = float(estimators.weighted_mean(t.tob_nm[window], weight))
-        spreads, floor = [np.nan] * 2, [0.0] * 2
+        spreads, floor = [np.nan] * 3, [0.0] * 3
         series = []
+        n_effective = float(estimators.effective_samples(weight))
         if t.tool_deflection_m is not None and compliant:
             x = t.tool_deflection_m[window]
             series.append((0, x, weight, None, 0))
+            spreads[2], floor[2] = estimators.rate_covariance_with_floor(time, t.wob_n[window], x, weight, n_effective)
         if t.head_position_m is not None and compliant:
             series.append((1, t.head_position_m[window], weight, theta, min(HEAD_HARMONICS, harmonics)))
         for j, x, w, angle, orders in series:
             spreads[j] = float(estimators.vibration_std(time, x, w, np, angle, orders))
-            floor[j] = estimators.spread_standard_error(spreads[j], float(np.var(np.diff(x)) / 2),
-                                             float(estimators.effective_samples(w)))
+            floor[j] = estimators.spread_standard_error(spreads[j], float(np.var(np.diff(x)) / 2), n_effective)
         rows.append([wob, tob, rop, *spreads])
         masks.append([True, True, True, *np.isfinite(spreads)])
         floors.append(floor)
     return np.asarray(rows), np.asarray(masks), np.asarray(floors)
+

@@ -81,6 +81,12 @@ class FitOptions:
       biases the deflection spread by ~0.15 % on the 600 kN/m tool, which the fit would
       otherwise absorb into k_s (+5.6 %) and, through the vibration's effect on the mean
       ROP, epsilon (-1.9 %). Off for data that drilljax made at the fit's own dt.
+    unresolved_limit: an axial feature of a test (a spread or the WOB-deflection-rate
+      covariance) whose step error |e| exceeds this fraction of its measured value is not
+      compared from the second pass on, with a warning: the integrator does not resolve it
+      at dt, and the first-order correction is then no better than its own size. (The WOB's
+      in-phase covariance with the deflection, tried as a feature, nearly cancels on the
+      150 kN/m tool and changed by 12-124 % between dt and dt/2 there.)
     phase_windows, phase_span_s: the simulated features are the average of this many windows,
       each as long as the data's steady window, shifted evenly across phase_span_s [s] of
       further settled simulation; their spread, times sqrt(1 + 1/phase_windows), is each
@@ -111,6 +117,7 @@ class FitOptions:
     rough_limit: float = 0.5
     settle_s: float = 6.0
     step_correction: bool = True
+    unresolved_limit: float = 0.1
     phase_windows: int = 4
     phase_span_s: float = 3.0
 

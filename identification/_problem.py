@@ -27,7 +27,7 @@ __all__ = ["FitProblem", "Chaos"]
 
 # Initial residual scales (re-estimated from the residuals after a first convergence).
 _INITIAL_RELATIVE_SIGMA = {"wob_n": 0.01, "tob_nm": 0.01, "rop_m_s": 0.01, "deflection_std_m": 0.05,
-                          "head_vibration_std_m": 0.05}
+                          "head_vibration_std_m": 0.05, "wob_deflection_rate_cov_n_m_s": 0.05}
 _INITIAL_DROP_SIGMA_M = 1e-3
 
 
@@ -60,7 +60,7 @@ class FitProblem:
     - :meth:`step_error`, :meth:`roughness`, :meth:`measure_chaos`, :meth:`sigma_from_residuals`:
       measurements that return values; the caller (``fit``) decides what enters the sigmas.
 
-    What the caller sets: ``sigma`` (per drill-off residual, shape (n_tests, 5), and per drop
+    What the caller sets: ``sigma`` (per drill-off residual, shape (n_tests, len(FEATURES)), and per drop
     kind), ``mask`` (the residuals compared), ``step_bias`` (subtracted from the simulated
     features), ``chaos`` and ``phase`` (the start- and beat-scatter, kept for the report and
     the sigma re-estimate). What it keeps itself: ``secant_reason``, the Jacobian method of each

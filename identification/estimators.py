@@ -162,6 +162,61 @@ def vibration_std(time_s, x, weight, xp=np, theta=None, harmonics: int = 0):
     return xp.sqrt(xp.maximum(var - 0.5 * diff_var, 0.0) + 1e-30)
 
 
+def force_deflection_rate_covariance(time_s, force, x, weight, xp=np):
+    """The covariance of a force with a deflection's rate over the window [N m/s].
+
+    With f~ and x~ the series about their weighted linear trends and ẋ~ the central difference
+    (x~[k+1] - x~[k-1]) / (t[k+1] - t[k-1]) about its weighted mean,
+
+        c_v = Σ w' f~ ẋ~ / Σ w',
+
+    w' the weights of the samples whose two neighbours are in the window. On the lab rig the
+    bottom mass takes f_tool = k_s x + R_d ẋ from the tool and gives the rock WOB = f_tool +
+    W_bot - F_hyd - M_bot V' - R_seal V (SPEC §3). Over a limit cycle ẋ is uncorrelated with x
+    and with ẍ, so c_v ~ R_d var(ẋ) less R_seal's small share. var(ẋ) grows with the tool's
+    stiffness, so c_v depends on (k_s, R_d) in another direction than the spread of x does,
+    and the pair separates the two, which the spreads of x and of the head position alone
+    confound. (The in-phase covariance with x is k_s var(x) - M_bot cov(V', x); near the
+    bottom mass's resonance on a soft tool the two nearly cancel, and at 1e-5 s it changed by
+    up to 124 % with the step.) White sensor noise on f and on x, independent of each other,
+    adds nothing to c_v in expectation (unlike a regression slope or a spread).
+    """
+    f = _trend_fit(time_s, time_s, force, weight, 0, xp)[1]
+    r = _trend_fit(time_s, time_s, x, weight, 0, xp)[1]
+    rate = (r[2:] - r[:-2]) / (time_s[2:] - time_s[:-2])
+    inner = weight[1:-1] * (weight[2:] > 0) * (weight[:-2] > 0)
+    rate = rate - weighted_mean(rate, inner, xp)
+    return weighted_mean(f[1:-1] * rate, inner, xp)
+
+
+def covariance_standard_error(var_a, var_b, noise_a, noise_b, n_effective):
+    """Standard error of a covariance estimate of two series from their independent white noise.
+
+    With var_a, var_b the series' variances (noise included) and noise_a, noise_b the noise
+    variances, var(ĉ) ≈ (noise_a var_b + noise_b var_a) / N (the noise-noise term is counted
+    twice, so this errs large). A floor for the feature's sigma.
+    """
+    return math.sqrt(max(noise_a * var_b + noise_b * var_a, 0.0) / n_effective)
+
+
+def noise_variance(y):
+    """White-noise variance of a series from its second differences, var(Δ²y) / 6: a vibration far
+    below the sampling rate reaches it only by (ω dt)⁴ of its own variance."""
+    return float(np.var(np.diff(y, 2)) / 6.0)
+
+
+def rate_covariance_with_floor(time_s, force, x, weight, n_effective):
+    """:func:`force_deflection_rate_covariance` of recorded series, and its standard error from their
+    white noise (:func:`covariance_standard_error`, the noise from :func:`noise_variance`; the
+    rate's is 2 n² / (2 dt)²): the value and a floor for the fit's sigma."""
+    cov = float(force_deflection_rate_covariance(time_s, force, x, weight))
+    rate = (x[2:] - x[:-2]) / (time_s[2:] - time_s[:-2])
+    noise_rate = noise_variance(x) * 2.0 / float(np.median(time_s[2:] - time_s[:-2])) ** 2
+    floor = covariance_standard_error(float(np.var(force)), float(np.var(rate)), noise_variance(force), noise_rate,
+                                      n_effective)
+    return cov, floor
+
+
 def spread_standard_error(spread, noise_var, n_effective):
     """Standard error [m] of a noise-corrected spread s (:func:`estimators.vibration_std`) from white noise.
 

@@ -268,6 +268,23 @@ def _roughness_into_sigmas(problem: FitProblem, z, r, jac, info, options: FitOpt
     return rough, r, jac, 1.0, [tid for tid, _ in worst], warnings
 
 
+def _drop_unresolved(problem, relative, limit: float) -> list:
+    """Stop comparing the axial features whose relative step error exceeds ``limit``
+    (``FitOptions.unresolved_limit``); the warning names them, per feature."""
+    unresolved = problem.mask & (relative > limit)
+    unresolved[:, :3] = False  # WOB, TOB and ROP are resolved to ~1e-4 wherever the fit runs at all
+    if not unresolved.any():
+        return []
+    problem.mask = problem.mask & ~unresolved
+    parts = []
+    for j in np.flatnonzero(unresolved.any(axis=0)):
+        rows = np.flatnonzero(unresolved[:, j])
+        tests = ", ".join(f"{problem.tests[i].test_id} ({relative[i, j]:.0%})" for i in rows)
+        parts.append(f"{FEATURES[j]} of {tests}")
+    return [f"not compared from the second pass on, the step changing them by more than {limit:.0%} between "
+            f"dt and dt/2 (FitOptions.unresolved_limit): " + "; ".join(parts)]
+
+
 def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start: Optional[dict] = None,
         options: FitOptions = FitOptions(), progress: bool = True) -> FitResult:
     """Fit the free parameters of a variant-2 config to drill-off and drop-test data.
@@ -314,8 +331,9 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
         relative = np.abs(problem.step_bias) / np.maximum(np.abs(problem.measured), 1e-300)
         warnings.append(f"step-error correction (features at dt = {config.dt_s:g} s and dt/2, Richardson): "
                         f"up to {relative[:, :3].max():.1e} relative in WOB, TOB and ROP"
-                        + (f", {relative[:, 3:].max():.1e} in the axial spreads" if problem.mask[:, 3:].any()
+                        + (f", {relative[:, 3:].max():.1e} in the axial features" if problem.mask[:, 3:].any()
                            else ""))
+        warnings += _drop_unresolved(problem, relative, options.unresolved_limit)
     problem.sigma, problem.phase = problem.sigma_from_residuals(end.z, len(free))
     second_pass = len(history)  # the loss is not comparable across the re-estimate
     end = lm(end.z, label="pass 2 (each residual group's sigma from its residuals; the loss is on another scale)",

@@ -944,6 +944,46 @@ def test_detector_block_statistics_are_the_window_estimators():
     assert robust_std(scatter) == pytest.approx(2.0, rel=0.15) and np.std(scatter) > 100
 
 
+def test_force_deflection_rate_covariance_is_the_damping_times_the_rate_variance():
+    # Over whole periods of x = A sin(wt) + trend, with f = k x + R x' + trend: c_v = R A² w sin(w dt)/(2 dt)
+    # (the central difference of a sinusoid), for any trends and any stiffness, in NumPy and traced
+    # under jit; a spring alone gives none.
+    import jax
+
+    from identification.estimators import force_deflection_rate_covariance
+
+    dt, w_rad = 1e-3, TWO_PI * 16.0
+    t = np.arange(0.0, 2.0, dt)  # 32 whole periods
+    a, k, r = 40e-6, 6e5, 2200.0
+    x = 2e-3 + 1e-4 * t + a * np.sin(w_rad * t)
+    f = 1500.0 - 30.0 * t + k * a * np.sin(w_rad * t) + r * a * w_rad * np.cos(w_rad * t)
+    weight = np.ones_like(t)
+    c_v = force_deflection_rate_covariance(t, f, x, weight)
+    assert c_v == pytest.approx(r * a**2 * w_rad * math.sin(w_rad * dt) / (2 * dt), rel=2e-3)
+    traced = jax.jit(lambda *s: force_deflection_rate_covariance(*s, xp=jax.numpy))(t, f, x, weight)
+    assert float(traced) == pytest.approx(c_v, rel=1e-12)
+    assert abs(force_deflection_rate_covariance(t, k * a * np.sin(w_rad * t), x, weight)) < 1e-3 * c_v
+
+
+def test_covariance_standard_error_matches_monte_carlo_and_noise_does_not_bias():
+    # Independent white noise on the force and the deflection leaves the covariance unbiased, and
+    # its scatter over noise draws is what the fit's sigma floor says, within a factor of 2.
+    from identification.estimators import effective_samples, rate_covariance_with_floor, window_taper
+
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 2.0, 1e-3)
+    w = window_taper(t.size)
+    n_eff = float(effective_samples(w))
+    x0 = 40e-6 * np.sin(TWO_PI * 16.0 * t)
+    f0 = 6e5 * x0 + 2200.0 * np.gradient(x0, t)
+    clean, _ = rate_covariance_with_floor(t, f0, x0, w, n_eff)
+    draws = [rate_covariance_with_floor(t, f0 + rng.normal(0, 5.0, t.size), x0 + rng.normal(0, 0.5e-6, t.size), w,
+                                         n_eff) for _ in range(300)]
+    values, floors = np.asarray(draws).T
+    assert abs(np.mean(values) - clean) < 4 * np.std(values) / math.sqrt(300)
+    assert 0.5 * np.mean(floors) < np.std(values) < 2.0 * np.mean(floors)
+
+
 def test_spread_standard_error_matches_monte_carlo():
     # The fit's floor on the sigma of a spread feature (its white-noise standard error) against the
     # scatter of the estimate over noise draws, for a vibration well above and one lost in the noise.

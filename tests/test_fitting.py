@@ -343,6 +343,33 @@ def test_the_shipped_examples_statistics_are_reproduced_at_the_truth():
     assert {round(d.weight_n, 2) for d in drops} == {truth["weight_top_n"]}
 
 
+def test_the_wob_deflection_rate_covariance_tells_the_tool_stiffness_from_its_damping():
+    # The spreads left a k_s-R_d valley (a softer, more damped tool vibrates alike). The WOB's
+    # covariance with the deflection's rate, ~R_d var(x'), responds to k_s strongly (var(x') grows
+    # with it) and in another direction of (ln k_s, ln R_d) than the deflection spread: measured
+    # on the shipped example's T04 (1700 N) by +2 % secants, -0.93/+0.05 against -0.34/-0.45.
+    from pathlib import Path
+
+    from drilljax.config import load_config
+    from identification.fitting import FEATURES
+
+    root = Path(__file__).resolve().parents[1] / "data" / "examples"
+    truth = json.loads((root / "truth.json").read_text())["parameters"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(root / "drilloff.csv")
+    free = ("tool_stiffness_n_m", "tool_damping_ns_m")
+    problem = FitProblem(load_config(root / "rig.toml"), [ds[3]], None, free, FitOptions(),
+                         {name: truth[name] for name in free})
+    h = 0.02
+    base, k_up, r_up = (problem.drilloff(np.asarray(z), jacobian=False)[0][0] for z in ([0, 0], [h, 0], [0, h]))
+    sensitivity = {f: np.array([k_up[j] / base[j] - 1, r_up[j] / base[j] - 1]) / h for j, f in enumerate(FEATURES)}
+    cov, spread = sensitivity["wob_deflection_rate_cov_n_m_s"], sensitivity["deflection_std_m"]
+    assert abs(cov[0]) > 0.5, sensitivity
+    sine = abs(cov[0] * spread[1] - cov[1] * spread[0]) / (np.linalg.norm(cov) * np.linalg.norm(spread))
+    assert sine > 0.5, sensitivity
+
+
 def test_the_compared_statistics_do_not_depend_on_the_records_start(tmp_path):
     # Two records of the same rig from different starts (kicks of 1 % and 4 %): once both have
     # settled into the limit cycle their window statistics agree, and the fit's simulation (from
@@ -455,3 +482,24 @@ def test_the_beat_of_the_limit_cycle_is_in_the_sigmas(tmp_path):
     single = FitProblem(cfg, ds, None, ("epsilon_pa",), dataclasses.replace(FitOptions(), phase_windows=1),
                       {"epsilon_pa": cfg.params.epsilon_pa})
     assert np.all(single.measure_chaos(jax.numpy.zeros(1)).phase == 0.0)
+
+
+def test_axial_features_the_step_does_not_resolve_are_set_aside_with_a_warning(small_dataset):
+    # FitOptions.unresolved_limit: an axial feature whose step error (dt against dt/2) exceeds the
+    # limit is not compared from the second pass on; WOB, TOB and ROP always are; the warning names
+    # the feature and the tests. A limit of 0 sets every measured axial feature aside.
+    out, true, _ = small_dataset
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(out / "drilloff.csv")
+    options = dataclasses.replace(SAME_START, step_correction=True, unresolved_limit=0.0, max_iterations=2)
+    result = fit(true, ds, None, free=("epsilon_pa", "tool_stiffness_n_m"), options=options, progress=False)
+    (note,) = [w for w in result.warnings if w.startswith("not compared from the second pass on")]
+    for feature in ("deflection_std_m", "head_vibration_std_m", "wob_deflection_rate_cov_n_m_s"):
+        assert f"{feature} of {ds[0].test_id} (" in note
+    for row in result.tests:
+        assert "measured_rop_m_s" in row and "measured_deflection_std_m" not in row
+    kept = fit(true, ds, None, free=("epsilon_pa", "tool_stiffness_n_m"),
+               options=dataclasses.replace(options, unresolved_limit=np.inf), progress=False)
+    assert not any(w.startswith("not compared") for w in kept.warnings)
+    assert all("measured_wob_deflection_rate_cov_n_m_s" in row for row in kept.tests)
