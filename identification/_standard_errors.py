@@ -2,7 +2,7 @@
 
 Gauss-Newton, cov(z) = s^2 (J^T J)^-1, takes every residual as independent noise of the sigma
 it was given. A record's residuals are not independent: a drop test's 1e5 samples share one
-model error, and a drill-off test's five window statistics share its beat phase. What the fit
+model error, and a drill-off test's six window statistics share its beat phase. What the fit
 absorbs of such a per-record error shows in how the estimate moves when that record is left
 out: the jackknife (:func:`jackknife_covariance`). ``fit`` reports the larger of the two.
 """
@@ -36,7 +36,7 @@ def jackknife_covariance(jac, r, clusters):
 
     Why: the Gauss-Newton covariance s^2 (J^T J)^-1 takes every residual as independent with
     the sigma it was given. A record's residuals are not: a drop test's 1e5 samples share one
-    model error, and a drill-off test's five window statistics share its beat phase and
+    model error, and a drill-off test's six window statistics share its beat phase and
     whatever the model leaves out. What the fit absorbs of such a per-record error shows in
     how the estimate moves when that record is left out.
 
