@@ -102,8 +102,8 @@ def record_rows(problem, info, rough, params, secant_kind: str, secant_step: flo
         on_secant = [t["test_id"] for t in tests if t["jacobian"] != "forward-mode"]
         if on_secant:
             warnings.append(f"tests {', '.join(on_secant)}: forward-mode derivatives are not the trend a fit needs "
-                            "(non-finite where explicit Euler steps through the friction band as V passes zero, "
-                            "or rough: see each test's 'jacobian'); their Jacobians are "
+                            "(non-finite, or rough where the bit's axial velocity passes through the friction "
+                            "band: see each test's 'jacobian' for which and why); their Jacobians are "
                             f"{secant_kind} secants over {secant_step:g} in log p")
     drop_rows, drop_curves = [], []
     for sim, target in zip(info["drops"], problem.drop_data, strict=True):
