@@ -150,4 +150,3 @@ def measured_features(tests, harmonics: int, taper: str, compliant: bool) -> tup
         masks.append([True, True, True, *np.isfinite(spreads)])
         floors.append(floor)
     return np.asarray(rows), np.asarray(masks), np.asarray(floors)
-

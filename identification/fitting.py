@@ -60,7 +60,7 @@ Standard errors: the larger of two, per parameter (both are reported).
   independent; a record's residuals share its model error (a drop's 1e5 samples, a test's
   beat phase and what the integrator and the model leave out), which the fit absorbs into
   the parameters, most into those the data pin weakly (k_s, R_d). On the 600 kN/m study's
-  draw 2 under imex-switch, k_s is -7.0 % off at 79 Gauss-Newton standard errors (docs/identification.md).
+  draw 3 under imex-switch, k_s is +0.67 % off at 9.8 standard errors, jackknife included (docs/identification.md).
 """
 
 from __future__ import annotations

@@ -311,6 +311,20 @@ def test_the_forward_secant_agrees_with_the_central_one_to_its_order(small_datas
         dataclasses.replace(SAME_START, secant="backward")
 
 
+def _shipped_examples():
+    """data/examples (what `drilljax demo` fits): (folder, true parameters, drill-off series, rig config)."""
+    from pathlib import Path
+
+    from drilljax.config import load_config
+
+    root = Path(__file__).resolve().parents[1] / "data" / "examples"
+    truth = json.loads((root / "truth.json").read_text())["parameters"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(root / "drilloff.csv")
+    return root, truth, ds, load_config(root / "rig.toml")
+
+
 def test_the_shipped_examples_statistics_are_reproduced_at_the_truth():
     # data/examples is what `drilljax demo` fits: 6 tests of 12 s and 4 drops under
     # rig.weight_top_n, made by the independent reference (experiments/lab_reference.py,
@@ -321,16 +335,7 @@ def test_the_shipped_examples_statistics_are_reproduced_at_the_truth():
     # axial spreads to the start-to-start scatter of a limit cycle touching the friction band
     # (a few %). A fit cannot be better than this. (The full fit of these data, 20 minutes on 2
     # cores, is measured by experiments/identification_study.py, not here.)
-    from pathlib import Path
-
-    from drilljax.config import load_config
-
-    root = Path(__file__).resolve().parents[1] / "data" / "examples"
-    truth = json.loads((root / "truth.json").read_text())["parameters"]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        ds = load_drilloff_series(root / "drilloff.csv")
-    cfg = load_config(root / "rig.toml")
+    root, truth, ds, cfg = _shipped_examples()
     free = FIT_PARAMETERS
     problem = FitProblem(cfg, ds, None, free, FitOptions(), {name: truth[name] for name in free})
     value, _, fault, _ = problem.drilloff(np.zeros(len(free)), jacobian=False)
@@ -348,18 +353,11 @@ def test_the_wob_deflection_rate_covariance_tells_the_tool_stiffness_from_its_da
     # covariance with the deflection's rate, ~R_d var(x'), responds to k_s strongly (var(x') grows
     # with it) and in another direction of (ln k_s, ln R_d) than the deflection spread: measured
     # on the shipped example's T04 (1700 N) by +2 % secants, -0.93/+0.05 against -0.34/-0.45.
-    from pathlib import Path
-
-    from drilljax.config import load_config
     from identification.fitting import FEATURES
 
-    root = Path(__file__).resolve().parents[1] / "data" / "examples"
-    truth = json.loads((root / "truth.json").read_text())["parameters"]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        ds = load_drilloff_series(root / "drilloff.csv")
+    _, truth, ds, cfg = _shipped_examples()
     free = ("tool_stiffness_n_m", "tool_damping_ns_m")
-    problem = FitProblem(load_config(root / "rig.toml"), [ds[3]], None, free, FitOptions(),
+    problem = FitProblem(cfg, [ds[3]], None, free, FitOptions(),
                          {name: truth[name] for name in free})
     h = 0.02
     base, k_up, r_up = (problem.drilloff(np.asarray(z), jacobian=False)[0][0] for z in ([0, 0], [h, 0], [0, h]))
