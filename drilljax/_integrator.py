@@ -218,58 +218,92 @@ def step(method: str, dt_s, rates: Callable, forces: Callable, state, *, lineari
         f_value = tuple(a + s_start * b for a, b in zip(a_forces, b_forces))
     else:
         f_value = forces(state)
-    f_rate = rates(state, f_value)
     m = len(f_value)
     if m == 0:
+        f_rate = rates(state, f_value)
         return _kinematic_update(dt_s, rates, f_value, state, _axpy(dt_s, f_rate, state), kinematic), f_value
-    columns = _force_columns(rates, state, f_value)
+    base, columns = _force_columns(rates, state, f_value)
+    f_rate = rates(state, f_value)
+    if forced is not None:
+        columns = [_sparse(c, names) for c, names in zip(columns, forced)]
     if method == "imex-switch":
         if switched is None:
             raise ValueError('integrator method "imex-switch" needs switched=Switched(split, argument)')
-        if forced is not None:
-            columns = [_sparse(c, names) for c, names in zip(columns, forced)]
         # G~ = d(A + s B)/dx with the switch s frozen (it is solved at the step's end instead), taken
         # along the trajectory: the step's tangent then includes G~'s own variation, dt^2 U (dG~/dx) f
         # per step. Cut from differentiation (as imex-euler's G), that term was missing, and on the
         # 150 kN/m tool's limit cycle the tangent of the window-mean ROP was 5 % off its central
         # differences (tests/test_switch.py). Without the switch's slope, G~ has no c1^2 term on a
         # limit cycle of the axial vibration.
+        s_frozen = jax.lax.stop_gradient(s_start)
+
         def frozen_switch(x):
             a_x, b_x = switched.split(x)
-            s_x = jax.lax.stop_gradient(jax.nn.sigmoid(switched.argument(x)))
-            return tuple(a + s_x * b for a, b in zip(a_x, b_x))
+            return tuple(a + s_frozen * b for a, b in zip(a_x, b_x))
 
-        gradients = jax.jacrev(frozen_switch)(state)
-        new = _switched_step(dt_s, state, switched, (a_forces, b_forces), columns, gradients, f_rate)
+        g_u, g_f = _products(frozen_switch, state, base, columns, f_value, forced)
+        new = _switched_step(dt_s, state, switched, (a_forces, b_forces), columns, g_u, g_f, f_rate)
         return _kinematic_update(dt_s, rates, f_value, state, new, kinematic), f_value
     # G = dF/dx at a state cut from differentiation (stop_gradient), parameters kept:
     # tangents then follow the same scheme applied to the continuous variational
     # equation. Differentiating G along the trajectory instead adds
     # dt^2 U (dG/dx) f, O(dt^2) but scaled by c1^2 inside the bands: 12 s tangents
     # grew to 1e100 on limit cycles that are not chaotic.
-    gradients = jax.jacrev(linearised or forces)(jax.lax.stop_gradient(state))
-    if forced is not None:
-        columns = [_sparse(c, names) for c, names in zip(columns, forced)]
-    new = _axpy(1.0, _woodbury(dt_s, gradients, columns, f_rate), state)
+    g_u, g_f = _products(linearised or forces, jax.lax.stop_gradient(state), base, columns, f_value, forced)
+    new = _axpy(1.0, _woodbury(dt_s, g_u, g_f, columns, f_rate), state)
     return _kinematic_update(dt_s, rates, f_value, state, new, kinematic), f_value
 
 
+def _products(forces, state, base, columns, f_value, forced):
+    """(G U, G f) by forward mode, G = d forces/dx at ``state``: g_u[i][j] = G_i . U_j, g_f[i] = G_i . f.
+
+    Only these products enter either step, so G itself (m reverse passes over the whole state) is
+    never formed: G f = G f(x, 0) + sum_j F_j G U_j, because f is linear in F, is one jvp along the
+    rates without forces, and G U_j, where the model names the fields its force enters
+    (``forced``), is a jvp in each of those fields alone (one or two scalars; the law's other
+    inputs then carry no tangent at all).
+    """
+    m = len(f_value)
+    g_base = jax.jvp(forces, (state,), (base,))[1]
+    g_columns = []
+    for j, column in enumerate(columns):
+        if forced is None:
+            g_columns.append(jax.jvp(forces, (state,), (column,))[1])
+            continue
+        total = [0.0] * m
+        for k in forced[j]:
+            def along(value, k=k):
+                return forces(_replace(state, {k: value}))
+
+            partial = jax.jvp(along, (_fields(state, (k,))[k],), (column[k],))[1]
+            total = [t + p for t, p in zip(total, partial)]
+        g_columns.append(total)
+    g_u = [[g_columns[j][i] for j in range(m)] for i in range(m)]
+    g_f = [g_base[i] + sum(f_value[j] * g_u[i][j] for j in range(m)) for i in range(m)]
+    return g_u, g_f
+
+
 def _force_columns(rates, state, f_value):
-    """U: the rates' response to a unit change of each force (f is linear in F), one pytree per force."""
+    """(f(x, 0), U): the rates without forces, and their response to a unit change of each force.
+
+    f is linear in F, so f(x, F) = f(x, 0) + U F; U has one state-shaped column per force.
+    """
     zero_forces = tuple(jnp.zeros_like(v) for v in f_value)
     base = rates(state, zero_forces)
     columns = []
     for j in range(len(f_value)):
         unit = tuple(jnp.ones_like(v) if i == j else jnp.zeros_like(v) for i, v in enumerate(f_value))
         columns.append(jax.tree_util.tree_map(lambda a, b: a - b, rates(state, unit), base))
-    return columns
+    return base, columns
 
 
-def _woodbury(dt_s, gradients, columns, f_rate):
-    """x+ - x = dt (I - dt U G)^{-1} f = dt [f + dt U (I_m - dt G U)^{-1} G f] (see the module docstring)."""
+def _woodbury(dt_s, g_u, g_f, columns, f_rate):
+    """x+ - x = dt (I - dt U G)^{-1} f = dt [f + dt U (I_m - dt G U)^{-1} G f] (see the module docstring).
+
+    g_u, g_f: G U and G f (``_products``).
+    """
     m = len(columns)
-    g_f = [_dot(g, f_rate) for g in gradients]  # G f
-    a = [[(1.0 if i == j else 0.0) - dt_s * _sdot(gradients[i], columns[j]) for j in range(m)] for i in range(m)]
+    a = [[(1.0 if i == j else 0.0) - dt_s * g_u[i][j] for j in range(m)] for i in range(m)]
     z = _solve(a, g_f)  # (I_m - dt G U) z = G f
     # U z field by field, summed in the columns' order; a _Sparse column (``forced``) adds
     # nothing outside its fields, which is what its exact zeros added: the same numbers.
@@ -283,10 +317,10 @@ def _woodbury(dt_s, gradients, columns, f_rate):
     return jax.tree_util.tree_map(lambda x: dt_s * x, _replace(f_rate, rate))
 
 
-def _switched_step(dt_s, state, switched: Switched, split, columns, reduced, f_rate):
+def _switched_step(dt_s, state, switched: Switched, split, columns, g_u, g_f, f_rate):
     """imex-switch: imex-euler with the switch s = sigmoid(w) taken at the step's end, solved.
 
-    ``reduced``: G~, the forces' gradient with the switch frozen (one state-shaped row per force).
+    ``g_u``, ``g_f``: G~ U and G~ f (``_products``), with G~ the forces' gradient with the switch frozen.
 
     With F = A + s B, the step's end forces are those of imex-euler with the switch's own
     slope taken out of G and the switch itself taken at the end,
@@ -314,9 +348,10 @@ def _switched_step(dt_s, state, switched: Switched, split, columns, reduced, f_r
     def dot_u_b(x):
         return sum(bj * _sdot(x, c) for bj, c in u_b)
 
-    a = [[(1.0 if i == j else 0.0) - dt_s * _sdot(reduced[i], columns[j]) for j in range(m)] for i in range(m)]
-    z_base = _solve(a, [_dot(g, f_base) for g in reduced])
-    z_b = _solve(a, [dot_u_b(g) for g in reduced])
+    a = [[(1.0 if i == j else 0.0) - dt_s * g_u[i][j] for j in range(m)] for i in range(m)]
+    g_u_b = [sum(bj * g_u[i][j] for j, bj in enumerate(b_forces)) for i in range(m)]  # G~ U B
+    z_base = _solve(a, [g_f[i] - s_start * g_u_b[i] for i in range(m)])  # G~ f_base, f_base = f - s U B
+    z_b = _solve(a, g_u_b)
     e_c = [_sdot(e, c) for c in columns]
     # W(s) = W0 - kappa s: the end argument, affine in the end switch value s.
     w0 = w_start + dt_s * (_sdot(e, f_base) + dt_s * sum(ec * zj for ec, zj in zip(e_c, z_base)))
