@@ -1,13 +1,13 @@
 """ns per step of euler, imex-euler and imex-switch, with both imex methods also at an earlier revision, side by side.
 
-Each case (the 150 kN/m tool at 1500 N, the rigid tool, the field string) runs 4 s at dt = 1e-5 s,
-one trajectory, 9 interleaved repetitions; medians, and ratios to the Euler step of the same
-run. The earlier build is ``drilljax/_integrator.py`` (``drilljax/integrator.py`` before issue 12) at
-``--baseline`` (``git show``), loaded as a second module: ``drilljax._simulation`` is pointed at it
-for its runs, and its runs use a duration 1e-5 s longer so that the compiled-function cache keeps
-the builds apart.
+Each case (the 150 kN/m tool at 1500 N, the rigid tool, the field string) runs ``--duration`` s
+(default 4) at dt = 1e-5 s, one trajectory, ``--repeats`` interleaved repetitions (default 9);
+medians, and ratios to the Euler step of the same run. The earlier build is
+``drilljax/_integrator.py`` (``drilljax/integrator.py`` before issue 12) at ``--baseline``
+(``git show``), loaded as a second module: ``drilljax._simulation`` is pointed at it for its runs,
+and its runs use a duration 1e-5 s longer so that the compiled-function cache keeps the builds apart.
 
-    python experiments/bench_switch_builds.py [--baseline REV]
+    python experiments/bench_switch_builds.py [--baseline REV] [--repeats N] [--duration S]
 """
 
 from __future__ import annotations
@@ -56,6 +56,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--baseline", default="ae07143", help="git revision of the earlier imex builds (default ae07143)")
     ap.add_argument("--repeats", type=int, default=9)
+    ap.add_argument("--duration", type=float, default=4.0, help="simulated seconds per run (default 4)")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         baseline = _module_at(args.baseline, Path(tmp))
@@ -66,9 +67,10 @@ def main(argv=None) -> int:
         for name, (preset, overrides) in CASES.items():
             runs = {}
             for label, module, extra, method in variants:
-                cfg = config(preset, {**overrides, "numerics.duration_s": 4.0 + extra * 1e-5, "numerics.method": method,
+                cfg = config(preset, {**overrides, "numerics.duration_s": args.duration + extra * 1e-5,
+                                      "numerics.method": method,
                                       "numerics.dt_s": 1e-5, "numerics.save_every": 100,
-                                      "analysis.window_start_s": 2.0})
+                                      "analysis.window_start_s": args.duration / 2})
                 simulation._integrator = module
                 jax.block_until_ready(simulate(cfg.params, cfg.settings).summary.rop_m_s)
                 runs[label] = (cfg, module)

@@ -289,11 +289,14 @@ def _existing(folder: Path, size: dict):
 
 # ---------------------------------------------------------------- identification
 
-def identify(tool: str, seed: int, folder: Path, truth: dict, options=None, run_options=None) -> list:
+def identify(tool: str, seed: int, folder: Path, truth: dict, options=None, run_options=None,
+             method: str | None = None) -> list:
     """Regression and the default fit on one draw; one row per parameter the default fit frees.
 
     ``options`` None: ``identification.run_fit`` (the CLI's path, with ``run_options``, default FitOptions);
     else ``identification.fitting.fit`` with these options (--quick: one iteration per pass).
+    ``method``: the fit's ``numerics.method`` instead of the preset's (``rig.toml`` with
+    ``method = ...`` under ``[numerics]``, or ``drilljax fit --set numerics.method=...``).
     """
     from drilljax.config import load_config
     from identification import run_fit
@@ -301,6 +304,8 @@ def identify(tool: str, seed: int, folder: Path, truth: dict, options=None, run_
     from identification.fitting import default_free, fit
 
     cfg = load_config(folder / "rig.toml")
+    if method is not None:
+        cfg = cfg.replace({"numerics.method": method})
     true = truth["parameters"]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -320,7 +325,8 @@ def identify(tool: str, seed: int, folder: Path, truth: dict, options=None, run_
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             if options is None:  # exactly what ``drilljax fit`` does
-                result, _ = run_fit(folder / "rig.toml", folder / "drilloff.csv", folder / "drops.csv",
+                result, _ = run_fit(folder / "rig.toml" if method is None else cfg, folder / "drilloff.csv",
+                                    folder / "drops.csv",
                                     folder / "fit", progress=False, options=run_options)
             else:  # --quick: the same fit, fewer iterations
                 start = {k: v for k, (v, _) in reg_values.items()}
@@ -375,12 +381,14 @@ def _fmt(v, f=".2f"):
     return "—" if v is None or not np.isfinite(v) else format(float(v), f)
 
 
-def summary_markdown(frame: pd.DataFrame, size: dict, wall_s: float, partial: bool = False) -> str:
+def summary_markdown(frame: pd.DataFrame, size: dict, wall_s: float, partial: bool = False,
+                     method: str | None = None) -> str:
     lines = ["# Identification study on independent lab-like data (issue 11)", "",
              f"Data: experiments.lab_reference (numba explicit Euler), dt = {size['dt_s']:g} s, 'lab' start with a "
              f"random 0.5-3 % kick, {size['n_tests']} drill-off tests of {size['duration_s']:g} s, 4 drops under "
              "W_top = 362.47 N, SPEC §5 files with identification.synthetic's sensor noise. Fit: the default "
-             "`drilljax fit` (identification.run_fit), default free parameters, the preset config. "
+             "`drilljax fit` (identification.run_fit), default free parameters, the preset config"
+             + (f" with numerics.method = \"{method}\". " if method else ". ")
              + ("QUICK (CI size; the fit stops after one iteration per pass; numbers not meaningful). "
                 if size["fit_options"] is not None else "")
              + (f"PARTIAL (the study is still running): {wall_s / 60:.1f} min so far." if partial
@@ -445,6 +453,8 @@ def main(argv=None) -> int:
                     help="fit with FitOptions(broyden=True) (Broyden updates of the secant rows; off by default)")
     ap.add_argument("--reuse-data", action="store_true",
                     help="fit a draw's dataset already in --data (same dt, duration, tests) instead of making it again")
+    ap.add_argument("--method", default=None, choices=("euler", "imex-euler", "imex-switch"),
+                    help="the fit's numerics.method instead of the preset's (default: the preset's)")
     ap.add_argument("--combine", default=None, metavar="CSV,CSV",
                     help="only merge the rows of earlier runs' identification_study.csv files (e.g. one run per tool "
                          "in parallel) into OUT's CSV and summary")
@@ -468,7 +478,7 @@ def main(argv=None) -> int:
         frame = frame.sort_values(["tool", "seed"], key=lambda c: c.map(order) if c.name == "tool" else c,
                                   kind="stable")
         dio.write_csv(out / "identification_study.csv", frame)
-        text = summary_markdown(frame, size, math.nan)
+        text = summary_markdown(frame, size, math.nan, method=args.method)
         dio.write_text(out / "identification_study.md", text)
         print(text)
         return 0
@@ -494,7 +504,7 @@ def main(argv=None) -> int:
     rows = []
     for (tool, seed), folder in folders.items():
         new = identify(tool, seed, folder, truths[(tool, seed)], options=size["fit_options"],
-                       run_options=FitOptions(broyden=True) if args.broyden else None)
+                       run_options=FitOptions(broyden=True) if args.broyden else None, method=args.method)
         rows += new
         r0 = new[0] if new else {}
         print(f"== fit {tool}, seed {seed}: {r0.get('fit_seconds', 0):.0f} s, "
@@ -505,13 +515,14 @@ def main(argv=None) -> int:
         # partial results after every fit (a long run can be read while it goes on)
         dio.write_csv(out / "identification_study.csv", pd.DataFrame(rows))
         dio.write_text(out / "identification_study.md",
-                       summary_markdown(pd.DataFrame(rows), size, time.perf_counter() - t_all, partial=True))
+                       summary_markdown(pd.DataFrame(rows), size, time.perf_counter() - t_all, partial=True,
+                                        method=args.method))
     frame = pd.DataFrame(rows)
     wall = time.perf_counter() - t_all
     dio.write_csv(out / "identification_study.csv", frame)
     if len(seeds) > 1:
         dio.write_csv(out / "identification_study_seeds.csv", frame)
-    text = summary_markdown(frame, size, wall)
+    text = summary_markdown(frame, size, wall, method=args.method)
     dio.write_text(out / "identification_study.md", text)
     print(text)
     print(f"wrote {out / 'identification_study.csv'}, {out / 'identification_study.md'}; {wall:.0f} s "

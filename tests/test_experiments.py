@@ -118,6 +118,25 @@ def test_identification_study_runs_quick(tmp_path):
     assert frame.fit.notna().all() and (frame.fit_stderr > 0).all()
 
 
+def test_identification_study_fits_with_another_method(tmp_path, monkeypatch):
+    # --method fits every draw under that numerics.method instead of the preset's, and the summary says so
+    # (results/identification_study_imex_switch.md). The fit itself is replaced by a probe of its config.
+    import identification.fitting as fitting
+    from experiments import identification_study
+
+    seen = []
+
+    def probe(config, *args, **kwargs):
+        seen.append(config.settings.method)
+        raise ValueError("probe: not fitted")
+
+    monkeypatch.setattr(fitting, "fit", probe)
+    identification_study.main(["--quick", "--tools", "double-strong", "--seeds", "1", "--out", str(tmp_path),
+                               "--method", "imex-switch"])
+    assert seen == ["imex-switch"]
+    assert 'with numerics.method = "imex-switch"' in (tmp_path / "identification_study.md").read_text()
+
+
 def test_make_example_data_help_writes_nothing(capsys):
     # It ignored its arguments: --help regenerated data/examples.
     mod = importlib.import_module("experiments.make_example_data")
