@@ -69,7 +69,7 @@ F(x) = (WOB, TOB) of eq. 3.3-3.11 are a closure over the angular history.
     trajectory, unlike imex-euler's G: on a limit cycle the tangent of a 12 s window mean
     then matches converged central differences to 1e-3 for ROP (it was 5 % off with G~
     cut), 1.4e-2 for the smaller TOB sensitivity (docs/integration.md).
-    Cost: 2.3-2.7x an Euler step on the CPU, against ~1.5x for imex-euler
+    Cost: 1.8-2.7x an Euler step on the CPU, against 1.2-1.5x for imex-euler
     (docs/integration.md), so imex-euler stays the lab default.
     Still linearised: S(d) (bit bounce) and S(Omega), F(Omega) (a stick).
 

@@ -180,7 +180,7 @@ def config_reference_markdown() -> str:
         "presets' default) is the thesis's explicit Euler. `\"imex-switch\"` is imex-euler with the "
         "wearflat friction's velocity switch S(V) solved at the step's end by a bracketed Newton "
         "iteration: it removes imex-euler's integration-induced chaos where V passes through zero, "
-        "at 2.0-2.6x the cost of an Euler step (imex-euler: 1.5x). See docs/integration.md.",
+        "at 1.8-2.7x the cost of an Euler step (imex-euler: 1.2-1.5x). See docs/integration.md.",
         "- **Refusals.** Unknown sections and keys (with the closest valid key suggested), keys "
         "of the other variant (e.g. `operation.wob_n` in a variant-2 config), wrong types (a "
         "boolean is not a number; a quoted number is a string), non-finite numbers, out-of-range "
