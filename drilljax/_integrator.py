@@ -218,12 +218,11 @@ def step(method: str, dt_s, rates: Callable, forces: Callable, state, *, lineari
         f_value = tuple(a + s_start * b for a, b in zip(a_forces, b_forces))
     else:
         f_value = forces(state)
+    f_rate = rates(state, f_value)
     m = len(f_value)
     if m == 0:
-        f_rate = rates(state, f_value)
         return _kinematic_update(dt_s, rates, f_value, state, _axpy(dt_s, f_rate, state), kinematic), f_value
     base, columns = _force_columns(rates, state, f_value)
-    f_rate = rates(state, f_value)
     if forced is not None:
         columns = [_sparse(c, names) for c, names in zip(columns, forced)]
     if method == "imex-switch":
