@@ -26,12 +26,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import numpy as np
+import pandas as pd
 
-from experiments import common  # noqa: E402
-from identification.cuttings import analyse, analyse_sample  # noqa: E402
-from identification.cuttings_plots import fraction_labels, sieve_axis  # noqa: E402
+from experiments import common
+from identification.cuttings import analyse, analyse_sample
+from identification.cuttings_plots import fraction_labels, sieve_axis
 
 EXAMPLE = common.REPO / "data" / "examples" / "cuttings"
 THESIS_CI = 335.15

@@ -42,6 +42,9 @@ import tempfile
 import time
 from pathlib import Path
 
+if __package__ in (None, ""):  # run as a script: this checkout's packages, not an installed copy's
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 import drilljax  # first: it sets XLA_FLAGS (small-loop threshold, one CPU device per core)
 
 # isort: split
@@ -51,9 +54,7 @@ import numpy as np
 
 from drilljax.config import load_config
 from drilljax.maps import stability_map
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from experiments.machine import wait_until_idle  # noqa: E402
+from experiments.machine import wait_until_idle
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_RATIO = 1.6

@@ -42,6 +42,9 @@ import sys
 import time
 from pathlib import Path
 
+if __package__ in (None, ""):  # run as a script: this checkout's packages, not an installed copy's
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 import drilljax  # first: it sets XLA_FLAGS (small-loop threshold, one CPU device per core)
 
 # isort: split
@@ -52,11 +55,9 @@ from drilljax import _batch as dj_batch  # private: this benchmark times and ins
 from drilljax import _simulation as dj_sim
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
-from experiments.machine import cpu_busy_fraction, wait_until_idle  # noqa: E402
-from experiments.numba_ring import STATE_FIELDS, simulate_ring  # noqa: E402
+from experiments.machine import cpu_busy_fraction, wait_until_idle
+from experiments.numba_ring import STATE_FIELDS, simulate_ring
 
 PRESET = "table4.1-sim2"
 WOB_RANGE_N = (70_000.0, 84_000.0)  # wob_n spread across a batch (preset: 76 900 N)

@@ -22,13 +22,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
+import jax
+import numpy as np
 
 import drilljax._integrator as current  # noqa: E402  (private: this benchmark swaps the step's module)
-import drilljax._simulation as simulation  # noqa: E402
-from drilljax import simulate  # noqa: E402
-from experiments.common import config  # noqa: E402
+import drilljax._simulation as simulation
+from drilljax import simulate
+from experiments.common import config
 
 CASES = {"150 kN/m, 1500 N": ("lab-single-strong", {"rig.tool": "custom", "rig.tool_stiffness_n_m": 150e3,
                                                     "rig.tool_damping_ns_m": 1500.0,

@@ -27,7 +27,7 @@ from drilljax.config import load_config
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "results"

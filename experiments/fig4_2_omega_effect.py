@@ -19,10 +19,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import pandas as pd  # noqa: E402
+import pandas as pd
 
-from drilljax import bit_rock_forces, steady_depth_of_cut  # noqa: E402
-from experiments import common  # noqa: E402
+from drilljax import bit_rock_forces, steady_depth_of_cut
+from experiments import common
 
 SIMS = ("table4.1-sim1", "table4.1-sim2", "table4.1-sim3")
 

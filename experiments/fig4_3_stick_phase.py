@@ -23,10 +23,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import numpy as np
+import pandas as pd
 
-from experiments import common  # noqa: E402
+from experiments import common
 
 CASES = (("table4.1-sim3", 19.15), ("stick-slip case", 10.0))
 STICK = 0.05  # Omega <= 0.05 Omega_o (SPEC §6)

@@ -18,10 +18,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import numpy as np
+import pandas as pd
 
-from experiments import common  # noqa: E402
+from experiments import common
 
 WEIGHTS = {"table4.1-sim4": 30_000.0, "table4.1-sim5": 50_000.0, "table4.1-sim2": 76_900.0,
            "table4.1-sim6": 90_000.0}

@@ -20,11 +20,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import numpy as np
+import pandas as pd
 
-from drilljax import steady_depth_of_cut  # noqa: E402
-from experiments import common  # noqa: E402
+from drilljax import steady_depth_of_cut
+from experiments import common
 
 SIMS = ("table4.2-sim7", "table4.2-sim8", "table4.2-sim9", "table4.2-sim10")
 THESIS = {  # the thesis's words (§4.3.2), for the table

@@ -24,10 +24,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import numpy as np
+import pandas as pd
 
-from experiments import common  # noqa: E402
+from experiments import common
 
 CASES = (  # label, zeta, beta
     ("a", 0.9, 1.2),

@@ -22,11 +22,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import numpy as np
+import pandas as pd
 
-from drilljax import bit_rock_forces, steady_depth_of_cut  # noqa: E402
-from experiments import common  # noqa: E402
+from drilljax import bit_rock_forces, steady_depth_of_cut
+from experiments import common
 
 SHOWN = (21.28, 17.0, 14.0, 12.0, 10.0)  # Fig. 4.10 panels
 

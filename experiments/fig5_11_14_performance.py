@@ -33,13 +33,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
 
-from drilljax import TOOL_CONSTANTS, bit_rock_forces, hydraulic_force_n, steady_depth_of_cut  # noqa: E402
-from experiments import common  # noqa: E402
+from drilljax import TOOL_CONSTANTS, bit_rock_forces, hydraulic_force_n, steady_depth_of_cut
+from experiments import common
 
 TOOLS = ("none", "rigid", "single-strong", "double-strong")
 SPRING_TOOLS = TOOLS[1:]

@@ -32,12 +32,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import numpy as np
+import pandas as pd
 
-from drilljax import TOOL_CONSTANTS, amplitude_spectrum, axial_vibration  # noqa: E402
-from experiments import common  # noqa: E402
-from identification.synthetic import SensorNoise  # noqa: E402
+from drilljax import TOOL_CONSTANTS, amplitude_spectrum, axial_vibration
+from experiments import common
+from identification.synthetic import SensorNoise
 
 TOOLS = ("single-strong", "double-strong", "rigid")
 ROWS = ((2127.37, 135.0, 24.602), (1894.302, 120.0, 24.874))

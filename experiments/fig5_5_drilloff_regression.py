@@ -30,13 +30,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import numpy as np
+import pandas as pd
 
-from experiments import common  # noqa: E402
-from identification.data import load_drilloff_series  # noqa: E402
-from identification.regression import DERIVED_NAMES, PARAMETER_NAMES, regress  # noqa: E402
-from identification.synthetic import SensorNoise, make_lab_dataset  # noqa: E402
+from experiments import common
+from identification.data import load_drilloff_series
+from identification.regression import DERIVED_NAMES, PARAMETER_NAMES, regress
+from identification.synthetic import SensorNoise, make_lab_dataset
 
 TOOLS = ("single-strong", "double-strong", "rigid")
 NOISES = {"sensors+unbalance": SensorNoise(), "none": SensorNoise.none()}

@@ -25,12 +25,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import numpy as np
+import pandas as pd
 
-from drilljax import simulate_drop  # noqa: E402
-from experiments import common  # noqa: E402
-from identification.synthetic import SensorNoise  # noqa: E402
+from drilljax import simulate_drop
+from experiments import common
+from identification.synthetic import SensorNoise
 
 W_TOP, W_BOT = 362.47, 84.06
 SCALES = (0.8, 1.0, 1.2)

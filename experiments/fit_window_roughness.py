@@ -26,16 +26,16 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import jax.numpy as jnp  # noqa: E402
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import jax.numpy as jnp
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
 
-import drilljax  # noqa: E402
-from experiments import common  # noqa: E402
-from identification.data import load_drilloff_series  # noqa: E402
-from identification.fitting import FEATURES, FitOptions, FitProblem  # noqa: E402
-from identification.synthetic import make_lab_dataset  # noqa: E402
+import drilljax
+from experiments import common
+from identification.data import load_drilloff_series
+from identification.fitting import FEATURES, FitOptions, FitProblem
+from identification.synthetic import make_lab_dataset
 
 # The true rig of the roughness study (the old identification study's; that study now draws its truths).
 TRUE_ROCK = {"rock.epsilon_pa": 1.10 * 116.729e6, "rock.zeta": 0.95 * 0.8269, "rock.sigma_pa": 1.05 * 11.682e6,

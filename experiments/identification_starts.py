@@ -25,6 +25,9 @@ import time
 import warnings
 from pathlib import Path
 
+if __package__ in (None, ""):  # run as a script: this checkout's packages, not an installed copy's
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 import pandas as pd
 
 import drilljax  # noqa: F401  (float64 and the XLA flags before any JAX code)

@@ -73,19 +73,19 @@ import warnings
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+if __package__ in (None, ""):  # run as a script: this checkout's packages, not an installed copy's
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 import numpy as np
 import pandas as pd
 
 import drilljax
 import drilljax.outputs as dio
+from experiments.lab_reference import reference_drop, reference_run
 from identification.data import TorqueCalibration, load_drilloff_series
 from identification.fitting import FitOptions
 from identification.regression import regress
 from identification.synthetic import SAMPLE_RATE_HZ, SensorNoise
-
-if __package__ in (None, ""):  # run as a script: make ``experiments`` importable
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from experiments.lab_reference import reference_drop, reference_run  # noqa: E402
 
 ROCK = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu")
 RIG_FRICTION = ("rack_pinion_ns_m", "seal_ns_m")

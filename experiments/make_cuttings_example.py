@@ -34,8 +34,8 @@ import pandas as pd
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from drilljax import outputs  # noqa: E402
-from identification.cuttings import rosin_rammler_retained  # noqa: E402
+from drilljax import outputs
+from identification.cuttings import rosin_rammler_retained
 
 SIEVES_UM = (2360.0, 1180.0, 850.0, 425.0, 300.0, 100.0)
 THRESHOLD_KN = 72.0

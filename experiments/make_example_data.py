@@ -30,16 +30,16 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+if __package__ in (None, ""):  # run as a script: this checkout's packages, not an installed copy's
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 import numpy as np
 
 import drilljax
 import drilljax.outputs as dio
+from experiments import identification_study as study
 from identification.data import TorqueCalibration
 from identification.synthetic import SAMPLE_RATE_HZ, SensorNoise
-
-if __package__ in (None, ""):  # run as a script: make ``experiments`` importable
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from experiments import identification_study as study  # noqa: E402
 
 OUT = Path(__file__).resolve().parents[1] / "data" / "examples"
 PRESET = "lab-double-strong"

@@ -26,15 +26,15 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import jax
+import jax.numpy as jnp
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
 
-import drilljax  # noqa: E402
-from drilljax import friction_band_dt_limit_s  # noqa: E402
-from experiments import common  # noqa: E402
+import drilljax
+from drilljax import friction_band_dt_limit_s
+from experiments import common
 
 KICK = 0.01
 

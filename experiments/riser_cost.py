@@ -19,13 +19,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import pandas as pd  # noqa: E402
+import jax
+import jax.numpy as jnp
+import pandas as pd
 
 import drilljax  # noqa: E402, F401
-from drilljax.riser import load_riser_config, solve  # noqa: E402
-from experiments import common  # noqa: E402
+from drilljax.riser import load_riser_config, solve
+from experiments import common
 
 THESIS = {"segments": "20-sim (thesis)", "duration_s": 200.0, "wall_s": 12.24, "model_evaluations": 242_799}
 

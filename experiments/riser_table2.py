@@ -24,15 +24,15 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import jax
+import jax.numpy as jnp
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
 
 import drilljax  # noqa: E402, F401
-from drilljax.riser import lateral_at, load_riser_config, simulate_riser, solve  # noqa: E402
-from experiments import common  # noqa: E402
+from drilljax.riser import lateral_at, load_riser_config, simulate_riser, solve
+from experiments import common
 
 THESIS = pd.DataFrame({"k_tension": [1.0, 1.1, 1.4, 1.6],
                        "thesis_k_printed": ["1", "1.1", "1.", "1.6"],

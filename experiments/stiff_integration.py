@@ -24,6 +24,10 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
+
+if __package__ in (None, ""):  # run as a script: this checkout's packages, not an installed copy's
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import jax
 import jax.numpy as jnp

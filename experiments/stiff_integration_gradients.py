@@ -32,14 +32,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pandas as pd
 
-from drilljax import PRESETS, simulate  # noqa: E402
-from experiments.common import Run, config, parser  # noqa: E402
-from experiments.lab_reference import reference_run  # noqa: E402
+from drilljax import PRESETS, simulate
+from experiments.common import Run, config, parser
+from experiments.lab_reference import reference_run
 
 SOFT = {"rig.tool": "custom", "rig.tool_stiffness_n_m": 150e3, "rig.tool_damping_ns_m": 1500.0}
 CASES = {

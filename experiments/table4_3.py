@@ -25,10 +25,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import numpy as np
+import pandas as pd
 
-from experiments import common  # noqa: E402
+from experiments import common
 
 LN_MM = (0.0, 3.6, 10.1)
 THESIS_ROP = (0.0303, 0.0242, 0.0008)

@@ -167,3 +167,35 @@ def test_the_code_passes_ruff():
     done = subprocess.run([*command, "check", "--output-format", "concise", "drilljax", "identification", "tests",
                            "experiments"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+def _first_line(tree: ast.Module, wanted) -> int | None:
+    return next((node.lineno for node in tree.body if any(wanted(sub) for sub in ast.walk(node))), None)
+
+
+def _imports_ours(node) -> bool:
+    ours = ("drilljax", "identification", "experiments")
+    if isinstance(node, ast.Import):
+        return any(alias.name.split(".")[0] in ours for alias in node.names)
+    return isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").split(".")[0] in ours
+
+
+def _inserts_sys_path(node) -> bool:
+    return (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == "insert"
+            and ast.unparse(node.func.value) == "sys.path")
+
+
+@pytest.mark.parametrize("script", sorted(p.name for p in (ROOT / "experiments").glob("*.py")))
+def test_experiment_scripts_put_their_own_checkout_first_on_sys_path(script):
+    # identification_study.py imported drilljax before its sys.path line: run from a second checkout (a git
+    # worktree) it fitted with the installed copy's drilljax, whose lab default was imex-euler, and
+    # reported that as the worktree's imex-switch study. stiff_integration.py had no sys.path line at
+    # all and, run as its docstring says, stopped at "No module named 'experiments'".
+    tree = ast.parse((ROOT / "experiments" / script).read_text(encoding="utf-8"))
+    first_import = _first_line(tree, _imports_ours)
+    if first_import is None or script in ("__init__.py", "common.py"):
+        return  # imports nothing of ours, or is only ever imported (experiments.common)
+    guard = _first_line(tree, _inserts_sys_path)
+    assert guard is not None and guard < first_import, (
+        f"experiments/{script}: line {first_import} imports drilljax, identification or experiments before "
+        f"sys.path.insert(0, <the checkout>) (line {guard})")
