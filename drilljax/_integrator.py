@@ -69,9 +69,11 @@ F(x) = (WOB, TOB) of eq. 3.3-3.11 are a closure over the angular history.
     trajectory, unlike imex-euler's G: on a limit cycle the tangent of a 12 s window mean
     then matches converged central differences to 1e-3 for ROP (it was 5 % off with G~
     cut), 1.4e-2 for the smaller TOB sensitivity (docs/integration.md).
+    The lab presets' default: the one scheme here whose lab runs are neither chaotic
+    where the continuous model is regular nor differentiated into meaningless tangents.
     Cost: 1.8-2.7x an Euler step on the CPU, against 1.2-1.5x for imex-euler
-    (docs/integration.md), so imex-euler stays the lab default.
-    Still linearised: S(d) (bit bounce) and S(Omega), F(Omega) (a stick).
+    (docs/integration.md). Still linearised: S(d) (bit bounce) and S(Omega), F(Omega)
+    (a stick).
 
 Why this scheme (measured in ``experiments/stiff_integration.py``): the stiffness
 sits only in the two contact forces; the rig's own elements are mild at the
@@ -182,7 +184,7 @@ def step(method: str, dt_s, rates: Callable, forces: Callable, state, *, lineari
     """One step of ``method``: (state, forces at the step's start).
 
     Args:
-      method: ``"euler"`` or ``"imex-euler"`` (static).
+      method: one of ``METHODS`` (static).
       dt_s: step [s].
       rates: ``rates(state, forces) -> d state/dt`` (same pytree as ``state``),
         linear in ``forces``.

@@ -108,7 +108,7 @@ def _lab(tool):
         "hydraulics": dict(HYDRAULICS_DEFAULTS),
         # Appendix B eq. B.4, the thesis rig's motor: used by regress/fit on motor-current data
         "calibration": {"intercept_nm": 59.985, "per_rpm_nm": -0.295, "per_amp_nm": 26.48},
-        "numerics": {**NUMERICS_DEFAULTS, "duration_s": 4.0, "method": "imex-euler"},
+        "numerics": {**NUMERICS_DEFAULTS, "duration_s": 4.0, "method": "imex-switch"},
     }
 
 

@@ -87,9 +87,11 @@ def _reference(cfg, dt, sample_dt):
 def accuracy(quick: bool):
     duration, window = (1.0, 0.5) if quick else (12.0, 8.0)
     ref_dts = (1e-6, 5e-7) if quick else (1e-7, 5e-8)
-    sweeps = {"euler": (1e-5,) if quick else (1e-5, 5e-6, 2.5e-6, 1e-6, 5e-7),
-              "imex-euler": (1e-5,) if quick else (4e-5, 2e-5, 1e-5, 5e-6),
-              "imex-switch": (1e-5,) if quick else (4e-5, 2e-5, 1e-5, 5e-6)}
+    # Steps between the powers of two around each method's 0.3 % step, so that the cost to
+    # reach it is measured near that step, not at the next finer one of a coarse grid.
+    sweeps = {"euler": (1e-5,) if quick else (1e-5, 5e-6, 2.5e-6, 2e-6, 1.5e-6, 1e-6, 5e-7),
+              "imex-euler": (1e-5,) if quick else (8e-5, 6e-5, 4e-5, 2e-5, 1e-5, 5e-6),
+              "imex-switch": (1e-5,) if quick else (8e-5, 6e-5, 4e-5, 2e-5, 1e-5, 5e-6)}
     sample_dt = 1e-4
     rows = []
     for case, (preset, overrides) in CASES.items():

@@ -103,7 +103,8 @@ def _friction_band_advice(config) -> str:
         return (f" Note: numerics.method = \"euler\" at numerics.dt_s = {config.dt_s:g} s is above {limit:.2g} s, "
                 "the explicit-Euler stability limit inside the friction contact band "
                 "(drilljax.friction_band_dt_limit_s); where the bit vibrates through V = 0 this chaos may be "
-                "an integration artifact (on the rigid tool it is): use numerics.method = \"imex-euler\".")
+                "an integration artifact (on the rigid tool it is): use numerics.method = \"imex-switch\" "
+                "(the lab default).")
     return (" Such chaos can be the rig's own: the rigid tool at 1900 N, 31.41 rad/s is chaotic in the "
             "continuous model (docs/integration.md); fit tests from a regular range of weights.")
 

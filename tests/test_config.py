@@ -413,7 +413,7 @@ def test_unknown_method_is_refused_with_the_implemented_ones():
 
 
 def test_method_defaults_per_variant_and_either_can_be_chosen():
-    assert load_config({"preset": "lab-single-strong"}).settings.method == "imex-euler"
+    assert load_config({"preset": "lab-single-strong"}).settings.method == "imex-switch"
     assert load_config({"variant": 1}).settings.method == "euler"
     assert load_config({"preset": "lab-rigid"}, {"numerics.method": "euler"}).settings.method == "euler"
 

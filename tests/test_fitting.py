@@ -192,7 +192,7 @@ def test_friction_band_step_limit():
         limit * (p.mass_bottom_kg + p.mass_top_kg) / p.mass_bottom_kg)
 
 
-def test_rigid_tool_chaos_of_explicit_euler_is_refused_and_gone_with_imex_euler(tmp_path):
+def test_rigid_tool_chaos_of_explicit_euler_is_refused_and_gone_with_the_lab_default(tmp_path):
     # The rigid tool chatters at ~300 Hz; its bit passes V = 0 every cycle. At dt = 1e-5 s
     # explicit Euler is unstable in the friction band and the runs are chaotic: the fit refuses,
     # and says why. With the stiff-aware step the same rig is regular and its tests are all kept.
@@ -206,7 +206,7 @@ def test_rigid_tool_chaos_of_explicit_euler_is_refused_and_gone_with_imex_euler(
         fit(rigid, ds, None, options=SAME_START, progress=False)
 
     stiff = preset_config("lab-rigid", numerics__dt_s=2.5e-6)
-    assert stiff.settings.method == "imex-euler"
+    assert stiff.settings.method == "imex-switch"
     make_lab_dataset(stiff, tmp_path / "stiff", applied_weights_n=[1300.0, 1600.0], duration_s=1.0,
                      seed=5, progress=False)
     with warnings.catch_warnings():
@@ -329,7 +329,7 @@ def test_the_shipped_examples_statistics_are_reproduced_at_the_truth():
     # data/examples is what `drilljax demo` fits: 6 tests of 12 s and 4 drops under
     # rig.weight_top_n, made by the independent reference (experiments/lab_reference.py,
     # explicit Euler at 2.5e-7 s) from its "lab" start with random kicks of 0.5-3 %. At the
-    # true parameters the fit's model (imex-euler at 1e-5 s, its own start, settled for
+    # true parameters the fit's model (imex-switch at 1e-5 s, its own start, settled for
     # settle_s, Hann-weighted windows, the loaders' estimators on both sides) must give the
     # data's statistics back: WOB, TOB and ROP to their integration error and noise, and the
     # axial spreads to the start-to-start scatter of a limit cycle touching the friction band

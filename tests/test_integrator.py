@@ -116,7 +116,7 @@ def test_imex_meets_the_dt_to_0_reference_on_a_limit_cycle_where_euler_misses():
 
 
 def test_imex_is_the_lab_default_and_euler_the_field_default():
-    assert preset_config("lab-rigid").settings.method == "imex-euler"
+    assert preset_config("lab-rigid").settings.method == "imex-switch"
     assert preset_config("table4.1-sim2").settings.method == "euler"
 
 

@@ -19,7 +19,7 @@ from drilljax import simulate
 
 def _both(config, semantics="delay"):
     # The oracle is explicit Euler: compare it with drilljax's explicit Euler (the lab
-    # presets default to imex-euler, checked against the dt -> 0 reference elsewhere).
+    # presets default to imex-switch, checked against the dt -> 0 reference elsewhere).
     config = config.replace({"contact.depth_of_cut": semantics, "numerics.method": "euler"})
     s = config.settings
     p = config.params._asdict()

@@ -207,9 +207,9 @@ def test_nonfinite_state_stops_with_time_and_state(sim2):
 
 
 def test_nonfinite_hint_names_the_runs_own_method(lab):
-    # It said "The Euler step" under imex-euler too.
+    # It said "The Euler step" under the imex methods too.
     p = lab.params._replace(sigma_pa=float("nan"))
-    with pytest.raises(SimulationError, match="The imex-euler step is probably unstable"):
+    with pytest.raises(SimulationError, match="The imex-switch step is probably unstable"):
         simulate(p, lab.replace({"numerics.duration_s": 0.01}).settings)
 
 

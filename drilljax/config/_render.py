@@ -175,12 +175,13 @@ def config_reference_markdown() -> str:
         "`weight_n` column replaces it per drop) and W_bot = `rig.weight_bottom_n`. "
         "`operation.applied_weight_n` plays no part in a drop (SPEC §5).",
         f"- **dtype.** `numerics.dtype = \"float32\"` is refused: {FLOAT32_REASON}.",
-        "- **method.** `\"imex-euler\"` (the lab presets' default) takes the bit-rock forces "
-        "linearly implicitly and the rig's springs and masses explicitly; `\"euler\"` (the field "
-        "presets' default) is the thesis's explicit Euler. `\"imex-switch\"` is imex-euler with the "
-        "wearflat friction's velocity switch S(V) solved at the step's end by a bracketed Newton "
-        "iteration: it removes imex-euler's integration-induced chaos where V passes through zero, "
-        "at 1.8-2.7x the cost of an Euler step (imex-euler: 1.2-1.5x). See docs/integration.md.",
+        "- **method.** `\"imex-switch\"` (the lab presets' default) takes the bit-rock forces "
+        "linearly implicitly, the wearflat friction's velocity switch S(V) solved at the step's end, "
+        "and the rig's springs and masses explicitly; it costs 1.8-2.7x an Euler step. "
+        "`\"imex-euler\"` is the same without the solved switch (1.2-1.5x): its runs jitter each "
+        "time V passes through zero, an integration-induced chaos of up to 2e-4 in the window means, "
+        "and its tangents there are meaningless. `\"euler\"` (the field presets' default) is the "
+        "thesis's explicit Euler. See docs/integration.md.",
         "- **Refusals.** Unknown sections and keys (with the closest valid key suggested), keys "
         "of the other variant (e.g. `operation.wob_n` in a variant-2 config), wrong types (a "
         "boolean is not a number; a quoted number is a string), non-finite numbers, out-of-range "

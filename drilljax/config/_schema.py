@@ -199,8 +199,8 @@ SCHEMA: tuple = (
        "floating-point type; only 'float64' is accepted (see rules)",
        choices=("float64", "float32")),
     _k("numerics", "method", "str", "-", _BOTH,
-       "integrator: 'imex-euler' (bit-rock forces linearly implicit), 'imex-switch' (the same, with the "
-       "wearflat switch S(V) solved at the step's end) or 'euler' (explicit, the thesis's)",
+       "integrator: 'imex-switch' (bit-rock forces linearly implicit, the wearflat switch S(V) solved "
+       "at the step's end), 'imex-euler' (the same, S(V) linearised) or 'euler' (explicit, the thesis's)",
        choices=("euler", "imex-euler", "imex-switch")),
     # [hydraulics] (variant 2): F_hyd = F_p + F_bhp, SPEC §3 (defaults: the thesis's Fig. 5.10 fits)
     _k("hydraulics", "pump_off_force_n", "float", "N", _V2,
