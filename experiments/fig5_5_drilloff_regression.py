@@ -35,7 +35,7 @@ import pandas as pd
 
 from experiments import common
 from identification.data import load_drilloff_series
-from identification.regression import DERIVED_NAMES, PARAMETER_NAMES, regress
+from identification.regression import DERIVED_NAMES, PARAMETER_NAMES, RegressionError, regress
 from identification.synthetic import SensorNoise, make_lab_dataset
 
 TOOLS = ("single-strong", "double-strong", "rigid")
@@ -67,17 +67,24 @@ def main(argv=None) -> int:
                     warnings.simplefilter("ignore")
                     data = load_drilloff_series(Path(tmp) / "drilloff.csv")
                 frame = data.summary_frame()
-            res = regress(frame, a, l)
+            try:
+                res, refusal = regress(frame, a, l), ""
+            except RegressionError as err:
+                # Where the bit bounces (the rigid tool) the averages need not even rise with d:
+                # the regression refuses, and that refusal is this tool's result.
+                res, refusal = None, str(err)
             results[(tool, noise_name)] = (res, frame)
             for name in PARAMETER_NAMES + DERIVED_NAMES:
-                est = res.parameters[name]
+                est = res.parameters[name] if res else None
                 rows.append({"tool": tool, "noise": noise_name, "parameter": name,
                              "truth_table_5_1": truth_values[name],
-                             "estimate": est.value, "stderr": est.stderr,
-                             "pct_error": float(common.pct(est.value, truth_values[name])),
+                             "estimate": est.value if est else np.nan, "stderr": est.stderr if est else np.nan,
+                             "pct_error": float(common.pct(est.value, truth_values[name])) if est else np.nan,
                              "error_in_stderr": (est.value - truth_values[name]) / est.stderr
-                             if est.stderr and np.isfinite(est.stderr) else np.nan,
-                             "r2_wob": res.wob_line.r2, "r2_tob": res.tob_line.r2, "n_tests": res.n_tests})
+                             if est and est.stderr and np.isfinite(est.stderr) else np.nan,
+                             "r2_wob": res.wob_line.r2 if res else np.nan,
+                             "r2_tob": res.tob_line.r2 if res else np.nan,
+                             "n_tests": res.n_tests if res else len(frame), "refused": refusal})
             # The same tests straight from the simulator (no sensors): contact loss per test.
             sim = common.run_batch(truth_cfg.replace({"numerics.duration_s": duration}), len(weights),
                                    summary_only=True, applied_weight_n=weights)
@@ -86,7 +93,7 @@ def main(argv=None) -> int:
                               "applied_weight_n": w, "d_mm": frame.depth_of_cut_m.iloc[i] * 1e3,
                               "wob_n": frame.wob_n.iloc[i], "tob_nm": frame.tob_nm.iloc[i],
                               "rop_mm_s": frame.rop_m_s.iloc[i] * 1e3, "steady_start_s": frame.steady_start_s.iloc[i],
-                              "static_wob_n": res.wob_line.predict(frame.depth_of_cut_m.iloc[i]),
+                              "static_wob_n": res.wob_line.predict(frame.depth_of_cut_m.iloc[i]) if res else np.nan,
                               "simulated_bounce_fraction": float(sim[0].bit_bounce_fraction[i]),
                               "simulated_regime_code": int(sim[0].regime_code[i])})
     table = pd.DataFrame(rows)
@@ -100,11 +107,13 @@ def main(argv=None) -> int:
         res, frame = results[(tool, "sensors+unbalance")]
         d = frame.depth_of_cut_m.values
         grid = np.linspace(0, max(d.max(), 1e-4) * 1.1, 50)
-        for ax, y, line in ((axes[0], frame.tob_nm.values, res.tob_line),
-                            (axes[1], frame.wob_n.values, res.wob_line)):
-            ax.plot(d * 1e3, y, "o", ms=4, color=f"C{k}", label=f"{tool}: test averages")
-            ax.plot(grid * 1e3, line.predict(grid), "-", color=f"C{k}", lw=0.9,
-                    label=f"{tool}: y = {line.slope * 1e-3:.4g} d[mm] + {line.intercept:.4g}, R² = {line.r2:.3f}")
+        for ax, y, line in ((axes[0], frame.tob_nm.values, res.tob_line if res else None),
+                            (axes[1], frame.wob_n.values, res.wob_line if res else None)):
+            ax.plot(d * 1e3, y, "o", ms=4, color=f"C{k}",
+                    label=f"{tool}: test averages" + ("" if res else " (regression refused)"))
+            if res:
+                ax.plot(grid * 1e3, line.predict(grid), "-", color=f"C{k}", lw=0.9,
+                        label=f"{tool}: y = {line.slope * 1e-3:.4g} d[mm] + {line.intercept:.4g}, R² = {line.r2:.3f}")
     truth = common.config("lab-single-strong").params
     grid = np.linspace(0, 1.2e-3, 50)
     from drilljax import static_lines
@@ -123,6 +132,10 @@ def main(argv=None) -> int:
 
     print(common.markdown_table(table[["tool", "noise", "parameter", "truth_table_5_1", "estimate", "stderr",
                                        "pct_error"]]))
+    for (tool, noise_name), (res, _) in results.items():
+        if res is None:
+            print(f"{tool}, {noise_name}: regression refused: "
+                  f"{table[(table.tool == tool) & (table.noise == noise_name)].refused.iloc[0]}")
     run.finish()
     return 0
 

@@ -8,11 +8,11 @@ measures, on the ``lab-rigid`` preset (Table 5.1):
 1. the window means over a range of dt, each twice with the start kick changed by 1e-5
    (relative): the spread says whether the run is chaotic, the trend how ROP converges;
    for explicit Euler (``numerics.method = "euler"``, the thesis's scheme, the subject of
-   the study) and, beside it, the preset's default ``"imex-euler"`` (column ``method``);
+   the study) and, beside it, the preset's default (``"imex-switch"``, column ``method``);
 2. at dt below the limit, d ln(mean ROP)/d ln ε by forward mode (``jax.jacfwd``) against
    central differences of half-width h = 2e-2, 2e-3, 2e-4: the pathwise derivative follows
    fine wiggles, the wide secant the trend (why the fit checks each test for roughness);
-   with explicit Euler at 2.5e-7 s, and with imex-euler at the default 1e-5 s.
+   with explicit Euler at 2.5e-7 s, and with the default method at the default 1e-5 s.
 
 Writes results/rigid_tool_dt.csv, results/rigid_tool_roughness.csv, results/rigid_tool_dt.png.
 
@@ -37,6 +37,7 @@ from drilljax import friction_band_dt_limit_s
 from experiments import common
 
 KICK = 0.01
+DEFAULT = common.config("lab-rigid").settings.method  # the preset's own method, beside Euler
 
 
 def means(cfg, kick):
@@ -90,15 +91,15 @@ def main(argv=None) -> int:
     args = common.parser(__doc__.splitlines()[0]).parse_args(argv)
     run = common.Run("rigid_tool_dt", args)
     if run.quick:
-        table = pd.concat([dt_table(1500.0, 0.5, (1e-5, 1e-6)), dt_table(1500.0, 0.5, (1e-5,), "imex-euler")])
+        table = pd.concat([dt_table(1500.0, 0.5, (1e-5, 1e-6)), dt_table(1500.0, 0.5, (1e-5,), DEFAULT)])
         rough = pd.concat([roughness((1600.0,), 0.5, 1e-6, (2e-2, 2e-4)),
-                           roughness((1600.0,), 0.5, 1e-5, (2e-2, 2e-4), "imex-euler")])
+                           roughness((1600.0,), 0.5, 1e-5, (2e-2, 2e-4), DEFAULT)])
     else:
         table = pd.concat([dt_table(1500.0, 2.0, (1e-5, 4e-6, 1e-6, 4e-7, 2e-7, 1e-7)),
-                           dt_table(1500.0, 2.0, (2e-5, 1e-5, 4e-6, 1e-6), "imex-euler")])
+                           dt_table(1500.0, 2.0, (2e-5, 1e-5, 4e-6, 1e-6), DEFAULT)])
         steps = (2e-2, 2e-3, 2e-4)
         rough = pd.concat([roughness((1300.0, 1600.0, 1900.0), 4.0, 2.5e-7, steps),
-                           roughness((1300.0, 1600.0, 1900.0), 4.0, 1e-5, steps, "imex-euler")])
+                           roughness((1300.0, 1600.0, 1900.0), 4.0, 1e-5, steps, DEFAULT)])
     run.csv("rigid_tool_dt.csv", table)
     run.csv("rigid_tool_roughness.csv", rough)
 
@@ -110,11 +111,11 @@ def main(argv=None) -> int:
     ax1.set_xlabel("step dt [s]")
     ax1.set_ylabel("mean ROP [mm/s]")
     ax1.set_title("lab-rigid, 1500 N: mean ROP against dt")
-    ax1.legend(loc="lower left")
+    ax1.legend(loc="upper left")
     ax1b = ax1.twinx()
     for (_, g), m in zip(table.groupby("method", sort=False), ("s", "^")):
         ax1b.loglog(g.dt_s, g.twin_relative_spread, m + ":", color="C3")
-    ax1b.set_ylabel("twin-run spread (kick × (1+1e-5)) [-]; ■ euler, ▲ imex", color="C3")
+    ax1b.set_ylabel(f"twin-run spread (kick × (1+1e-5)) [-]; ■ euler, ▲ {DEFAULT}", color="C3")
     for (integ, w), g in rough.groupby(["integrator", "applied_weight_n"], sort=False):
         fd = g[g.method == "central difference"]
         fm = g[g.method == "forward mode"].dlnrop_dlneps.iloc[0]
@@ -124,7 +125,7 @@ def main(argv=None) -> int:
     ax2.set_xlabel("central-difference half-width h in ln ε [-]")
     ax2.set_ylabel("d ln ROP / d ln ε [-]")
     ax2.set_yscale("symlog", linthresh=2.0)
-    ax2.set_title("roughness: euler below the limit, imex at 1e-5 s")
+    ax2.set_title(f"roughness: euler below the limit, {DEFAULT} at 1e-5 s")
     ax2.legend(fontsize=8)
     fig.tight_layout()
     run.png("rigid_tool_dt.png", fig)

@@ -5,15 +5,15 @@ Measures, side by side in one run:
 1. accuracy: ROP, WOB and TOB means and the tool deflection's spread over 8-12 s of a
    12 s run against the dt -> 0 limit of the independent reference
    (``experiments/lab_reference.py``: explicit Euler at 1e-7 s, checked at 5e-8 s), for
-   explicit Euler and imex-euler over a sweep of dt, on the three verification cases;
+   explicit Euler, imex-euler and imex-switch over a sweep of dt, on the three verification cases;
 2. cost: the wall time of each run, the largest dt at which each method is within
    0.3 % on all three cases, and what reaching it costs;
-3. ns per step of both methods on the lab rig and the field string (median of 3);
+3. ns per step of the three methods on the lab rig and the field string (median of 3);
 4. integration-induced chaos: twin runs with the kick changed by 1e-7 and by 1e-6 (the
    rigid tool at 1200-1900 N and a 150 kN/m tool at 1250-2250 N, 31.41 rad/s) at the
    default dt and at finer steps of both methods: a regular run's spread shrinks with
    the change, and chaos that stays as dt -> 0 is the model's, not the integrator's;
-5. the field string (Table 4.1 sim 2, 20 s): accuracy per wall time of both methods
+5. the field string (Table 4.1 sim 2, 20 s): accuracy per wall time of the three methods
    against the same methods at 2.5e-7 s.
 
 Writes stiff_integration_accuracy.csv, stiff_integration_cost.csv,
@@ -88,10 +88,11 @@ def accuracy(quick: bool):
     duration, window = (1.0, 0.5) if quick else (12.0, 8.0)
     ref_dts = (1e-6, 5e-7) if quick else (1e-7, 5e-8)
     # Steps between the powers of two around each method's 0.3 % step, so that the cost to
-    # reach it is measured near that step, not at the next finer one of a coarse grid.
+    # reach it is measured near that step, not at the next finer one of a coarse grid
+    # (8e-5 s is too large for 1024 history cells at the 150 kN/m case's 28 rad/s).
     sweeps = {"euler": (1e-5,) if quick else (1e-5, 5e-6, 2.5e-6, 2e-6, 1.5e-6, 1e-6, 5e-7),
-              "imex-euler": (1e-5,) if quick else (8e-5, 6e-5, 4e-5, 2e-5, 1e-5, 5e-6),
-              "imex-switch": (1e-5,) if quick else (8e-5, 6e-5, 4e-5, 2e-5, 1e-5, 5e-6)}
+              "imex-euler": (1e-5,) if quick else (6e-5, 5e-5, 4e-5, 2e-5, 1e-5, 5e-6),
+              "imex-switch": (1e-5,) if quick else (6e-5, 5e-5, 4e-5, 2e-5, 1e-5, 5e-6)}
     sample_dt = 1e-4
     rows = []
     for case, (preset, overrides) in CASES.items():
