@@ -120,7 +120,7 @@ def test_identification_study_runs_quick(tmp_path):
 
 def test_identification_study_fits_with_another_method(tmp_path, monkeypatch):
     # --method fits every draw under that numerics.method instead of the preset's, and the summary says so
-    # (results/identification_study_imex_switch.md). The fit itself is replaced by a probe of its config.
+    # (results/identification_study_imex_euler.md). The fit itself is replaced by a probe of its config.
     import identification.fitting as fitting
     from experiments import identification_study
 
@@ -132,9 +132,9 @@ def test_identification_study_fits_with_another_method(tmp_path, monkeypatch):
 
     monkeypatch.setattr(fitting, "fit", probe)
     identification_study.main(["--quick", "--tools", "double-strong", "--seeds", "1", "--out", str(tmp_path),
-                               "--method", "imex-switch"])
-    assert seen == ["imex-switch"]
-    assert 'with numerics.method = "imex-switch"' in (tmp_path / "identification_study.md").read_text()
+                               "--method", "imex-euler"])
+    assert seen == ["imex-euler"]  # not the preset's imex-switch
+    assert 'with numerics.method = "imex-euler"' in (tmp_path / "identification_study.md").read_text()
 
 
 def test_make_example_data_help_writes_nothing(capsys):
