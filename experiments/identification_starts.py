@@ -11,8 +11,11 @@ parameter free and the default options:
   constants, then everything from there.
 
     python experiments/identification_starts.py DRAW_FOLDER [--out results] [--starts regression,truth,rock-first]
+        [--method M]
 
-Writes ``identification_starts.csv``: start, parameter, truth, fit, error %, error / SE, final
+``--method M`` fits under ``numerics.method = M`` instead of the draw's ``rig.toml``'s.
+
+Writes ``identification_starts.csv``: start, method, parameter, truth, fit, error %, error / SE, final
 loss, fit seconds. About 10 minutes per start on 2 cores.
 """
 
@@ -45,6 +48,7 @@ def main(argv=None) -> int:
     ap.add_argument("draw", help="a draw's folder (drilloff.csv, drops.csv, rig.toml, truth.json)")
     ap.add_argument("--out", default="results", help="output folder (default: results/)")
     ap.add_argument("--starts", default=",".join(STARTS), help=f"comma-separated subset of {', '.join(STARTS)}")
+    ap.add_argument("--method", default=None, help="the fit's numerics.method instead of rig.toml's")
     args = ap.parse_args(argv)
     starts = args.starts.split(",")
     if unknown := [s for s in starts if s not in STARTS]:
@@ -56,6 +60,8 @@ def main(argv=None) -> int:
         dataset = load_drilloff_series(folder / "drilloff.csv")
     drops = load_drop_tests(folder / "drops.csv")
     cfg = load_config(folder / "rig.toml")
+    if args.method is not None:  # checked by the config before any compute
+        cfg = cfg.replace({"numerics.method": args.method})
     free = default_free(dataset, drops, cfg)
     reg = regress(dataset.summary_frame(), cfg.params.radius_m, cfg.params.wearflat_length_m)
     from_regression = {k: reg.parameters[k].value for k in ROCK_PARAMETERS}
@@ -73,7 +79,8 @@ def main(argv=None) -> int:
                          progress=False)
         seconds = time.perf_counter() - t0
         for p, est in result.parameters.items():
-            rows.append({"start": name, "parameter": p, "true": truth[p], "fit": est["value"],
+            rows.append({"start": name, "method": cfg.settings.method, "parameter": p, "true": truth[p],
+                         "fit": est["value"],
                          "fit_stderr": est["stderr"], "fit_error_pct": 100 * (est["value"] / truth[p] - 1),
                          "fit_error_in_stderr": (est["value"] - truth[p]) / est["stderr"],
                          "final_loss": result.loss_history[-1], "reliable": result.reliable,
