@@ -393,19 +393,24 @@ def _run_blocks(params, carry, d0, settings: Settings, n_blocks: int):
 
     def block(carry, _):
         state = carry[0]
-        carry, out = advance_one(carry)
-        unroll = min(_UNROLL, settings.save_every)
-        if settings.interval_mean_forces:
-            def accumulate(_, c):
-                inner, (sum_wob, sum_tob) = c
-                inner, o = advance_one(inner)
-                return inner, (sum_wob + o.wob, sum_tob + o.tob)
+        # All save_every steps in one loop, the sample's forces kept by selects: a block of a
+        # first step and then a loop of save_every - 1 steps had at save_every = 2 a loop of
+        # one trip, which XLA inlines, and with two steps in one body it copied the history
+        # ring twice per block (+40 % per step, tests/test_simulation_hlo.py).
+        def body(i, c):
+            inner, (first, sum_wob, sum_tob) = c
+            inner, o = advance_one(inner)
+            first = jax.tree_util.tree_map(lambda a, b: jnp.where(i == 0, b, a), first, o)
+            return inner, (first, sum_wob + o.wob, sum_tob + o.tob)
 
-            carry, (sum_wob, sum_tob) = lax.fori_loop(1, settings.save_every, accumulate,
-                                                      (carry, (out.wob, out.tob)), unroll=unroll)
+        zero = jnp.zeros_like(state.mech.u)
+        first = StepOutput(zero, zero, zero, jnp.zeros((), jnp.int32))
+        unroll = min(_UNROLL, settings.save_every)
+        carry, (out, sum_wob, sum_tob) = lax.fori_loop(0, settings.save_every, body, (carry, (first, zero, zero)),
+                                                       unroll=unroll)
+        if settings.interval_mean_forces:
             wob, tob = sum_wob / settings.save_every, sum_tob / settings.save_every
         else:
-            carry = lax.fori_loop(1, settings.save_every, lambda _, c: advance_one(c)[0], carry, unroll=unroll)
             wob, tob = out.wob, out.tob
         mech = state.mech
         sample = {
