@@ -8,7 +8,8 @@ Measures, side by side in one run:
    explicit Euler, imex-euler and imex-switch over a sweep of dt, on the three verification cases;
 2. cost: the wall time of each run, the largest dt at which each method is within
    0.3 % on all three cases, and what reaching it costs;
-3. ns per step of the three methods on the lab rig and the field string (median of 3);
+3. ns per step of the three methods on the lab rig and the field string (12 s runs, interleaved,
+   the median over five rounds of each round's fastest of three calls);
 4. integration-induced chaos: twin runs with the kick changed by 1e-7 and by 1e-6 (the
    rigid tool at 1200-1900 N and a 150 kN/m tool at 1250-2250 N, 31.41 rad/s) at the
    default dt and at finer steps of both methods: a regular run's spread shrinks with
@@ -50,6 +51,7 @@ CASES = {
 }
 QUANTITIES = ("rop_m_s", "wob_n", "tob_nm", "tool_deflection_std_m")
 TOLERANCE = 3e-3  # the issue's 0.3 % on the means
+TIMED_CALLS = 3  # each accuracy run's wall time: the median of this many calls after the compiling one
 
 
 def _detrended_std(t, x):
@@ -61,10 +63,13 @@ def _ours(cfg, method, dt, sample_dt):
     cfg = cfg.replace({"numerics.method": method, "numerics.dt_s": dt,
                        "numerics.save_every": max(1, round(sample_dt / dt))})
     simulate(cfg.params, cfg.settings)  # compile
-    t0 = time.perf_counter()
-    tr = simulate(cfg.params, cfg.settings)
-    jax.block_until_ready(tr.summary.rop_m_s)
-    wall = time.perf_counter() - t0
+    walls = []
+    for _ in range(TIMED_CALLS):
+        t0 = time.perf_counter()
+        tr = simulate(cfg.params, cfg.settings)
+        jax.block_until_ready(tr.summary.rop_m_s)
+        walls.append(time.perf_counter() - t0)
+    wall = float(np.median(walls))
     t, x = np.asarray(tr.t), np.asarray(tr.tool_compression)
     win = t >= cfg.window_start_s
     s = tr.summary
@@ -129,19 +134,31 @@ def cost_to_tolerance(acc: pd.DataFrame) -> pd.DataFrame:
 
 
 def ns_per_step(quick: bool) -> pd.DataFrame:
+    """ns per step of each method at each model's default dt and sampling, 12 s runs.
+
+    The methods' runs are interleaved, five rounds of three calls each, and each method's
+    figure is the median over rounds of its fastest call in a round: a slow spell of the
+    machine then slows every method's round alike instead of one method's figure.
+    """
+    duration, rounds = (0.5, 1) if quick else (12.0, 5)
     rows = []
-    duration = 0.5 if quick else 4.0
     for label, preset in (("lab rig", "lab-single-strong"), ("field string", "table4.1-sim2")):
         cfg = config(preset, {"numerics.duration_s": duration})
-        for method in ("euler", "imex-euler", "imex-switch"):
-            c = cfg.replace({"numerics.method": method})
-            simulate(c.params, c.settings)
-            walls = []
-            for _ in range(3):
-                t0 = time.perf_counter()
-                jax.block_until_ready(simulate(c.params, c.settings).summary.rop_m_s)
-                walls.append(time.perf_counter() - t0)
-            rows.append({"model": label, "method": method, "ns_per_step": 1e9 * np.median(walls) / c.settings.n_steps})
+        runs = {m: cfg.replace({"numerics.method": m}) for m in ("euler", "imex-euler", "imex-switch")}
+        for c in runs.values():
+            simulate(c.params, c.settings)  # compile
+        best = {m: [] for m in runs}
+        for _ in range(rounds):
+            for m, c in runs.items():
+                walls = []
+                for _ in range(3):
+                    t0 = time.perf_counter()
+                    jax.block_until_ready(simulate(c.params, c.settings).summary.rop_m_s)
+                    walls.append(time.perf_counter() - t0)
+                best[m].append(min(walls))
+        for m, c in runs.items():
+            rows.append({"model": label, "method": m, "dt_s": c.settings.dt_s,
+                         "ns_per_step": 1e9 * float(np.median(best[m])) / c.settings.n_steps})
     frame = pd.DataFrame(rows)
     for label in frame.model.unique():
         sel = frame.model == label

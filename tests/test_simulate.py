@@ -192,6 +192,17 @@ def test_progress_chunks_give_the_same_result(lab):
     assert float(chunked.summary.rop_m_s) == pytest.approx(float(whole.summary.rop_m_s), rel=1e-12)
 
 
+@pytest.mark.parametrize("preset", ["lab-single-strong", "table4.1-sim2"])
+def test_a_chunked_run_compiles_its_blocks_once(preset):
+    # Every chunk has the same size: one program. Called with Python-float parameters the
+    # blocks would start weakly typed, return more leaves strong each time and compile four
+    # programs in the first four chunks; simulate() makes the parameters arrays first.
+    cfg = preset_config(preset, numerics__duration_s=0.0123, numerics__save_every=41)  # 30 samples
+    before = simulation._blocks_jit._cache_size()
+    simulate(cfg.params, cfg.settings, progress=True, chunk_samples=5)
+    assert simulation._blocks_jit._cache_size() == before + 1
+
+
 def test_nonfinite_state_stops_with_time_and_state(sim2):
     # A NaN slipped past the config (params built by hand) poisons the first step.
     p = sim2.params._replace(sigma_pa=float("nan"))

@@ -43,8 +43,9 @@ def test_no_copy_of_the_history_ring_inside_the_loops(preset, method, save_every
     cfg = preset_config(preset, numerics__duration_s=0.01, numerics__save_every=save_every,
                         numerics__method=method)
     cells = cfg.settings.history_cells
-    carry, d0 = simulation._init_jit(cfg.params, cfg.settings)
-    text = simulation._blocks_jit.lower(cfg.params, carry, d0, cfg.settings, 7).compile().as_text()
+    params = simulation._as_arrays(cfg.params)  # as simulate() passes them
+    carry, d0 = simulation._init_jit(params, cfg.settings)
+    text = simulation._blocks_jit.lower(params, carry, d0, cfg.settings, 7).compile().as_text()
     assert f"f64[{cells}]" in text  # the pattern names the ring's shape as the HLO spells it
     assert ring_copies_in_loops(text, cells) == 0
 
