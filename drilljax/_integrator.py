@@ -71,7 +71,8 @@ F(x) = (WOB, TOB) of eq. 3.3-3.11 are a closure over the angular history.
     cut), 1.4e-2 for the smaller TOB sensitivity (docs/integration.md).
     The lab presets' default: the one scheme here whose lab runs are neither chaotic
     where the continuous model is regular nor differentiated into meaningless tangents.
-    Cost: 1.8-2.7x an Euler step on the CPU, against 1.2-1.5x for imex-euler
+    Cost: 1.9x an Euler step on the CPU in steady drilling, 2.5-2.8x on an axial limit cycle
+    (the root iterates inside the band), against 1.2-1.3x for imex-euler
     (docs/integration.md). Still linearised: S(d) (bit bounce) and S(Omega), F(Omega)
     (a stick).
 
