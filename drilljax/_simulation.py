@@ -391,23 +391,44 @@ def _run_blocks(params, carry, d0, settings: Settings, n_blocks: int):
         mon = _update_monitor(mon, params, state.mech, new_state.mech, out, settings)
         return (new_state, mon), out
 
-    def block(carry, _):
-        state = carry[0]
-        # All save_every steps in one loop, the sample's forces kept by selects: a block of a
-        # first step and then a loop of save_every - 1 steps had at save_every = 2 a loop of
-        # one trip, which XLA inlines, and with two steps in one body it copied the history
-        # ring twice per block (+40 % per step, tests/test_simulation_hlo.py).
+    def one_loop(carry):
+        """All save_every steps in one loop, the first step's output kept by selects."""
         def body(i, c):
             inner, (first, sum_wob, sum_tob) = c
             inner, o = advance_one(inner)
             first = jax.tree_util.tree_map(lambda a, b: jnp.where(i == 0, b, a), first, o)
             return inner, (first, sum_wob + o.wob, sum_tob + o.tob)
 
-        zero = jnp.zeros_like(state.mech.u)
+        zero = jnp.zeros_like(carry[0].mech.u)
         first = StepOutput(zero, zero, zero, jnp.zeros((), jnp.int32))
+        return lax.fori_loop(0, settings.save_every, body, (carry, (first, zero, zero)))
+
+    def first_then_loop(carry):
+        """The first step, then a loop of the other save_every - 1."""
+        carry, out = advance_one(carry)
         unroll = min(_UNROLL, settings.save_every)
-        carry, (out, sum_wob, sum_tob) = lax.fori_loop(0, settings.save_every, body, (carry, (first, zero, zero)),
-                                                       unroll=unroll)
+
+        def accumulate(_, c):
+            inner, (sum_wob, sum_tob) = c
+            inner, o = advance_one(inner)
+            return inner, (sum_wob + o.wob, sum_tob + o.tob)
+
+        if settings.interval_mean_forces:
+            carry, sums = lax.fori_loop(1, settings.save_every, accumulate, (carry, (out.wob, out.tob)),
+                                        unroll=unroll)
+        else:
+            carry, sums = lax.fori_loop(1, settings.save_every, lambda _, c: advance_one(c)[0], carry,
+                                        unroll=unroll), (out.wob, out.tob)
+        return carry, (out, *sums)
+
+    def block(carry, _):
+        state = carry[0]
+        # At save_every = 2 the loop after the first step has one trip, which XLA inlines, and
+        # with two steps in one loop body it copied the history ring twice per block (+40 % per
+        # step, tests/test_simulation_hlo.py): there both steps go in one loop. Elsewhere the
+        # first-then-loop layout stays, for the programs (and roundings) that every result in
+        # results/ and every chaotic cell a test pins were computed with.
+        carry, (out, sum_wob, sum_tob) = one_loop(carry) if settings.save_every == 2 else first_then_loop(carry)
         if settings.interval_mean_forces:
             wob, tob = sum_wob / settings.save_every, sum_tob / settings.save_every
         else:
