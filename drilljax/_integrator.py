@@ -96,7 +96,7 @@ import jax
 import jax.numpy as jnp
 
 METHODS = ("euler", "imex-euler", "imex-switch")
-SWITCH_FAST_ITERATIONS = 2  # Newton steps from the fixed-point guess before the convergence test (see _switched_step)
+SWITCH_FAST_ITERATIONS = 2  # Newton steps from the start's argument before the convergence test (_switched_step)
 SWITCH_ITERATIONS = 10  # Newton steps of the safe path
 SWITCH_TOLERANCE = 1e-7  # the fast path's last step, relative to 1 + |w|, below which it has converged
 
@@ -334,8 +334,8 @@ def _switched_step(dt_s, state, switched: Switched, split, columns, g_u, g_f, f_
     root of w + kappa sigmoid(w) = W0 (increasing in w: more friction, smaller V+) lies in
     [W0 - kappa, W0] and is found by Newton's method (below). The cost over imex-euler is a
     second right-hand side of the m x m solve, a few dot products (sparse where the model
-    names the fields its forces enter, ``forced``) and the sigmoids of the root: one where it
-    is converged at its guess (most steps), three where it iterates, more on the safe path.
+    names the fields its forces enter, ``forced``) and the sigmoids of the root: two, and
+    eleven more on the safe path (a passage through the band that two steps do not converge).
     """
     m = len(columns)
     _, b_forces = split
@@ -363,17 +363,22 @@ def _switched_step(dt_s, state, switched: Switched, split, columns, g_u, g_f, f_
         s = _sigmoid(w)
         return w + _newton_step(w, s, w0, kappa), s
 
-    # Newton's method from the fixed-point guess W0 - kappa s(start) converges in a step or
-    # two wherever the switch moves little over the step (outside the band, or stuck in
-    # it). A step shorter than SWITCH_TOLERANCE (relative) leaves an error of its square:
-    # round-off. Otherwise (a passage through the band) a lax.cond takes the safe path:
-    # Newton on g(w) = w + kappa sigmoid(w) - W0 converges monotonically from a start
-    # between the root and the inflection w = 0 (g is convex left of 0 and concave right
-    # of it): min(0, W0) where g(0) > 0, else max(0, W0 - kappa); SWITCH_ITERATIONS steps
-    # reach round-off (measured over 2e6 random (W0, kappa), kappa up to 1e4: 10). Both
-    # paths give the root to round-off, so the choice leaves the step a smooth function
-    # of the start. On the CPU a float64 sigmoid costs ~40 ns and a lax.while_loop in the
-    # scan body ~450 ns per step, hence the unrolled iterations behind two lax.conds.
+    # Newton's method from the start's own argument w(x), the previous step's root: wherever
+    # the switch moves little over the step it is close to this step's root, and from it
+    # SWITCH_FAST_ITERATIONS = 2 unconditional steps reach round-off on 99.8 % of the steps of
+    # the lab limit cycles at 1e-5 s (95-99 % at 6e-5 s; recorded roots, docs/integration.md).
+    # Outside the band (S'(w) ~ 0) the first step lands on the fixed-point guess
+    # W0 - kappa S(w(x)), which is then converged. A step shorter than SWITCH_TOLERANCE
+    # (relative) leaves an error of its square: round-off. Otherwise (a passage through the
+    # band) a lax.cond takes the safe path: Newton on g(w) = w + kappa sigmoid(w) - W0
+    # converges monotonically from a start between the root and the inflection w = 0 (g is
+    # convex left of 0 and concave right of it): min(0, W0) where g(0) > 0, else
+    # max(0, W0 - kappa); SWITCH_ITERATIONS steps reach round-off (measured over 2e6 random
+    # (W0, kappa), kappa up to 1e4: 10). Both paths give the root to round-off, so the choice
+    # leaves the step a smooth function of the start. On the CPU a lax.cond costs tens of ns
+    # and a lax.while_loop in the scan body ~450 ns per step, hence unrolled steps and one cond.
+    # (Started from the fixed-point guess instead, Newton needed the safe path on 1.6 % of
+    # those steps at 1e-5 s and on 25 % of the rigid tool's, and a second cond on 92 %.)
     w0_f, kappa_f = jax.lax.stop_gradient((w0, jnp.maximum(kappa, 0.0)))
 
     def converged(w, s):  # Newton's next step from w (with s = sigmoid(w)) is below the tolerance
@@ -386,19 +391,11 @@ def _switched_step(dt_s, state, switched: Switched, split, columns, g_u, g_f, f_
             start, _ = newton(start, w0_f, kappa_f)
         return start, _sigmoid(start)
 
-    def fast_path(guess):
-        w, s = guess
+    w, s = jax.lax.stop_gradient((w_start, s_start))
+    for _ in range(SWITCH_FAST_ITERATIONS):
         w = w + _newton_step(w, s, w0_f, kappa_f)
-        for _ in range(SWITCH_FAST_ITERATIONS - 1):
-            w, _ = newton(w, w0_f, kappa_f)
         s = _sigmoid(w)
-        return jax.lax.cond(converged(w, s), lambda _: (w, s), safe_path, None)
-
-    # Most steps (V outside the band, the switch saturated, or the switch stuck in it) are
-    # converged at the guess itself: one sigmoid. The others iterate.
-    w = w0_f - kappa_f * jax.lax.stop_gradient(s_start)
-    s = _sigmoid(w)
-    w, s_root = jax.lax.stop_gradient(jax.lax.cond(converged(w, s), lambda guess: guess, fast_path, (w, s)))
+    w, s_root = jax.lax.stop_gradient(jax.lax.cond(converged(w, s), lambda root: root, safe_path, (w, s)))
     # One differentiable Newton step from the root: the implicit-function-theorem tangent, and
     # the value to round-off (the step is below SWITCH_TOLERANCE, its error below its square).
     # s at the stepped w to first order (the step is round-off in value, exact in tangent).

@@ -11,6 +11,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from helpers import preset_config
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from drilljax import _integrator as integrator
 from drilljax import simulate, simulate_batch
@@ -59,6 +61,21 @@ def test_a_step_through_the_band_is_backward_euler_in_the_switch(v0):
     if v0 == 3.3e-4:
         linear, _ = integrator.step("imex-euler", DT, rates, forces, s)
         assert abs(float(linear["v"]) - oracle) > 1e-4  # explicit in the friction: far off
+
+
+_STEP = jax.jit(lambda v, push: integrator.step("imex-switch", DT, *_friction_system(push)[:2],
+                                                 {"u": jnp.zeros_like(v), "v": v},
+                                                 switched=_friction_system(push)[2])[0]["v"])
+
+
+@settings(max_examples=60, deadline=None)
+@given(v0=st.floats(-2e-3, 2e-3), push=st.floats(0.0, 2.0 * FRICTION))
+def test_every_step_lands_on_backward_eulers_root(v0, push):
+    # Newton's method starts from the start's own argument w(v0) and falls back to the safe
+    # path where two steps have not converged: from far outside the band into it, across it,
+    # and along it, either way the step's end is the root to round-off.
+    oracle = _backward_euler_oracle(v0, push)
+    assert abs(float(_STEP(jnp.asarray(v0), jnp.asarray(push))) - oracle) < 1e-12 * max(abs(oracle), 1e-6)
 
 
 def test_the_switch_step_tangent_is_the_implicit_function_theorem_derivative():
