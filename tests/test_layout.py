@@ -41,7 +41,8 @@ RENAMED = {"analysis", "batch", "bit_rock", "cli_map", "drops", "field_string", 
 # Benchmarks of drilljax's compiled programs, not users of its API: they time and print the HLO of
 # the private jitted blocks (bench_simulate) and swap the step's module for an earlier build
 # (bench_switch_builds), as a test of one private module may import it.
-READS_PRIVATES = {"experiments/bench_simulate.py", "experiments/bench_switch_builds.py"}
+READS_PRIVATES = {"experiments/bench_simulate.py", "experiments/bench_switch_builds.py",
+                  "experiments/bench_step_phases.py"}
 
 
 def _private_drilljax(module: str) -> bool:
