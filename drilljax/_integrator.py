@@ -71,8 +71,8 @@ F(x) = (WOB, TOB) of eq. 3.3-3.11 are a closure over the angular history.
     cut), 1.4e-2 for the smaller TOB sensitivity (docs/integration.md).
     The lab presets' default: the one scheme here whose lab runs are neither chaotic
     where the continuous model is regular nor differentiated into meaningless tangents.
-    Cost: 1.9x an Euler step on the CPU in steady drilling, 2.5-2.8x on an axial limit cycle
-    (the root iterates inside the band), against 1.2-1.3x for imex-euler
+    Cost: 2.0x an Euler step on the CPU in steady drilling, 2.4x on an axial limit cycle
+    (the root's tanh calls cost 4x more inside the band), against 1.3x for imex-euler
     (docs/integration.md). Still linearised: S(d) (bit bounce) and S(Omega), F(Omega)
     (a stick).
 

@@ -177,8 +177,8 @@ def config_reference_markdown() -> str:
         f"- **dtype.** `numerics.dtype = \"float32\"` is refused: {FLOAT32_REASON}.",
         "- **method.** `\"imex-switch\"` (the lab presets' default) takes the bit-rock forces "
         "linearly implicitly, the wearflat friction's velocity switch S(V) solved at the step's end, "
-        "and the rig's springs and masses explicitly; it costs 1.9x an Euler step in steady drilling "
-        "and 2.5-2.8x on an axial limit cycle. "
+        "and the rig's springs and masses explicitly; it costs 2.0x an Euler step in steady drilling "
+        "and 2.4x on an axial limit cycle. "
         "`\"imex-euler\"` is the same without the solved switch (1.2-1.3x): its runs jitter each "
         "time V passes through zero, an integration-induced chaos of up to 2e-4 in the window means, "
         "and its tangents there are meaningless. `\"euler\"` (the field presets' default) is the "
