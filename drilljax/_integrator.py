@@ -72,7 +72,7 @@ F(x) = (WOB, TOB) of eq. 3.3-3.11 are a closure over the angular history.
     The lab presets' default: the one scheme here whose lab runs are neither chaotic
     where the continuous model is regular nor differentiated into meaningless tangents.
     Cost: 2.0x an Euler step on the CPU in steady drilling, 2.4x on an axial limit cycle
-    (the root's tanh calls cost 4x more inside the band), against 1.3x for imex-euler
+    (a float64 tanh costs ~10x more inside the band), against 1.3x for imex-euler
     (docs/integration.md). Still linearised: S(d) (bit bounce) and S(Omega), F(Omega)
     (a stick).
 

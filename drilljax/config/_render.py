@@ -179,7 +179,7 @@ def config_reference_markdown() -> str:
         "linearly implicitly, the wearflat friction's velocity switch S(V) solved at the step's end, "
         "and the rig's springs and masses explicitly; it costs 2.0x an Euler step in steady drilling "
         "and 2.4x on an axial limit cycle. "
-        "`\"imex-euler\"` is the same without the solved switch (1.2-1.3x): its runs jitter each "
+        "`\"imex-euler\"` is the same without the solved switch (1.3x): its runs jitter each "
         "time V passes through zero, an integration-induced chaos of up to 2e-4 in the window means, "
         "and its tangents there are meaningless. `\"euler\"` (the field presets' default) is the "
         "thesis's explicit Euler. See docs/integration.md.",
