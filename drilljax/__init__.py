@@ -22,7 +22,9 @@ from drilljax._bit_rock import (  # noqa: E402
     steady_depth_of_cut,
 )
 from drilljax._drops import simulate_drop  # noqa: E402
-from drilljax._lab_rig import friction_band_dt_limit_s  # noqa: E402
+from drilljax._history import History, history_from_path  # noqa: E402
+from drilljax._lab_rig import LabRigState, friction_band_dt_limit_s  # noqa: E402
+from drilljax._lab_rig import steady_state as lab_steady_state  # noqa: E402
 from drilljax._parameters import FieldStringParams, LabRigParams, Settings  # noqa: E402
 from drilljax._presets import (  # noqa: E402
     PRESETS,
@@ -35,6 +37,7 @@ from drilljax._presets import (  # noqa: E402
 from drilljax._simulation import (  # noqa: E402
     REGIMES,
     SimulationError,
+    State,
     Trajectory,
     simulate,
     summary_dict,
@@ -82,6 +85,12 @@ __all__ = [
     "friction_band_dt_limit_s",
     "map_over_devices",
     "plot_trajectory",
+    # a start other than the configured one (simulate(initial=...)): identification's record starts
+    "History",
+    "LabRigState",
+    "State",
+    "history_from_path",
+    "lab_steady_state",
 ]
 
 

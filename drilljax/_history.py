@@ -127,3 +127,51 @@ def advance(history: History, theta_old, theta_new, u_old, u_new, cell_width_rad
     written = jnp.where(forward, cut, jnp.where(backward, read, history.written))
     index = kb + jnp.clip(crossings, -1, 1)
     return History(cells, index, behind, ahead, written), crossings
+
+
+def history_from_path(theta, u, history_cells: int, blades: int, *, surface: bool, passes: int = 3) -> History:
+    """The history at the end of a recorded path, in the frame where the path ends at theta = 0, U = 0.
+
+    ``theta`` [rad] and ``u`` [m] (down positive), shape (m,), are the bit's angle and axial position
+    sampled up to the start (the last sample is the start). Boundary k (angle k h, h = 2 pi/(n K),
+    k = -K..0 relative to the end) holds U at the bit's last forward crossing of that angle,
+    interpolated linearly in angle between samples; with ``surface`` the deepest U of the crossings
+    of that angle modulo the sector over the last ``passes`` sectors (the rock surface, SPEC §2).
+    The layout is :func:`steady_history`'s: ``cells[j]`` holds boundary j - K (j >= 1),
+    ``cells[0]`` the current blade's cut at 0, L the previous blade's value at boundary 0 and
+    R = ``cells[1]``; so d(0) = n (0 - L). For the path theta = Omega t, U = V t it equals
+    :func:`steady_history` to round-off.
+
+    NumPy, on the host (a record is data, not a parameter). The path must span at least one
+    sector forward (``ValueError`` otherwise). Backward motion is handled as the forward
+    envelope: an angle is taken where the running maximum of theta first reached it.
+    """
+    import numpy as np
+
+    theta = np.asarray(theta, np.float64)
+    u = np.asarray(u, np.float64)
+    theta = theta - theta[-1]
+    u = u - u[-1]
+    forward = np.maximum.accumulate(theta)
+    reached = np.flatnonzero(np.diff(forward, prepend=-np.inf) > 0)  # where the envelope rises
+    sector = 2.0 * np.pi / blades
+    h = sector / history_cells
+    available = -(forward[reached][0])  # how far back the path reaches [rad]
+    if available < sector * (1 + 1e-9) - 1e-12:
+        raise ValueError(f"the path spans {available:.3g} rad forward, less than one blade sector "
+                         f"({sector:.3g} rad): too short to fill the history")
+    angles = (np.arange(history_cells + 1) - history_cells) * h  # boundaries -K..0
+    value = np.interp(angles, forward[reached], u[reached])
+    if surface:
+        for m in range(1, passes):
+            earlier = angles - m * sector
+            ok = earlier >= -available
+            value = np.where(ok, np.maximum(value, np.interp(earlier, forward[reached], u[reached])), value)
+    cells = np.concatenate([value[-1:], value[1:history_cells]])  # boundary 0: U(0) = 0, or the surface there
+    return History(
+        cells=jnp.asarray(cells),
+        index=jnp.zeros((), jnp.int32),
+        behind=jnp.asarray(value[0]),
+        ahead=jnp.asarray(cells[1 % history_cells]),
+        written=jnp.asarray(cells[0]),
+    )

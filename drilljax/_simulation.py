@@ -375,8 +375,12 @@ def _as_arrays(params):
     return jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float64), params)
 
 
-def _init(params, settings: Settings):
+def _init(params, settings: Settings, initial: Optional[State] = None):
     state, d0, v0 = initial_state(params, settings)  # v0: the steady-state ROP, SPEC §6's V0
+    if initial is not None:
+        # A given start (e.g. a lab record's measured state, identification.record_start): the
+        # steady state still gives d0 and V0, the scales of the monitors' thresholds (SPEC §6).
+        state = jax.tree_util.tree_map(lambda a, b: jnp.asarray(b, a.dtype), state, initial)
     return (state, _initial_monitor(state.mech, v0)), d0
 
 
@@ -469,9 +473,9 @@ def _assemble(params, mon, samples, first_sample: int, settings: Settings) -> Tr
     )
 
 
-def _simulate_pure(params, settings: Settings) -> Trajectory:
+def _simulate_pure(params, settings: Settings, initial: Optional[State] = None) -> Trajectory:
     params = _as_arrays(params)
-    carry, d0 = _init(params, settings)
+    carry, d0 = _init(params, settings, initial)
     (_, mon), samples = _run_blocks(params, carry, d0, settings, settings.n_samples)
     return _assemble(params, mon, samples, 0, settings)
 
@@ -487,7 +491,7 @@ def _is_traced(tree) -> bool:
 
 
 def simulate(params, settings: Settings, *, progress: bool = False, check: bool = True,
-             chunk_samples: int = 0, throw: bool = False) -> Trajectory:
+             chunk_samples: int = 0, throw: bool = False, initial: Optional[State] = None) -> Trajectory:
     """Simulate one parameter set; the single public entry (cf. diffrax's ``diffeqsolve``).
 
     Args:
@@ -510,6 +514,11 @@ def simulate(params, settings: Settings, *, progress: bool = False, check: bool 
         callback after the run; JAX wraps the ``SimulationError``, the fault and its time, in
         its runtime error). Off by default, as maps, batches and fits read
         ``trajectory.fault`` and go on; the eager ``check`` gives the full message with the state.
+      initial: the start ``State`` (mechanical state and angular history, same pytree as
+        :func:`initial_state`'s, e.g. a lab record's measured state) instead of the configured
+        ``numerics.start``; differentiable like the parameters. Needs ``numerics.start = "steady"``
+        (a rest start's first-sector hold has no meaning from a given state). d0 and V0, the
+        monitors' scales (SPEC §6), are still the configuration's steady values.
 
     Returns:
       ``Trajectory`` with samples every ``settings.save_every`` steps.
@@ -519,20 +528,23 @@ def simulate(params, settings: Settings, *, progress: bool = False, check: bool 
     expected = "FieldStringParams" if settings.variant == 1 else "LabRigParams"
     if type(params).__name__ != expected:
         raise TypeError(f"variant {settings.variant} needs {expected}, got {type(params).__name__}")
-    if _is_traced(params):
-        trajectory = _simulate_pure(params, settings)
+    if initial is not None and settings.start != "steady":
+        raise ValueError(f'simulate(initial=...) needs numerics.start = "steady", not {settings.start!r}')
+    if _is_traced(params) or _is_traced(initial):
+        trajectory = _simulate_pure(params, settings, initial)
         if throw:
             jax.debug.callback(functools.partial(_throw_on_fault, settings), trajectory.fault.step,
                                trajectory.fault.code)
         return trajectory
     params = _as_arrays(params)
-    trajectory = _simulate_chunked(params, settings, chunk_samples, progress=progress)
+    trajectory = _simulate_chunked(params, settings, chunk_samples, progress=progress, initial=initial)
     if check:
         raise_on_fault(trajectory, settings)
     return trajectory
 
 
-def _simulate_chunked(params, settings: Settings, chunk_samples: int, *, progress: bool = True) -> Trajectory:
+def _simulate_chunked(params, settings: Settings, chunk_samples: int, *, progress: bool = True,
+                      initial: Optional[State] = None) -> Trajectory:
     import contextlib
 
     from tqdm.auto import tqdm
@@ -542,7 +554,7 @@ def _simulate_chunked(params, settings: Settings, chunk_samples: int, *, progres
         chunk = chunk_samples or max(1, math.ceil(total / 100))
     else:
         chunk = total
-    carry, d0 = _init_jit(params, settings)
+    carry, d0 = _init_jit(params, settings, initial)
     pieces = []
     done = 0
     seconds_per_sample = settings.save_every * settings.dt_s
