@@ -21,8 +21,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from drilljax import simulate
+from drilljax import State, simulate
 from identification import estimators
+from identification._record_start import record_state
 
 __all__ = ["FEATURES", "AXIAL", "HEAD_HARMONICS", "apply_z", "features", "drilloff_functions",
            "measured_features", "test_taper"]
@@ -57,10 +58,12 @@ def window_features(tr, weight, from_current, harmonics: int, calibration):
 def features(params, settings, sensors, harmonics: int, calibration):
     """The test's features from the simulated series sampled like the data (SPEC §6 averages).
 
-    ``sensors``: (weights, from_current): the test's windows over the saved samples,
-    shape (n_windows, n_samples), each as long as the data's steady window and shifted
-    across ``FitOptions.phase_span_s``, and 1.0 where the test's TOB comes from motor
-    current. The estimators are the loaders' own (:mod:`identification.estimators`):
+    ``sensors``: (weights, from_current, start): the test's windows over the saved samples,
+    shape (n_windows, n_samples), each as long as the data's steady window (shifted
+    across ``FitOptions.phase_span_s`` from the steady start; one window, at the record's own
+    times, from a record start), 1.0 where the test's TOB comes from motor current, and the
+    record's measured start (:class:`identification._record_start.RecordStart`) or None for
+    the configured (steady) start. The estimators are the loaders' own (:mod:`identification.estimators`):
     mean WOB, TOB (mean, or eq. B.4 from mean speed and RMS current), ROP (slope with
     angle harmonics), the detrended standard deviation of the tool deflection over the
     window, that of the head position about its trend and 1x-3x angle harmonics
@@ -70,8 +73,11 @@ def features(params, settings, sensors, harmonics: int, calibration):
     Returns (features averaged over the windows, shape (6,); their standard deviation
     over the windows, shape (6,), 0 for one window; fault step).
     """
-    weights, from_current = sensors
-    tr = simulate(params, settings, check=False)  # the fault is read below, under jit/vmap
+    weights, from_current, start = sensors
+    initial = None
+    if start is not None:  # the record's own measured state (identification._record_start)
+        initial = State(*record_state(params, start, settings.rigid_coupling))
+    tr = simulate(params, settings, check=False, initial=initial)  # the fault is read below, under jit/vmap
     per_window = jax.vmap(lambda w: window_features(tr, w, from_current, harmonics, calibration))(weights)
     n = weights.shape[0]
     spread = jnp.std(per_window, axis=0, ddof=1) if n > 1 else jnp.zeros(per_window.shape[1])

@@ -76,6 +76,7 @@ class LMPass(NamedTuple):
 
 def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance: float, loss_resolution: float,
                         initial_damping: float, max_step: float, broyden: bool = False,
+                        consistency: float = float("inf"),
                         say: Callable[[str], None] = lambda text: None, label: str = "", first: int = 1) -> LMPass:
     """One Levenberg-Marquardt pass from z.
 
@@ -94,6 +95,11 @@ def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance
         At an accepted point those rows come from Broyden's rank-one update of the last
         Jacobian; a true Jacobian is evaluated again where a step is rejected on an updated
         one, where a rule would stop on one, and at the end of the pass.
+      consistency: reject a step whose residuals move away from the Gauss-Newton model's prediction by
+        more than ``consistency`` x |J s| + 2 (in sigmas), |r(z + s) - r(z) - J s|, as though the loss
+        had risen: the response jumped (a test's simulation switched to another of the cycles that
+        coexist at its operating point, a cliff in the loss), and a step across a jump is no
+        descent on the branch the pass is on. inf: no such check.
       say: where the log goes, a line at a time; ``label`` heads it, and its steps are
         numbered from ``first`` (the passes of one fit continue one count).
 
@@ -149,8 +155,16 @@ def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance
         r_try, jac_try, info_try = evaluate(z_try, "cheap" if broyden else False)
         loss_try = 0.5 * float(r_try @ r_try)
         improved = bool(np.isfinite(loss_try) and loss_try < loss)
+        why = "the loss would rise"
+        if improved and math.isfinite(consistency):
+            linear = np.asarray(jac @ np.asarray(step))
+            jump = float(np.linalg.norm(r_try - r - linear))
+            if jump > consistency * float(np.linalg.norm(linear)) + 2.0:
+                improved = False
+                why = (f"the residuals jumped {jump:.3g} sigmas from the linear model's prediction "
+                       f"(|J s| = {float(np.linalg.norm(linear)):.3g})")
         say(f"  step {first + tried - 1}: loss {loss:.6g} -> {loss_try:.6g}, "
-            + ("accepted" if improved else f"rejected (the loss would rise), damping now {float(state.damping):.2g}"))
+            + ("accepted" if improved else f"rejected ({why}), damping now {float(state.damping):.2g}"))
         if improved:
             decrease = (loss - loss_try) / max(loss, 1e-300)
             significant = loss - loss_try >= loss_resolution

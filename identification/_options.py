@@ -99,6 +99,23 @@ class FitOptions:
       biased them alike (ROP -0.8 %, spreads +3-6 % at the true parameters; the study's draw
       with 3 s windows missed k_s by -12 % at 15 standard errors). One window (no average) when
       settle_s is 0: the data come from the simulation's own start.
+    start: where each test's simulation starts. "record" (default): from the record's own
+      measured state ``lead_s`` before its steady window (``identification._record_start``), so
+      that it runs on the settled motion the record is on, and the windows line up in time
+      (one window each; ``settle_s``, ``phase_windows`` and ``phase_span_s`` do not apply).
+      "steady": drilljax's steady start plus its kick, settled for ``settle_s``. Why: where
+      cycles coexist (axial stick-slip at lower speeds) the steady start can settle on another
+      cycle than the record's, and the fit then moves the parameters to make up the difference
+      (docs/identification.md, issue 30).
+    consistency: a Levenberg-Marquardt step is rejected where the residuals move away from the
+      Gauss-Newton prediction by more than consistency x |J s| + 2 sigmas
+      (``identification._lm.levenberg_marquardt``): the response jumped to another branch. Where
+      cycles coexist the loss has cliffs: on the shipped example (data/examples) the record's cycle
+      ends between epsilon +1 % and +3 % of the truth, beyond which every test jumps to another
+      whose deflection spread is 28 % larger; a pass that stepped across ended there, at
+      epsilon +20 %, k_s -45 %. inf: no check.
+    lead_s: with ``start = "record"``, how long before the steady window the simulation starts
+      [s]: the start's mismatch under wrong parameters decays in it, outside the comparison.
     """
 
     max_iterations: int = 40
@@ -120,6 +137,9 @@ class FitOptions:
     unresolved_limit: float = 0.1
     phase_windows: int = 4
     phase_span_s: float = 3.0
+    start: str = "record"
+    lead_s: float = 0.5
+    consistency: float = 1.0
 
     def __post_init__(self):
         if self.window_taper not in estimators.TAPERS:
@@ -127,6 +147,10 @@ class FitOptions:
                              f"{', '.join(estimators.TAPERS)}")
         if self.secant not in ("forward", "central"):
             raise ValueError(f"FitOptions.secant = {self.secant!r}: expected 'forward' or 'central'")
+        if self.start not in ("record", "steady"):
+            raise ValueError(f"FitOptions.start = {self.start!r}: expected 'record' or 'steady'")
+        if not self.lead_s >= 0:
+            raise ValueError(f"FitOptions.lead_s = {self.lead_s!r}: must be non-negative")
         if not self.max_step > 0:
             raise ValueError(f"FitOptions.max_step = {self.max_step!r}: must be positive")
         if self.phase_windows < 1 or (self.phase_windows > 1 and not self.phase_span_s > 0):

@@ -21,6 +21,7 @@ from identification import estimators
 from identification._features import AXIAL, FEATURES, apply_z, drilloff_functions, measured_features, test_taper
 from identification._operating_point import FitError, test_config
 from identification._options import FitOptions
+from identification._record_start import record_start, start_index_bounds
 from identification.data import SteadyDetection
 
 __all__ = ["FitProblem", "Chaos"]
@@ -92,23 +93,45 @@ class FitProblem:
             if abs(save_every * dt / sample_dt - 1) > 1e-3:
                 raise FitError(f"the sampling step {sample_dt:g} s is not a whole number of simulation steps "
                                f"(numerics.dt_s = {dt:g} s); choose a dt_s that divides it")
-            # A record starts wherever the rig was (SPEC §5), the simulation from exact
-            # steady drilling plus a kick: only the settled part of each is comparable.
-            # Each test's data window (its steady part) is compared with a simulated
-            # stretch as long, at the same time from the start where that is at least
-            # settle_s, else starting at settle_s.
-            settle = round(options.settle_s / sample_dt)
-            lengths = [len(t.time_s) - t.steady.start_index for t in self.tests]
-            offsets = [max(t.steady.start_index, settle) for t in self.tests]
-            # The settled motion can be a limit cycle whose amplitude beats slowly (a
-            # 2.5-3 s modulation on the 600 kN/m tool): one window's statistics then
-            # depend on where in the beat it falls, i.e. on the start. The simulated
-            # side averages windows shifted across phase_span_s; their spread is the
-            # scatter of the data's single window (FitOptions.phase_windows).
-            self.n_windows = options.phase_windows if options.settle_s > 0 else 1
-            span = round(options.phase_span_s / sample_dt) if self.n_windows > 1 else 0
-            shifts = np.linspace(0, span, self.n_windows).round().astype(int)
-            n_samples = max(o + n for o, n in zip(offsets, lengths)) + span
+            self.record_start = options.start == "record"
+            if self.record_start:
+                # Each test simulated from its record's own measured state (SPEC §5: a record sits on
+                # the cycle its history chose) lead_s before its steady window: sample 0 of the
+                # simulation is sample ``first`` of the record, and the windows line up in time.
+                lead = round(options.lead_s / sample_dt)
+                firsts = []
+                for t in self.tests:
+                    earliest = start_index_bounds(t, config.settings.blades)
+                    first = max(t.steady.start_index - lead, earliest)
+                    if first > t.steady.start_index:
+                        raise FitError(f"test {t.test_id}: its steady window starts at "
+                                       f"{t.time_s[t.steady.start_index] - t.time_s[0]:.3g} s, before the "
+                                       f"{earliest * sample_dt:.3g} s of record a start from its measured state "
+                                       "needs (three blade passes); give it a later steady_start_s in the manifest")
+                    firsts.append(first)
+                lengths = [len(t.time_s) - t.steady.start_index for t in self.tests]
+                offsets = [t.steady.start_index - f for t, f in zip(self.tests, firsts, strict=True)]
+                self.n_windows, span = 1, 0
+                shifts = np.zeros(1, int)
+                n_samples = max(o + n for o, n in zip(offsets, lengths))
+            else:
+                # A record starts wherever the rig was (SPEC §5), the simulation from exact
+                # steady drilling plus a kick: only the settled part of each is comparable.
+                # Each test's data window (its steady part) is compared with a simulated
+                # stretch as long, at the same time from the start where that is at least
+                # settle_s, else starting at settle_s.
+                settle = round(options.settle_s / sample_dt)
+                lengths = [len(t.time_s) - t.steady.start_index for t in self.tests]
+                offsets = [max(t.steady.start_index, settle) for t in self.tests]
+                # The settled motion can be a limit cycle whose amplitude beats slowly (a
+                # 2.5-3 s modulation on the 600 kN/m tool): one window's statistics then
+                # depend on where in the beat it falls, i.e. on the start. The simulated
+                # side averages windows shifted across phase_span_s; their spread is the
+                # scatter of the data's single window (FitOptions.phase_windows).
+                self.n_windows = options.phase_windows if options.settle_s > 0 else 1
+                span = round(options.phase_span_s / sample_dt) if self.n_windows > 1 else 0
+                shifts = np.linspace(0, span, self.n_windows).round().astype(int)
+                n_samples = max(o + n for o, n in zip(offsets, lengths)) + span
             duration = n_samples * save_every * dt
             run = config.replace({"numerics.duration_s": duration, "numerics.save_every": save_every,
                                   "analysis.window_start_s": min(offsets) * sample_dt})
@@ -124,10 +147,19 @@ class FitProblem:
                     first = offsets[i] + shift
                     weight[i, k, first:first + lengths[i]] = test_taper(t, options.window_taper)
             from_current = np.asarray([float(t.averages.torque_source == "motor_current_a") for t in self.tests])
-            self.sensors = (jnp.asarray(weight), jnp.asarray(from_current))
+            starts = None
+            if self.record_start:
+                surface = self.settings.depth_of_cut == "surface"
+                starts = [record_start(t, f, t.steady_slice, blades=self.settings.blades,
+                                       history_cells=self.settings.history_cells, surface=surface)
+                          for t, f in zip(self.tests, firsts, strict=True)]
+                starts = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *starts)
+            self.sensors = (jnp.asarray(weight), jnp.asarray(from_current), starts)
             calibration = self.tests[0].calibration
             bases = [test_config(config, t, getattr(dataset, "manifest", None)).params for t in self.tests]
             self.base = jax.tree_util.tree_map(lambda *xs: jnp.asarray(xs, jnp.float64), *bases)
+            if self.record_start:  # the twin runs' kick scales the record's V(0): none by default
+                self.base = self.base._replace(perturbation=jnp.zeros_like(self.base.perturbation))
             self.measured, self.mask, self.axial_floor = measured_features(
                 self.tests, self.harmonics, options.window_taper, not config.settings.rigid_coupling)
             self.value_fn, self.jac_fn = drilloff_functions(self.settings, self.harmonics, calibration, self.free)
@@ -354,6 +386,21 @@ class FitProblem:
         r = np.concatenate(parts)
         info["clusters"] = np.concatenate(clusters)  # the record (test, then drop) each residual comes from
         return r, (np.concatenate(jparts) if jacobian else None), info
+
+    def residuals_at(self, z, deltas):
+        """The residual vectors at z + each row of ``deltas`` (shape (G, p)), as :meth:`residuals` gives them
+        without a Jacobian, shape (G, n): every test's runs at every point in one batch."""
+        deltas = np.atleast_2d(np.asarray(deltas, np.float64))
+        parts = []
+        if self.tests:
+            value = self._shifted(z, list(range(len(self.tests))), deltas) - self.step_bias[:, None, :]
+            r = (value - self.measured[:, None, :]) / self.sigma["drilloff"][:, None, :]
+            parts.append(np.transpose(r, (1, 0, 2))[:, self.mask])
+        for target in self.drop_data:
+            sigma = self.sigma[target["drop"].kind]
+            parts.append(np.stack([(self.drop(target, np.asarray(z) + d, jacobian=False)[0] - target["measured"])
+                                   / sigma for d in deltas]))
+        return np.concatenate(parts, axis=1)
 
     def step_error(self, z):
         """The simulated features' first-order step error at z, e = 2 (f(dt) - f(dt/2)) ~ f(dt) - f(0),

@@ -38,6 +38,8 @@ class FitResult:
     rough_tests: list = dataclasses.field(default_factory=list)
     second_pass_start: int = 0  # index in loss_history where the re-estimated sigmas start
     simulations: int = 0  # drill-off test runs the fit took (at its dt; a forward-mode run counts once)
+    stopping: list = dataclasses.field(default_factory=list)  # per pass: {"pass", "converged", "steps", "reason"}
+    simulation_start: str = "record"  # FitOptions.start: where each test's simulation started
 
     def to_frame(self):
         """The free parameters as a DataFrame: index ``parameter``, columns value, stderr, start,
@@ -66,6 +68,8 @@ class FitResult:
             "excluded_tests": self.excluded,
             "rough_tests": self.rough_tests,
             "reliable": self.reliable,
+            "stopping": self.stopping,
+            "simulation_start": self.simulation_start,
         }
 
 

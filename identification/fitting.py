@@ -79,12 +79,14 @@ from identification._lm import LMState, levenberg_marquardt, scale_by_levenberg_
 from identification._operating_point import FitError, drop_weight_n, fitted_config, median_test
 from identification._options import FitOptions
 from identification._problem import Chaos, FitProblem
+from identification._record_start import RecordStart, record_start, record_state, start_index_bounds
 from identification._report import FitResult, record_rows
 from identification._standard_errors import JACKKNIFE_MIN_RECORDS, jackknife_covariance, standard_errors
 
 __all__ = ["FIT_PARAMETERS", "ROCK_PARAMETERS", "FEATURES", "FitError", "FitOptions", "FitProblem", "FitResult",
            "Chaos", "JACKKNIFE_MIN_RECORDS", "LMState", "default_free", "drop_weight_n", "fit",
-           "jackknife_covariance", "levenberg_marquardt", "median_test", "scale_by_levenberg_marquardt"]
+           "jackknife_covariance", "levenberg_marquardt", "median_test", "scale_by_levenberg_marquardt",
+           "RecordStart", "record_start", "record_state", "start_index_bounds"]
 
 FIT_PARAMETERS = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu", "tool_stiffness_n_m", "tool_damping_ns_m",
                   "rack_pinion_ns_m", "seal_ns_m")
@@ -317,13 +319,15 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     lm = functools.partial(levenberg_marquardt, lambda z, jacobian: problem.residuals(z, jacobian=jacobian),
                            max_iterations=options.max_iterations, tolerance=options.tolerance,
                            loss_resolution=options.loss_resolution, initial_damping=options.initial_damping,
-                           max_step=options.max_step, broyden=options.broyden, say=say)
+                           max_step=options.max_step, broyden=options.broyden, consistency=options.consistency,
+                           say=say)
 
     z, warnings = _starting_point(problem, config, values, say)
     z_start = np.asarray(z)
     excluded, notes = _exclude_chaotic_at_start(problem, z, options)
     warnings += notes
     end = lm(z, label="pass 1 (initial residual sigmas)")
+    stopping = [{"pass": "pass 1", "converged": end.converged, "steps": end.steps, "reason": end.reason}]
     history, converged, steps = list(end.losses), end.converged, end.steps
     if options.step_correction and problem.tests:
         # The data are the dt -> 0 limit: take the integrator's step error out of the simulated
@@ -339,6 +343,7 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     second_pass = len(history)  # the loss is not comparable across the re-estimate
     end = lm(end.z, label="pass 2 (each residual group's sigma from its residuals; the loss is on another scale)",
              first=steps + 1)
+    stopping.append({"pass": "pass 2", "converged": end.converged, "steps": end.steps, "reason": end.reason})
     history += end.losses
     converged, steps = converged and end.converged, steps + end.steps
     for attempt in range(2 if problem.tests else 0):
@@ -355,6 +360,8 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                         "change of the start kick)" + _friction_band_advice(config))
         problem.sigma, problem.phase = problem.sigma_from_residuals(end.z, len(free))
         end = lm(end.z, label=f"pass again without {', '.join(late)}", first=steps + 1)
+        stopping.append({"pass": f"again without {', '.join(late)}", "converged": end.converged, "steps": end.steps,
+                         "reason": end.reason})
         history += end.losses
         converged, steps = converged and end.converged, steps + end.steps
     z = end.z
@@ -377,10 +384,12 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                                                        options.secant_step)
     warnings += notes
     if not converged:
-        warnings.append(f"not converged after {options.max_iterations} iterations per pass")
+        warnings.append("not converged: " + "; ".join(f"{p['pass']} stopped at {p['reason']}" for p in stopping
+                                                         if not p["converged"]))
     return FitResult(parameters=parameters, fixed={name: values[name] for name in FIT_PARAMETERS if name not in free},
                      correlation=errors.correlation, free=free, loss_history=history, converged=converged,
                      iterations=steps, tests=tests, drops=drop_rows, warnings=warnings,
                      fitted_config=fitted_config(config, fitted, problem.tests), drop_curves=drop_curves,
                      excluded=excluded, rough_tests=rough_tests, second_pass_start=second_pass,
-                     simulations=problem.simulations)
+                     simulations=problem.simulations, stopping=stopping,
+                     simulation_start=options.start)
