@@ -1,0 +1,75 @@
+"""The default ``drilljax fit`` on the datasets of ``experiments/lab_datasets.py``: the study or the holdout (issue 30).
+
+Each draw is fitted exactly as a lab user would (``identification.run_fit``: the regression's start, the
+default free parameters, the nominal ``rig.toml``, no numerics given) by
+``experiments.identification_study.identify``, which also runs the closed-form regression and writes
+the per-parameter rows (truth, fit, standard error, error/SE, covered, converged, time, simulations).
+
+    python experiments/lab_datasets.py --set holdout            # the data (seconds per draw)
+    python experiments/operating_space_study.py --set holdout [--tools T] [--draws 1,2] [--out results]
+
+Writes ``OUT/operating_space_<set>.csv`` and ``.md`` (the study's summary table), after every fit.
+The holdout is fitted once, with the fit as it is at the end of the tuning on the study's draws;
+its numbers are reported beside the study's, not tuned on.
+"""
+
+from __future__ import annotations  # noqa: I001  (drilljax before jax: it sets the XLA flags)
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+if __package__ in (None, ""):  # run as a script: this checkout's packages, not an installed copy's
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import pandas as pd
+
+import drilljax.outputs as dio
+from experiments.identification_study import identify, summary_markdown
+from experiments.lab_datasets import SIZE, TOOLS, dataset_folder
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--set", required=True, choices=("study", "holdout"))
+    ap.add_argument("--tools", default=",".join(TOOLS))
+    ap.add_argument("--draws", default="1,2,3,4,5")
+    ap.add_argument("--data", default=None, help="default: results/lab_datasets/SET")
+    ap.add_argument("--out", default="results")
+    args = ap.parse_args(argv)
+    data = Path(args.data or Path("results") / "lab_datasets" / args.set)
+    out = Path(args.out)
+    tools = args.tools.split(",")
+    draws = [int(d) for d in args.draws.split(",")]
+    rows, t0 = [], time.perf_counter()
+    size = {**SIZE, "fit_options": None}
+    for draw in draws:  # draw-major: a run stopped early has whole draws of every tool
+        for tool in tools:
+            folder = dataset_folder(data, tool, draw)
+            truth = json.loads((folder / "truth.json").read_text())
+            new = identify(tool, draw, folder, truth)
+            for r in new:
+                r["set"] = args.set
+            rows += new
+            r0 = new[0] if new else {}
+            print(f"== {args.set} {tool} draw {draw}: {r0.get('fit_seconds', math.nan):.0f} s, "
+                  f"{r0.get('fit_simulations', 0)} simulations, "
+                  + (f"REFUSED: {r0['refusal']}" if r0.get("refused") else
+                     f"converged {r0.get('converged')}: "
+                     + ", ".join(f"{r['parameter']} {r['fit_error_pct']:+.2f} % ({r['fit_error_in_stderr']:+.1f} SE)"
+                                 for r in new)), flush=True)
+            frame = pd.DataFrame(rows)
+            dio.write_csv(out / f"operating_space_{args.set}.csv", frame)
+            text = summary_markdown(frame, size, time.perf_counter() - t0, partial=True)
+            text = text.replace("# Identification study on independent lab-like data (issue 11)",
+                                f"# The default fit on the {args.set} set (experiments/lab_datasets.py, issue 30)")
+            dio.write_text(out / f"operating_space_{args.set}.md", text)
+    print((out / f"operating_space_{args.set}.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
