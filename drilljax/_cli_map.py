@@ -18,6 +18,8 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+
+import numpy as np
 from pathlib import Path
 
 from drilljax.cli import EXIT_USAGE
@@ -68,7 +70,7 @@ def parse_axis(text: str, flag: str = "--x") -> tuple:
 
 
 def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, title: str | None = None,
-            metric: str = "stick_slip_severity"):
+            metric: str = "stick_slip_severity", starts=()):
     """Compute (or resume) a map and write ``out_dir``/map.csv, map.meta.json and map.png.
 
     Args:
@@ -78,6 +80,7 @@ def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, tit
       quiet: no progress bar.
       chunk_cells: cells per chunk (default by backend).
       title: figure title (default: the config's source and duration).
+      starts: other start kicks to run each cell from (``stability_map``'s ``starts``).
 
     Returns the map DataFrame. Raises ConfigError / MapResumeError before any compute.
     """
@@ -92,12 +95,12 @@ def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, tit
     writer = jax.process_index() == 0  # multi-host: process 0 writes, the others compute
     if not writer:
         return stability_map(config, x, y, chunk_cells=chunk_cells, out_csv=out_dir / "map.csv",
-                             progress=not quiet)
+                             progress=not quiet, starts=starts)
     # One writer per folder for the whole run: the CSV grows chunk by chunk, and two maps
     # appending to one file interleave their rows (outputs.OutputBusy names the holder).
     with outputs.folder_lock(out_dir):
         frame = stability_map(config, x, y, chunk_cells=chunk_cells, out_csv=out_dir / "map.csv",
-                              progress=not quiet)
+                              progress=not quiet, starts=starts)
         where = Path(config.source).name if config.source else f"variant {config.variant}"
         fig = plot_map(frame, x[0], y[0], title=title or f"{where}: {config.duration_s:g} s per cell, "
                        f"window from {config.window_start_s:g} s", metric=metric)
@@ -131,12 +134,17 @@ def _cmd_map(args) -> int:
         print(f"drilljax map: {problem}", file=sys.stderr)
         return EXIT_USAGE
     try:
+        starts = parse_starts(args.starts)
+    except AxisError as err:
+        print(f"drilljax map: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
         config = load_config(args.config, overrides=args.set)
         validate_grid(config, x, y)  # every refusal before the distributed runtime starts
         if args.distributed:
             _initialize_distributed(args)
         frame = run_map(config, x, y, Path(args.out), quiet=args.quiet, chunk_cells=args.chunk_cells,
-                        metric=args.metric)
+                        metric=args.metric, starts=starts)
     except (ConfigError, MapResumeError, OutputBusy) as err:
         print(f"drilljax map: {err}", file=sys.stderr)
         return EXIT_USAGE
@@ -151,7 +159,26 @@ def _cmd_map(args) -> int:
         print(f"wrote {out}/map.csv, map.png ({len(frame)} cells)")
     for regime, count in counts.items():
         print(f"  {regime:<24} {count:6d} cells")
+    if starts:
+        for motion, count in frame["settled_motion"].where(frame["fault"] == "", "fault").value_counts().items():
+            print(f"  settled motion {motion:<13} {count:6d} cells")
     return 0
+
+
+def parse_starts(text) -> tuple:
+    """``--starts P1,P2,...``: the start kicks (numerics.perturbation values), each finite and > -1."""
+    if not text:
+        return ()
+    values = []
+    for part in text.split(","):
+        try:
+            value = float(part)
+        except ValueError:
+            raise AxisError(f"--starts {text!r}: {part!r} is not a number") from None
+        if not (np.isfinite(value) and value > -1.0):
+            raise AxisError(f"--starts {text!r}: {part!r} must be a finite kick above -1 (V(0) = (1 + p) V0)")
+        values.append(value)
+    return tuple(values)
 
 
 def _distributed_argument_problem(args) -> str:
@@ -197,6 +224,10 @@ def add_map_command(subparsers) -> argparse.ArgumentParser:
                    help="y axis, e.g. operation.wob_n=30000:90000:25")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a config key (repeatable), e.g. --set numerics.duration_s=30")
+    p.add_argument("--starts", default=None, metavar="P1,P2,...",
+                   help="also run every cell from these start kicks (numerics.perturbation values, e.g. "
+                        "-0.5,0.1,0.3) and a twin kick, and mark the cells whose settled motion depends on the "
+                        "start: columns start_spread, twin_spread, settled_motion (unique | coexisting | chaotic)")
     p.add_argument("--out", default="out", help="output directory (default: out)")
     p.add_argument("--chunk-cells", type=int, default=None, metavar="N",
                    help="cells per chunk (default: 256 on CPU, 16384 on GPU)")

@@ -311,20 +311,29 @@ def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, stead
     from drilljax.config import Config, load_config
     from identification.data import TorqueCalibration, load_drilloff_series, load_drop_tests
     from identification.fitting import FitOptions, fit
-    from identification.regression import regress
+    from identification.regression import RegressionError, regress
 
     cfg = config if isinstance(config, Config) else load_config(config)
     dataset = (load_drilloff_series(drilloff, steady_start_s=steady_start_s,
                                     calibration=TorqueCalibration.from_config(cfg)) if drilloff else None)
     drops = load_drop_tests(drop) if drop else None
-    start, reg = {}, None
+    start, reg, start_note = {}, None, None
     if dataset is not None and len(dataset) >= 3:
-        reg = regress(dataset.summary_frame(), cfg.params.radius_m, cfg.params.wearflat_length_m)
-        start = {k: reg.parameters[k].value for k in ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu")}
+        try:
+            reg = regress(dataset.summary_frame(), cfg.params.radius_m, cfg.params.wearflat_length_m)
+            start = {k: reg.parameters[k].value for k in ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu")}
+        except RegressionError as err:
+            # Chattering or bouncing tests can bend the averages' lines (the rigid tool above ~1700 N):
+            # the fit then starts from the config's rock and excludes the chaotic tests itself.
+            start_note = f"the regression refused the averages ({err}); the fit starts from the config's rock"
+            if progress:
+                print(f"warning: {start_note}")
     options = options or FitOptions()
     if settle_s is not None:
         options = dataclasses.replace(options, settle_s=settle_s)
     result = fit(cfg, dataset, drops, free=free, start=start, options=options, progress=progress)
+    if start_note:
+        result.warnings.insert(0, start_note)
     payload = result.to_json_dict()
     payload["regression_start"] = {k: v for k, v in start.items()}
     measured = dataset.summary_frame() if dataset is not None else None

@@ -20,8 +20,13 @@ class FitOptions:
     loss_resolution: converged when a step changes 1/2 chi^2 (residuals in units of
       their sigmas) by less than this, up or down: the parameters then move by ~0.1
       standard errors, statistically nothing.
-    secant: "forward" (default): the secant Jacobian is (f(z + h e_k) - f(z))/h, p simulations per
-      test and iteration, f(z) being known; "central": (f(z + h e_k) - f(z - h e_k))/(2h), 2p. Every
+    secant: "robust" (default): both one-sided slopes, (f(z + h e_k) - f(z))/h and
+      (f(z) - f(z - h e_k))/h, 2p simulations per test and iteration; their mean where they agree
+      within half their sizes, else the gentler one. Where cycles coexist, a secant step can cross
+      the end of the record's cycle (a cliff of the loss), and that side's slope is then the jump
+      over h: on data/examples the one-sided secant from +2 % steps sent pass 1 across it ten times
+      running and ended at epsilon -6.4 %, R_d +12 %. "forward": (f(z + h e_k) - f(z))/h, p
+      simulations; "central": (f(z + h e_k) - f(z - h e_k))/(2h), 2p. Every
       test of the compliant tools' limit cycles needs the secant, and it is most of a fit's cost: on
       the 600 kN/m study's draw 1, 12 Jacobians of 6 tests took 1152 of ~1400 simulations (459 s).
       The one-sided slope's curvature error, ~h/2 relative, moves the Gauss-Newton steps, not the
@@ -114,6 +119,18 @@ class FitOptions:
       ends between epsilon +1 % and +3 % of the truth, beyond which every test jumps to another
       whose deflection spread is 28 % larger; a pass that stepped across ended there, at
       epsilon +20 %, k_s -45 %. inf: no check.
+    jacobian: the drill-off tests' Jacobians. "both" (default): the first pass twice from the start,
+      once with forward-mode tangents ("auto" below) and once with every test's Jacobian by the
+      secant (``secant``), and the fit goes on from the end with the lower 1/2 chi^2, with secants.
+      "auto": forward mode, and the secant where the tangent is non-finite or disagrees with the
+      secant by more than ``rough_tolerance`` at the start. "secant": every test by the secant.
+      Why both: neither derivative model is right everywhere where cycles coexist. Forward mode's
+      tangents are local, so its steps keep to the record's cycle, but over a window of the cycle
+      they also carry its phase: on the 600 kN/m study's draw 1 (experiments/lab_datasets.py) it
+      crept (0.004 in 1/2 chi^2 per step) and stopped at epsilon -3.2 %, k_s +11 % (1/2 chi^2
+      40.79 with the initial sigmas), where the secant went to within 0.1 % of the truth (39.65).
+      On data/examples the secant's steps of 2 % crossed the end of the record's cycle and stopped
+      at epsilon -6.4 % (57.7), where forward mode went to within 0.6 % (51 and below).
     lead_s: with ``start = "record"``, how long before the steady window the simulation starts
       [s]: the start's mismatch under wrong parameters decays in it, outside the comparison.
     """
@@ -122,7 +139,7 @@ class FitOptions:
     tolerance: float = 1e-7
     loss_resolution: float = 0.01
     secant_step: float = 0.02
-    secant: str = "forward"
+    secant: str = "robust"
     broyden: bool = False
     jacobian_limit: float = 1e3
     rough_tolerance: float = 0.3
@@ -139,14 +156,17 @@ class FitOptions:
     phase_span_s: float = 3.0
     start: str = "record"
     lead_s: float = 0.5
+    jacobian: str = "both"
     consistency: float = 1.0
 
     def __post_init__(self):
         if self.window_taper not in estimators.TAPERS:
             raise ValueError(f"FitOptions.window_taper = {self.window_taper!r}: expected one of "
                              f"{', '.join(estimators.TAPERS)}")
-        if self.secant not in ("forward", "central"):
-            raise ValueError(f"FitOptions.secant = {self.secant!r}: expected 'forward' or 'central'")
+        if self.secant not in ("forward", "central", "robust"):
+            raise ValueError(f"FitOptions.secant = {self.secant!r}: expected 'forward', 'central' or 'robust'")
+        if self.jacobian not in ("both", "secant", "auto"):
+            raise ValueError(f"FitOptions.jacobian = {self.jacobian!r}: expected 'both', 'secant' or 'auto'")
         if self.start not in ("record", "steady"):
             raise ValueError(f"FitOptions.start = {self.start!r}: expected 'record' or 'steady'")
         if not self.lead_s >= 0:

@@ -165,6 +165,8 @@ class FitProblem:
             self.value_fn, self.jac_fn = drilloff_functions(self.settings, self.harmonics, calibration, self.free)
         self.drop_data = [self._drop_target(d) for d in self.drops]
         self.secant_reason = {}  # test index -> why its Jacobian is a secant (kept for the whole fit)
+        if options.jacobian == "secant":
+            self.use_secants('FitOptions.jacobian = "secant"')
         self.simulations = 0  # drill-off test runs so far (the fit's cost, machine-independent)
         self._last_jacobian = None  # (state key, drilloff(z, jacobian=True)) of the last true Jacobian
         self._runs = {}  # z's bytes -> (features, the windows' spread, fault step) of every test at z
@@ -177,6 +179,10 @@ class FitProblem:
         self.sigma = self._initial_sigma()
 
     # -- targets
+    def use_secants(self, reason: str) -> None:
+        """Every drill-off test's Jacobian by the secant from now on, for ``reason``."""
+        self.secant_reason = {i: reason for i in range(len(self.tests))}
+
     def _drop_target(self, drop):
         # The drop is simulated on a grid of whole steps near the data's rate and read at
         # the recorded times (linear interpolation): jittered time stamps are used as
@@ -231,8 +237,9 @@ class FitProblem:
             value, _, fault = self._run(z)
             return value.copy(), None, fault.copy(), None
         n = len(self.tests)
-        secant_name = (f"secant (+-{self.options.secant_step:g} in log p)" if self.options.secant == "central"
-                       else f"secant (+{self.options.secant_step:g} in log p)")
+        secant_name = {"central": f"secant (+-{self.options.secant_step:g} in log p)",
+                       "robust": f"robust secant (+-{self.options.secant_step:g} in log p, the gentler side at a jump)",
+                       }.get(self.options.secant, f"secant (+{self.options.secant_step:g} in log p)")
         cheap = jacobian == "cheap" and self.rough_checked
         if len(self.secant_reason) == n:
             # Every test needs the secant: skip the forward-mode pass (the costlier
@@ -331,6 +338,16 @@ class FitProblem:
         if self.options.secant == "central":
             down = self._shifted(z, tests, -eye)
             jac = (up - down) / (2 * h)
+        elif self.options.secant == "robust":
+            # Both one-sided differences: where they agree (within half their sizes), the central one;
+            # where one is far steeper, the other. A step that crosses a cliff of the loss (the test's
+            # simulation switched to another coexisting cycle on that side) makes its side's slope
+            # the jump over h; the other side's is the branch's own.
+            value = np.asarray(value)[:, None, :]
+            forward, backward = (up - value) / h, (value - self._shifted(z, tests, -eye)) / h
+            agree = np.abs(forward - backward) <= 0.5 * (np.abs(forward) + np.abs(backward))
+            gentler = np.where(np.abs(forward) <= np.abs(backward), forward, backward)
+            jac = np.where(agree, 0.5 * (forward + backward), gentler)
         else:
             jac = (up - np.asarray(value)[:, None, :]) / h
         return np.transpose(jac, (0, 2, 1))

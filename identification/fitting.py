@@ -326,9 +326,27 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     z_start = np.asarray(z)
     excluded, notes = _exclude_chaotic_at_start(problem, z, options)
     warnings += notes
-    end = lm(z, label="pass 1 (initial residual sigmas)")
+    end = lm(z, label="pass 1 (initial residual sigmas" + (", forward-mode tangents)" if options.jacobian == "both"
+                                                             else ")"))
     stopping = [{"pass": "pass 1", "converged": end.converged, "steps": end.steps, "reason": end.reason}]
     history, converged, steps = list(end.losses), end.converged, end.steps
+    if options.jacobian == "both" and problem.tests:
+        # A second local search from the same start with the other derivative model, and the better end
+        # by the same loss: where cycles coexist, forward mode's local tangents keep to the record's
+        # cycle, while the secant follows the statistics' trend (FitOptions.jacobian).
+        problem.use_secants("the robust secant, the better of the two first passes (FitOptions.jacobian)")
+        other = lm(z, label="pass 1, again with secants", first=steps + 1)
+        stopping.append({"pass": "pass 1 with secants", "converged": other.converged, "steps": other.steps,
+                         "reason": other.reason})
+        losses = [0.5 * float(e.r @ e.r) for e in (end, other)]
+        say(f"first passes: 1/2 chi^2 {losses[0]:.6g} with forward-mode tangents, {losses[1]:.6g} with secants: "
+            f"going on from the {'secants' if losses[1] <= losses[0] else 'tangents'}' end, with secants")
+        steps += other.steps
+        if losses[1] <= losses[0]:
+            history, converged = history + list(other.losses), other.converged
+            end = other
+        else:
+            stopping[-1]["converged"] = True  # the search not taken does not decide convergence
     if options.step_correction and problem.tests:
         # The data are the dt -> 0 limit: take the integrator's step error out of the simulated
         # features (near the optimum, where it is evaluated once) before the second pass.

@@ -25,6 +25,12 @@ SUMMARY_KEYS = tuple(f for f in Summary._fields if f != "regime_code") + ("regim
 META_KEYS = ("variant", "duration_s", "window_start_s")
 EXTRA_KEYS = ("mse_pa", "fault")
 COLUMNS_AFTER_KEYS = SUMMARY_KEYS + META_KEYS + EXTRA_KEYS
+# With ``starts`` (drilljax map --starts): does the settled motion depend on the start?
+START_KEYS = ("start_spread", "twin_spread", "settled_motion")
+TWIN_KICK = 1e-6  # the twin run's change of the start kick
+CHAOTIC_TWIN_SPREAD = 1e-3  # a regular cell moves ~1e-6 x its sensitivity under the twin kick
+COEXISTING_START_SPREAD = 0.02  # window metrics 2 % apart between starts: another settled motion
+SETTLED_MOTIONS = ("unique", "coexisting", "chaotic")
 
 
 def _param_fields(variant: int) -> dict:
@@ -147,14 +153,35 @@ def validate_grid(config: Config, x, y) -> tuple:
     return base, (xkey, xs, xfield), (ykey, ys, yfield)
 
 
-def map_columns(xkey: str, ykey: str) -> list:
-    """map.csv columns: the swept keys in full, every summary.json key, mse_pa, fault."""
-    return [xkey, ykey, *COLUMNS_AFTER_KEYS]
+def map_columns(xkey: str, ykey: str, starts: bool = False) -> list:
+    """map.csv columns: the swept keys in full, every summary.json key, mse_pa, fault; with ``starts``
+    also :data:`START_KEYS`."""
+    return [xkey, ykey, *COLUMNS_AFTER_KEYS, *(START_KEYS if starts else ())]
 
 
 def map_metrics() -> tuple:
     """The map.csv columns a map can show as its heatmap (``drilljax map --metric``)."""
-    return tuple(k for k in SUMMARY_KEYS if k != "regime") + ("mse_pa",)
+    return tuple(k for k in SUMMARY_KEYS if k != "regime") + ("mse_pa", "start_spread", "twin_spread")
+
+
+def start_spread(reference, other) -> np.ndarray:
+    """How far the window metrics of ``other`` (a batch ``Summary``) are from ``reference``'s, per cell:
+    the largest of |d ROP|/|ROP|, |d wob_std|/max(wob_std, 1e-3 WOB) and, for the torsional and axial
+    severities, |d severity|/max(severity, 0.01). Shape (cells,)."""
+    a, b = reference, other
+    rop = np.abs(b.rop_m_s - a.rop_m_s) / np.maximum(np.abs(a.rop_m_s), 1e-300)
+    wob = np.abs(b.wob_std_n - a.wob_std_n) / np.maximum(a.wob_std_n, 1e-3 * np.abs(a.wob_n))
+    sev = [np.abs(getattr(b, k) - getattr(a, k)) / np.maximum(getattr(a, k), 0.01)
+           for k in ("stick_slip_severity", "axial_severity")]
+    return np.max(np.stack([rop, wob, *sev]), axis=0)
+
+
+def settled_motion(spread, twin) -> np.ndarray:
+    """``"chaotic"`` where the twin kick moves the metrics by more than :data:`CHAOTIC_TWIN_SPREAD`,
+    else ``"coexisting"`` where the starts' spread exceeds :data:`COEXISTING_START_SPREAD`, else
+    ``"unique"``; shape (cells,) of str."""
+    return np.where(twin > CHAOTIC_TWIN_SPREAD, "chaotic",
+                    np.where(spread > COEXISTING_START_SPREAD, "coexisting", "unique"))
 
 
 def map_grid(frame: pd.DataFrame, metric: str):

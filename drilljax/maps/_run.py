@@ -9,11 +9,12 @@ import numpy as np
 import pandas as pd
 
 from drilljax.config import Config
-from drilljax.maps._grid import map_columns, validate_grid
+from drilljax.maps._grid import TWIN_KICK, map_columns, settled_motion, start_spread, validate_grid
 from drilljax.maps._store import (
     MapResumeError,
     _append,
     _cell_rows,
+    _fmt,
     _fingerprint_record,
     _frame_from_text,
     _prepare_output,
@@ -30,7 +31,7 @@ DEFAULT_CHUNK_CELLS = {"map": 256, "vmap": 16384}
 
 def stability_map(config: Config, x, y, *, chunk_cells: Optional[int] = None, out_csv=None,
                   progress: bool = True, devices: Optional[int] = None, strategy: Optional[str] = None,
-                  on_chunk: Optional[Callable[[int, int], None]] = None) -> pd.DataFrame:
+                  on_chunk: Optional[Callable[[int, int], None]] = None, starts=()) -> pd.DataFrame:
     """Simulate every cell of a two-parameter grid and label its regime (SPEC §6).
 
     Args:
@@ -52,6 +53,13 @@ def stability_map(config: Config, x, y, *, chunk_cells: Optional[int] = None, ou
         (the GPU default); see ``drilljax._batch``.
       on_chunk: called as ``on_chunk(cells_done, cells_total)`` after each chunk
         is written (progress hooks; tests use it to simulate a crash).
+      starts: other start kicks (``numerics.perturbation`` values: V(0) = (1 + p) V0 on the lab rig,
+        Omega(0) = (1 + p) Omega_o on the field string) to run every cell from as well, plus a twin
+        of the configured kick changed by ``TWIN_KICK``. Adds the columns ``start_spread`` (the
+        largest relative distance of the window metrics between the configured start and the others,
+        ``drilljax.maps.start_spread``), ``twin_spread`` (the same under the twin kick) and
+        ``settled_motion`` (``unique``, ``coexisting`` where another start settles elsewhere, or
+        ``chaotic`` where the twin kick alone moves them). Costs len(starts) + 2 runs per cell.
 
     Multi-host: after ``jax.distributed.initialize()`` every process makes the
     same call; the chunks are sharded over all global devices and process 0
@@ -77,7 +85,8 @@ def stability_map(config: Config, x, y, *, chunk_cells: Optional[int] = None, ou
 
     base, (xkey, xs, xfield), (ykey, ys, yfield) = validate_grid(config, x, y)
     strategy = strategy or default_strategy()
-    columns = map_columns(xkey, ykey)
+    starts = tuple(float(k) for k in starts)
+    columns = map_columns(xkey, ykey, starts=bool(starts))
     nx, ny = len(xs), len(ys)
     n_cells = nx * ny
     n_dev = min(devices or len(jax.devices()), len(jax.devices()))
@@ -149,13 +158,27 @@ def stability_map(config: Config, x, y, *, chunk_cells: Optional[int] = None, ou
             stop = min(start + chunk, n_cells)
             idx = np.arange(start, start + chunk).clip(max=n_cells - 1)  # pad with the last cell
             params = cls(**{name: arr[idx[deal]] for name, arr in fields.items()})
-            summary, fault = simulate_batch(params, settings, summary_only=True, check=False,
-                                            devices=n_dev, strategy=strategy)
-            summary, fault = _fetch((summary, fault))
             keep = undeal[: stop - start]
-            summary, fault = jax.tree_util.tree_map(lambda a, k=keep: np.asarray(a)[k], (summary, fault))
+
+            def run(p):
+                summary, fault = simulate_batch(p, settings, summary_only=True, check=False, devices=n_dev,
+                                                strategy=strategy)
+                return jax.tree_util.tree_map(lambda a, k=keep: np.asarray(a)[k], _fetch((summary, fault)))
+
+            summary, fault = run(params)
             rows = _cell_rows(summary, fault, cell_x[start:stop], cell_y[start:stop],
                               fields["radius_m"][start:stop], fields["omega_rad_s"][start:stop], meta)
+            if starts:
+                kick = params.perturbation
+                others = [run(params._replace(perturbation=np.full_like(kick, k))) for k in starts]
+                twin, twin_fault = run(params._replace(perturbation=kick * (1 + TWIN_KICK) + TWIN_KICK))
+                spread = np.max([start_spread(summary, o) for o, _ in others], axis=0)
+                twin_spread = start_spread(summary, twin)
+                faulted = (fault.step >= 0) | (twin_fault.step >= 0) | np.any([f.step >= 0 for _, f in others],
+                                                                                  axis=0)
+                motion = settled_motion(spread, twin_spread)
+                for i, row in enumerate(rows):
+                    row += (["", "", ""] if faulted[i] else [_fmt(spread[i]), _fmt(twin_spread[i]), str(motion[i])])
             text = _rows_text(rows)
             if out_path is not None and writer:
                 _append(out_path, text)

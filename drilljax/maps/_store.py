@@ -75,10 +75,11 @@ def _frame_from_text(text: str, columns: list) -> pd.DataFrame:
     # (and deprecates the option); older pandas needs float_precision="round_trip".
     exact = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
     frame = pd.read_csv(_io.StringIO(text), **exact,
-                        dtype={"regime": str, "fault": str}, keep_default_na=False,
-                        na_values={c: [""] for c in columns if c not in ("regime", "fault")})
-    for col in ("regime", "fault"):
-        frame[col] = frame[col].fillna("").astype(str)
+                        dtype={"regime": str, "fault": str, "settled_motion": str}, keep_default_na=False,
+                        na_values={c: [""] for c in columns if c not in ("regime", "fault", "settled_motion")})
+    for col in ("regime", "fault", "settled_motion"):
+        if col in frame:
+            frame[col] = frame[col].fillna("").astype(str)
     frame["variant"] = frame["variant"].astype(int)
     return frame
 
