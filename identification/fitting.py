@@ -326,11 +326,11 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     z_start = np.asarray(z)
     excluded, notes = _exclude_chaotic_at_start(problem, z, options)
     warnings += notes
-    end = lm(z, label="pass 1 (initial residual sigmas" + (", forward-mode tangents)" if options.jacobian == "both"
-                                                             else ")"))
+    both = options.jacobian == "both" and bool(problem.tests)
+    end = lm(z, label="pass 1 (initial residual sigmas" + (", forward-mode tangents)" if both else ")"))
     stopping = [{"pass": "pass 1", "converged": end.converged, "steps": end.steps, "reason": end.reason}]
     history, converged, steps = list(end.losses), end.converged, end.steps
-    if options.jacobian == "both" and problem.tests:
+    if both:
         # A second local search from the same start with the other derivative model, and the better end
         # by the same loss: where cycles coexist, forward mode's local tangents keep to the record's
         # cycle, while the secant follows the statistics' trend (FitOptions.jacobian).

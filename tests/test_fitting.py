@@ -19,7 +19,7 @@ from identification.synthetic import SensorNoise, make_lab_dataset
 TRUE = {"rig.rack_pinion_ns_m": 190.0, "rig.seal_ns_m": 700.0, "rock.epsilon_pa": 1.1 * 116.729e6}
 # These unit tests fit short records that drilljax made from its own start: compare at the data's own
 # times (settle_s = 0). The default, settled comparison is tested on data from other starts below.
-SAME_START = FitOptions(settle_s=0.0, step_correction=False)  # drilljax's own data: same start, same dt
+SAME_START = FitOptions(start="steady", settle_s=0.0, step_correction=False)  # drilljax's own data: same start, same dt
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +87,7 @@ def test_simulated_sensors_reproduce_noise_free_data_at_the_truth(tmp_path, pres
         warnings.simplefilter("ignore")
         ds = load_drilloff_series(tmp_path / "drilloff.csv")
     free = ("epsilon_pa", "zeta")
-    problem = FitProblem(cfg, ds, None, free, FitOptions(settle_s=0.0),
+    problem = FitProblem(cfg, ds, None, free, FitOptions(start="steady", settle_s=0.0),
                        {n: float(getattr(cfg.params, n)) for n in free})
     value, _, _, _ = problem.drilloff(jax.numpy.zeros(2), jacobian=False)
     measured = problem.measured
@@ -165,7 +165,7 @@ def test_a_fitted_config_with_custom_tool_constants_fits_again(small_dataset):
         warnings.simplefilter("ignore")
         ds = load_drilloff_series(out / "drilloff.csv")
     custom = true.replace({"rig.tool": "custom", "rig.tool_stiffness_n_m": 700e3, "rig.tool_damping_ns_m": 2300.0})
-    options = FitOptions(max_iterations=2, settle_s=0.0, step_correction=False)
+    options = FitOptions(start="steady", max_iterations=2, settle_s=0.0, step_correction=False)
     result = fit(custom, ds, None, free=("epsilon_pa",), options=options, progress=False)
     assert result.fixed["tool_stiffness_n_m"] == 700e3
     assert result.fitted_config.params.tool_stiffness_n_m == 700e3
@@ -253,7 +253,7 @@ def test_runs_at_a_point_already_simulated_are_not_simulated_again(small_dataset
     assert runs == n
     problem.secant_reason = {i: "every test on the secant" for i in range(n)}
     _, jac, _, _ = problem.drilloff(z, jacobian=True)
-    assert problem.simulations - runs == n * z.size  # the secant's own runs only
+    assert problem.simulations - runs == 2 * n * z.size  # the robust secant's own runs only (both sides)
     assert np.all(np.isfinite(jac))
     runs = problem.simulations
     problem.measure_chaos(z)
@@ -279,7 +279,7 @@ def test_a_forward_derivative_that_disagrees_with_the_secant_marks_the_test_roug
     fresh.secant = lambda zz, tests, value: 3.0 * real(zz, tests, value)
     _, jac, _, methods = fresh.drilloff(z, jacobian=True)
     for i in smooth:
-        assert methods[i].startswith("secant") and "rough response" in methods[i]
+        assert "secant" in methods[i] and "rough response" in methods[i]
     assert len(fresh.secant_reason) == len(ds)
     # From then on every test is differenced directly (no forward-mode pass).
     fresh.jac_fn = None  # would fail if called
@@ -329,8 +329,8 @@ def test_the_shipped_examples_statistics_are_reproduced_at_the_truth():
     # data/examples is what `drilljax demo` fits: 6 tests of 12 s and 4 drops under
     # rig.weight_top_n, made by the independent reference (experiments/lab_reference.py,
     # explicit Euler at 2.5e-7 s) from its "lab" start with random kicks of 0.5-3 %. At the
-    # true parameters the fit's model (imex-switch at 1e-5 s, its own start, settled for
-    # settle_s, Hann-weighted windows, the loaders' estimators on both sides) must give the
+    # true parameters the fit's model (imex-switch at 1e-5 s, from each record's measured state,
+    # Hann-weighted windows, the loaders' estimators on both sides) must give the
     # data's statistics back: WOB, TOB and ROP to their integration error and noise, and the
     # axial spreads to the start-to-start scatter of a limit cycle touching the friction band
     # (a few %). A fit cannot be better than this. (The full fit of these data, 20 minutes on 2
@@ -357,7 +357,7 @@ def test_the_wob_deflection_rate_covariance_tells_the_tool_stiffness_from_its_da
 
     _, truth, ds, cfg = _shipped_examples()
     free = ("tool_stiffness_n_m", "tool_damping_ns_m")
-    problem = FitProblem(cfg, [ds[3]], None, free, FitOptions(),
+    problem = FitProblem(cfg, [ds[3]], None, free, FitOptions(start="steady"),
                          {name: truth[name] for name in free})
     h = 0.02
     base, k_up, r_up = (problem.drilloff(np.asarray(z), jacobian=False)[0][0] for z in ([0, 0], [h, 0], [0, h]))
@@ -383,7 +383,8 @@ def test_the_compared_statistics_do_not_depend_on_the_records_start(tmp_path):
             warnings.simplefilter("ignore")
             ds = load_drilloff_series(folder / "drilloff.csv", steady_start_s=5.0)
         free = ("epsilon_pa",)
-        problem = FitProblem(cfg, ds, None, free, FitOptions(settle_s=6.0), {"epsilon_pa": cfg.params.epsilon_pa})
+        problem = FitProblem(cfg, ds, None, free, FitOptions(start="steady", settle_s=6.0),
+                             {"epsilon_pa": cfg.params.epsilon_pa})
         value, _, _, _ = problem.drilloff(jax.numpy.zeros(1), jacobian=False)
         measured.append(problem.measured[0])
     simulated = value[0]
@@ -472,12 +473,13 @@ def test_the_beat_of_the_limit_cycle_is_in_the_sigmas(tmp_path):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             ds = load_drilloff_series(folder / "drilloff.csv", steady_start_s=9.0)
-        problem = FitProblem(cfg, ds, None, ("epsilon_pa",), FitOptions(), {"epsilon_pa": cfg.params.epsilon_pa})
+        problem = FitProblem(cfg, ds, None, ("epsilon_pa",), FitOptions(start="steady"),
+                             {"epsilon_pa": cfg.params.epsilon_pa})
         measured.append(problem.measured[0])
     scatter = problem.measure_chaos(jax.numpy.zeros(1)).phase[0]  # the beat's scatter at the start
     assert scatter[3] > 0.005 * measured[0][3]  # the beat moves a 3 s window's deflection spread
     assert np.all(np.abs(measured[0] - measured[1]) <= 3.0 * np.sqrt(2.0) * scatter)
-    single = FitProblem(cfg, ds, None, ("epsilon_pa",), dataclasses.replace(FitOptions(), phase_windows=1),
+    single = FitProblem(cfg, ds, None, ("epsilon_pa",), FitOptions(start="steady", phase_windows=1),
                       {"epsilon_pa": cfg.params.epsilon_pa})
     assert np.all(single.measure_chaos(jax.numpy.zeros(1)).phase == 0.0)
 
