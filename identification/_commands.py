@@ -168,23 +168,37 @@ def plot_fit(result, measured=None):
 
     if not result.tests:
         return _plot_drop_fit(result)
-    fig, axes = plt.subplots(2, 3, figsize=(15, 8.5))
+    axial = [("deflection_std_m", "tool deflection spread [µm]", 1e6),
+             ("head_vibration_std_m", "head vibration spread [µm]", 1e6),
+             ("wob_deflection_rate_cov_n_m_s", "cov(WOB, deflection rate) [N·mm/s]", 1e3)]
+    has_axial = any(f"measured_{feat}" in row for row in result.tests for feat, _, _ in axial)
+    fig, axes = plt.subplots(3 if has_axial else 2, 3, figsize=(15, 12.5 if has_axial else 8.5))
     panels = [("wob_n", "mean WOB [N]", 1.0), ("tob_nm", "mean TOB [N·m]", 1.0), ("rop_m_s", "ROP [mm/s]", 1e3)]
     weights = [row["applied_weight_n"] for row in result.tests]
+    coexisting = [row.get("settled_motion") == "coexisting" for row in result.tests]
     excluded = None
     if measured is not None and result.excluded:
         excluded = measured[measured["test_id"].isin(result.excluded)]
-    for ax, (feat, label, scale) in zip(axes[0], panels, strict=True):
-        meas = [row.get(f"measured_{feat}", np.nan) * scale for row in result.tests]
-        sim = [row.get(f"simulated_{feat}", np.nan) * scale for row in result.tests]
-        ax.plot(weights, meas, "o", label="measured")
-        ax.plot(weights, sim, "x", ms=9, label="simulated (fitted)")
-        if excluded is not None and len(excluded):
-            ax.plot(excluded["applied_weight_n"], excluded[feat] * scale, "o", mfc="none", mec="tab:red", ms=9,
-                    label="excluded (chaotic)")
-        ax.set_xlabel("total applied weight [N]")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
+    rows = [(axes[0], panels)] + ([(axes[2], axial)] if has_axial else [])
+    for row_axes, row_panels in rows:
+        for ax, (feat, label, scale) in zip(row_axes, row_panels, strict=True):
+            meas = np.asarray([row.get(f"measured_{feat}", np.nan) * scale for row in result.tests])
+            sim = np.asarray([row.get(f"simulated_{feat}", np.nan) * scale for row in result.tests])
+            ax.plot(weights, meas, "o", label="measured")
+            ax.plot(weights, sim, "x", ms=9, label="simulated (fitted)")
+            if any(coexisting):
+                w = np.asarray(weights)[coexisting]
+                ax.plot(w, meas[coexisting], "s", mfc="none", mec="tab:purple", ms=11,
+                        label="another cycle coexists (steady start)")
+            if excluded is not None and len(excluded) and feat in excluded:
+                ax.plot(excluded["applied_weight_n"], excluded[feat] * scale, "o", mfc="none", mec="tab:red",
+                        ms=9, label="excluded (chaotic)")
+            for wx, m, row in zip(weights, meas, result.tests, strict=True):
+                if np.isfinite(m):
+                    ax.annotate(row["test_id"], (wx, m), fontsize=6, xytext=(3, 3), textcoords="offset points")
+            ax.set_xlabel("total applied weight [N]")
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=8)
     ax = axes[1][0]
     for feat, label, _ in panels:
@@ -303,7 +317,8 @@ def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, stead
             settle_s=None, progress=True, options=None):
     """Load the data, start from the regression, fit, and write fit.json, fitted.toml, fit.png.
 
-    ``options``: a ``FitOptions`` (default: the defaults, with ``settle_s`` if given).
+    ``options``: a ``FitOptions`` (default: the defaults; ``settle_s``, if given, selects the steady
+    start, ``FitOptions.start = "steady"``, settled for that long).
 
     Returns (FitResult, RegressionResult or None).
     """
@@ -329,8 +344,8 @@ def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, stead
             if progress:
                 print(f"warning: {start_note}")
     options = options or FitOptions()
-    if settle_s is not None:
-        options = dataclasses.replace(options, settle_s=settle_s)
+    if settle_s is not None:  # settling is the steady start's (a record start needs none)
+        options = dataclasses.replace(options, settle_s=settle_s, start="steady")
     result = fit(cfg, dataset, drops, free=free, start=start, options=options, progress=progress)
     if start_note:
         result.warnings.insert(0, start_note)
@@ -405,9 +420,9 @@ def add_fit_command(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--steady-start-s", type=float, default=None, metavar="S",
                    help="start of the steady part [s] for every test (default: detected)")
     p.add_argument("--settle-s", type=_non_negative_seconds, default=None, metavar="S",
-                   help="least simulated time before the compared stretch [s] (default: 6, the "
-                        "limit-cycle settling of the Table 5.2 tools; 0 only for data simulated "
-                        "from drilljax's own start)")
+                   help="simulate every test from drilljax's steady start, settled for S seconds before "
+                        "the compared stretch, instead of from its record's measured state (the default; "
+                        "docs/identification.md); 0 only for data simulated from drilljax's own start")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a config key (repeatable), e.g. --set numerics.dt_s=5e-6")
     p.add_argument("--quiet", action="store_true", help="no iteration log")

@@ -65,6 +65,7 @@ Standard errors: the larger of two, per parameter (both are reported).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from typing import Optional
@@ -288,6 +289,44 @@ def _drop_unresolved(problem, relative, limit: float) -> list:
             f"dt and dt/2 (FitOptions.unresolved_limit): " + "; ".join(parts)]
 
 
+COEXISTING_LIMIT = 0.02  # the steady start's window features this far (relative) from the record start's
+
+
+def _settled_motion_rows(problem: FitProblem, z, info, rows: list, options: FitOptions) -> list:
+    """Which settled motion each test's simulation is on, written into its report row.
+
+    At the optimum every test is also simulated from drilljax's steady start (settled for
+    ``settle_s``, windows over the beat) and its ROP and axial features compared with those of the
+    run from the record's state: ``steady_start_difference`` (the largest relative difference) and
+    ``settled_motion``: "unique" where they agree within :data:`COEXISTING_LIMIT`, else
+    "coexisting" (the record's cycle is not the one the steady start reaches: another coexists).
+    Returns the warnings (one naming the coexisting tests)."""
+    if not problem.tests or options.start != "record":
+        return []
+    start = {name: float(v) for name, v in zip(problem.free, np.asarray(problem.reference), strict=True)}
+    steady = FitProblem(problem.config, problem.tests, None, problem.free,
+                        dataclasses.replace(options, start="steady"), start)
+    steady.mask = problem.mask
+    other, _, _, _ = steady.drilloff(np.asarray(z), jacobian=False)
+    problem.simulations += steady.simulations * 2  # each run about twice the record start's length
+    here = np.asarray(info["value"]) + problem.step_bias  # the runs' own features (no step correction)
+    compared = problem.mask.copy()
+    compared[:, :2] = False  # WOB and TOB: set by the weights, the same on every cycle
+    relative = np.where(compared, np.abs(other - here) / np.maximum(np.abs(here), 1e-300), 0.0)
+    coexisting = []
+    for i, row in enumerate(rows):
+        difference = float(np.max(relative[i]))
+        row["steady_start_difference"] = difference
+        row["settled_motion"] = "coexisting" if difference > COEXISTING_LIMIT else "unique"
+        if difference > COEXISTING_LIMIT and row.get("test_id") is not None:
+            coexisting.append(f"{row['test_id']} ({difference:.1%})")
+    if not coexisting:
+        return []
+    return ["coexisting cycles: from drilljax's steady start the settled motion of "
+            + ", ".join(coexisting) + " differs from the record's (ROP or axial features); each test was "
+            "simulated from its record's measured state, on the record's cycle (FitOptions.start)"]
+
+
 def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start: Optional[dict] = None,
         options: FitOptions = FitOptions(), progress: bool = True) -> FitResult:
     """Fit the free parameters of a variant-2 config to drill-off and drop-test data.
@@ -401,6 +440,7 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     tests, drop_rows, drop_curves, notes = record_rows(problem, end.info, rough, config.params, options.secant,
                                                        options.secant_step)
     warnings += notes
+    warnings += _settled_motion_rows(problem, z, end.info, tests, options)
     if not converged:
         warnings.append("not converged: " + "; ".join(f"{p['pass']} stopped at {p['reason']}" for p in stopping
                                                          if not p["converged"]))
