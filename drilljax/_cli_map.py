@@ -18,9 +18,9 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
-from pathlib import Path
 
 from drilljax.cli import EXIT_USAGE
 

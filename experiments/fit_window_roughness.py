@@ -56,8 +56,8 @@ def scan(data_dir: Path, true, start_s, taper: str, z: np.ndarray):
         dataset = load_drilloff_series(data_dir / "drilloff.csv", steady_start_s=start_s)
     # The records are drilljax's own, from its own start: compare at their own times (settle_s 0),
     # so the scan sees the window's effect alone.
-    problem = FitProblem(true, dataset, None, ("epsilon_pa",), FitOptions(window_taper=taper, settle_s=0.0),
-                       {"epsilon_pa": float(true.params.epsilon_pa)})
+    options = FitOptions(window_taper=taper, start="steady", settle_s=0.0)
+    problem = FitProblem(true, dataset, None, ("epsilon_pa",), options, {"epsilon_pa": float(true.params.epsilon_pa)})
     values = np.stack([problem.drilloff(jnp.asarray([zi]), jacobian=False)[0] for zi in z])
     return list(dataset), values
 

@@ -8,7 +8,10 @@ the per-parameter rows (truth, fit, standard error, error/SE, covered, converged
     python experiments/lab_datasets.py --set holdout            # the data (seconds per draw)
     python experiments/operating_space_study.py --set holdout [--tools T] [--draws 1,2] [--out results]
 
-Writes ``OUT/operating_space_<set>.csv`` and ``.md`` (the study's summary table), after every fit.
+Writes ``OUT/operating_space_<set>.csv`` and ``.md`` (the study's summary table) and
+``OUT/operating_space_<set>_tests.csv`` (per test: its operating point, whether the fit excluded it,
+the settled motion its record is on against drilljax's steady start, measured and simulated
+features), after every fit.
 The holdout is fitted once, with the fit as it is at the end of the tuning on the study's draws;
 its numbers are reported beside the study's, not tuned on.
 """
@@ -32,6 +35,22 @@ from experiments.identification_study import identify, summary_markdown
 from experiments.lab_datasets import SIZE, TOOLS, dataset_folder
 
 
+def _test_rows(set_name: str, tool: str, draw: int, folder: Path) -> list:
+    """The per-test rows of a draw's fit.json (none where the fit refused)."""
+    try:
+        result = json.loads((folder / "fit" / "fit.json").read_text())
+    except (OSError, ValueError):
+        return []
+    keep = ("test_id", "applied_weight_n", "omega_rad_s", "bhp_psi", "excluded", "settled_motion",
+            "steady_start_difference", "steady_start_s")
+    rows = []
+    for row in result.get("tests", []):
+        record = {"set": set_name, "tool": tool, "draw": draw, **{k: row.get(k) for k in keep}}
+        record.update({k: v for k, v in row.items() if k.startswith(("measured_", "simulated_"))})
+        rows.append(record)
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--set", required=True, choices=("study", "holdout"))
@@ -44,7 +63,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     tools = args.tools.split(",")
     draws = [int(d) for d in args.draws.split(",")]
-    rows, t0 = [], time.perf_counter()
+    rows, tests, t0 = [], [], time.perf_counter()
     size = {**SIZE, "fit_options": None}
     for draw in draws:  # draw-major: a run stopped early has whole draws of every tool
         for tool in tools:
@@ -61,6 +80,8 @@ def main(argv=None) -> int:
                      f"converged {r0.get('converged')}: "
                      + ", ".join(f"{r['parameter']} {r['fit_error_pct']:+.2f} % ({r['fit_error_in_stderr']:+.1f} SE)"
                                  for r in new)), flush=True)
+            tests += _test_rows(args.set, tool, draw, folder)
+            dio.write_csv(out / f"operating_space_{args.set}_tests.csv", pd.DataFrame(tests))
             frame = pd.DataFrame(rows)
             dio.write_csv(out / f"operating_space_{args.set}.csv", frame)
             text = summary_markdown(frame, size, time.perf_counter() - t0, partial=True)
