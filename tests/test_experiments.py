@@ -7,6 +7,7 @@ the CSV and PNG files it documents (non-empty, readable) and records its runtime
 """
 
 import importlib
+import json
 import sys
 from pathlib import Path
 
@@ -160,3 +161,30 @@ def test_the_shipped_example_truth_is_what_make_example_data_writes(tmp_path):
         assert a.keys() == b.keys()
         for k, v in a.items():
             assert v == (b[k] if isinstance(v, str) else pytest.approx(b[k], rel=1e-6)), k
+
+
+def test_lab_datasets_study_and_holdout_are_drawn_apart(tmp_path):
+    """experiments/lab_datasets.py: SPEC §5 files with per-test speeds and pressures, the nominal rig (not the
+    truth) as the user's config, and the study's and the holdout's draws from separate seed streams."""
+    from drilljax.config import load_config
+    from experiments import lab_datasets
+    from identification.data import load_drilloff_series, load_drop_tests
+
+    study = lab_datasets.draw_design("study", "single-300kN/m", 1)
+    holdout = lab_datasets.draw_design("holdout", "single-300kN/m", 1)
+    assert study == lab_datasets.draw_design("study", "single-300kN/m", 1)  # reproducible
+    assert study["truth"] != holdout["truth"] and study["tests"] != holdout["tests"]
+    speeds = [t["omega_rad_s"] for t in study["tests"]]
+    assert min(speeds) < 26.5 < 28.5 < max(speeds)  # a low and a high speed in every draw
+    assert all(-0.5 <= t["kick"] <= 0.3 for t in study["tests"])
+    assert lab_datasets.main(["--set", "study", "--quick", "--tools", "single-300kN/m", "--draws", "1",
+                              "--out", str(tmp_path)]) == 0
+    folder = lab_datasets.dataset_folder(tmp_path, "single-300kN/m", 1)
+    manifest = pd.read_csv(folder / "drilloff.csv")
+    assert len(manifest) == 2 and manifest.omega_rad_s.nunique() == 2
+    with pytest.warns(Warning):
+        load_drilloff_series(folder / "drilloff.csv")  # 1 s records: the loader warns they may not be steady
+    assert len(load_drop_tests(folder / "drops.csv")) == 4
+    truth = json.loads((folder / "truth.json").read_text())
+    rig = load_config(folder / "rig.toml")
+    assert rig.params.tool_stiffness_n_m != truth["parameters"]["tool_stiffness_n_m"]  # nominal, not the truth
