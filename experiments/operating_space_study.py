@@ -34,6 +34,29 @@ import drilljax.outputs as dio
 from experiments.identification_study import identify, summary_markdown
 from experiments.lab_datasets import SIZE, TOOLS, dataset_folder
 
+GROUPS = {"rock": ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu"), "k_s": ("tool_stiffness_n_m",),
+          "R_d": ("tool_damping_ns_m",), "R_rp, R_seal": ("rack_pinion_ns_m", "seal_ns_m")}
+
+
+def side_by_side(frames: dict) -> str:
+    """One markdown table per set and tool: the largest |error| per parameter group, the coverage of the
+    standard errors, convergence, refusals, fit time (median, worst) and simulations (median)."""
+    lines = ["| set | tool | draws | rock | k_s | R_d | R_rp, R_seal | abs(error) ≤ 2 SE | converged | refused "
+             "| time median / worst [s] | simulations median |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name, frame in frames.items():
+        for tool, g in frame.groupby("tool", sort=False):
+            per_draw = g.groupby("seed").first()
+            cells = []
+            for params in GROUPS.values():
+                e = g[g.parameter.isin(params)].fit_error_pct.abs()
+                cells.append(f"{e.max():.2f} %" if len(e) and e.notna().any() else "—")
+            ran = g[~g.refused]
+            lines.append(f"| {name} | {tool} | {per_draw.shape[0]} | " + " | ".join(cells)
+                         + f" | {int(ran.covered.sum())}/{len(ran)} | {int(per_draw.converged.sum())}/{len(per_draw)} "
+                         f"| {int(per_draw.refused.sum())} | {per_draw.fit_seconds.median():.0f} / "
+                         f"{per_draw.fit_seconds.max():.0f} | {per_draw.fit_simulations.median():.0f} |")
+    return "\n".join(lines) + "\n"
+
 
 def _test_rows(set_name: str, tool: str, draw: int, folder: Path) -> list:
     """The per-test rows of a draw's fit.json (none where the fit refused)."""
@@ -53,12 +76,26 @@ def _test_rows(set_name: str, tool: str, draw: int, folder: Path) -> list:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--set", required=True, choices=("study", "holdout"))
+    ap.add_argument("--set", default=None, choices=("study", "holdout"))
     ap.add_argument("--tools", default=",".join(TOOLS))
     ap.add_argument("--draws", default="1,2,3,4,5")
     ap.add_argument("--data", default=None, help="default: results/lab_datasets/SET")
     ap.add_argument("--out", default="results")
+    ap.add_argument("--side-by-side", action="store_true",
+                    help="only print the study's and the holdout's tables side by side from OUT's CSVs")
     args = ap.parse_args(argv)
+    if args.side_by_side:
+        frames = {}
+        for name in ("study", "holdout"):
+            path = Path(args.out) / f"operating_space_{name}.csv"
+            if path.exists():
+                frames[name] = pd.read_csv(path, keep_default_na=False, na_values=[""])
+        text = side_by_side(frames)
+        dio.write_text(Path(args.out) / "operating_space_side_by_side.md", text)
+        print(text)
+        return 0
+    if args.set is None:
+        ap.error("--set is required (or --side-by-side)")
     data = Path(args.data or Path("results") / "lab_datasets" / args.set)
     out = Path(args.out)
     tools = args.tools.split(",")

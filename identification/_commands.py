@@ -279,8 +279,9 @@ def _result_panel(ax, result):
     inset.grid(alpha=0.3)
 
 
-def _tests_table(frame, fit_rows=None, excluded=()):
-    """Per test: the steady window, the reduced (measured) averages and, for a fit, the simulated ones."""
+def _tests_table(frame, fit_rows=None, excluded=(), reasons=None):
+    """Per test: the steady window, the reduced (measured) averages and, for a fit, the simulated ones,
+    whether the fit excluded the test and why."""
     import pandas as pd
 
     table = frame.copy()
@@ -288,6 +289,7 @@ def _tests_table(frame, fit_rows=None, excluded=()):
         sim = pd.DataFrame(fit_rows).drop(columns=["applied_weight_n"], errors="ignore")
         table = table.merge(sim, on="test_id", how="left")
         table["excluded"] = table["test_id"].isin(list(excluded))
+        table["excluded_reason"] = [(reasons or {}).get(t, "") for t in table["test_id"]]
     return table
 
 
@@ -352,7 +354,8 @@ def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, stead
     payload = result.to_json_dict()
     payload["regression_start"] = {k: v for k, v in start.items()}
     measured = dataset.summary_frame() if dataset is not None else None
-    tests = _tests_table(measured, result.tests, result.excluded) if measured is not None else None
+    tests = (_tests_table(measured, result.tests, result.excluded, result.exclusions) if measured is not None
+             else None)
     if tests is not None:
         payload["tests"] = _records(tests)
     png = _render_png(plot_fit(result, measured))

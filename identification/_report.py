@@ -40,6 +40,7 @@ class FitResult:
     simulations: int = 0  # drill-off test runs the fit took (at its dt; a forward-mode run counts once)
     stopping: list = dataclasses.field(default_factory=list)  # per pass: {"pass", "converged", "steps", "reason"}
     simulation_start: str = "record"  # FitOptions.start: where each test's simulation started
+    exclusions: dict = dataclasses.field(default_factory=dict)  # excluded test id -> why
 
     def to_frame(self):
         """The free parameters as a DataFrame: index ``parameter``, columns value, stderr, start,
@@ -70,6 +71,7 @@ class FitResult:
             "reliable": self.reliable,
             "stopping": self.stopping,
             "simulation_start": self.simulation_start,
+            "exclusions": self.exclusions,
         }
 
 

@@ -365,6 +365,10 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     z_start = np.asarray(z)
     excluded, notes = _exclude_chaotic_at_start(problem, z, options)
     warnings += notes
+    # Why each excluded test is out (fit.json's ``exclusions``): chaotic records cannot be matched by
+    # one simulated window, so they are left out rather than compared with an ensemble.
+    reasons = {tid: "chaotic at the start: its window means from the record's state move under a 1e-6 and a "
+                    "1e-7 change of the kick alike" for tid in excluded}
     both = options.jacobian == "both" and bool(problem.tests)
     end = lm(z, label="pass 1 (initial residual sigmas" + (", forward-mode tangents)" if both else ")"))
     stopping = [{"pass": "pass 1", "converged": end.converged, "steps": end.steps, "reason": end.reason}]
@@ -412,6 +416,7 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
             break
         problem.mask[chaotic] = False
         excluded += late
+        reasons.update({tid: "chaotic at the optimum (twin runs from the record's state)" for tid in late})
         warnings.append(f"tests {', '.join(late)} excluded at the optimum and the fit repeated without them: "
                         f"chaotic there (window means move by up to {worst:.1e} under a 1e-6 "
                         "change of the start kick)" + _friction_band_advice(config))
@@ -449,5 +454,5 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                      iterations=steps, tests=tests, drops=drop_rows, warnings=warnings,
                      fitted_config=fitted_config(config, fitted, problem.tests), drop_curves=drop_curves,
                      excluded=excluded, rough_tests=rough_tests, second_pass_start=second_pass,
-                     simulations=problem.simulations, stopping=stopping,
+                     simulations=problem.simulations, stopping=stopping, exclusions=reasons,
                      simulation_start=options.start)

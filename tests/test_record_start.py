@@ -144,3 +144,29 @@ def test_lm_does_not_step_across_a_jump():
     assert float(leaping.z[0]) > 1.0
     kept = levenberg_marquardt(evaluate, jnp.zeros(1), consistency=0.5, **options)
     assert float(kept.z[0]) < 1.0
+
+
+def test_the_fit_from_the_records_state_reproduces_drilljax_s_own_record(tmp_path):
+    """On a noise-free record of drilljax's own run (its integrator, its dt), the features simulated from
+    the record's measured state at the true parameters are the record's: the start's reconstruction
+    (Omega, V, deflection, the rock surface) is all that differs."""
+    import warnings
+
+    from identification.data import load_drilloff_series
+    from identification.fitting import FitProblem
+    from identification.synthetic import SensorNoise, make_lab_dataset
+
+    cfg = preset_config("lab-single-strong", operation__omega_rad_s=25.0)
+    make_lab_dataset(cfg, tmp_path, applied_weights_n=[1500.0, 2000.0], duration_s=8.0, perturbation=0.03,
+                     noise=SensorNoise.none(), progress=False, drop_kinds=())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = load_drilloff_series(tmp_path / "drilloff.csv", steady_start_s=6.0)  # on the settled cycle
+    problem = FitProblem(cfg, ds, None, ("epsilon_pa",), FitOptions(), {"epsilon_pa": cfg.params.epsilon_pa})
+    seconds = problem.settings.n_samples * problem.settings.save_every * problem.settings.dt_s
+    assert seconds == pytest.approx(2.5, abs=0.01)  # the steady 2 s and the 0.5 s lead
+    value, _, fault, _ = problem.drilloff(jnp.zeros(1), jacobian=False)
+    assert np.all(np.asarray(fault) < 0)
+    relative = np.abs(value / problem.measured - 1)
+    assert np.all(relative[:, :3] < 1e-3), relative  # WOB, TOB, ROP
+    assert np.all(relative[:, 3:][problem.mask[:, 3:]] < 2e-2), relative
