@@ -105,7 +105,9 @@ def record_rows(problem, info, rough, params, secant_kind: str, secant_step: flo
             if int(info["fault"][i]) >= 0:
                 warnings.append(f"test {t.test_id}: the simulation faulted (see drilljax simulate)")
             tests.append(row)
-        on_secant = [t["test_id"] for t in tests if t["jacobian"] != "forward-mode"]
+        # Secants chosen by FitOptions.jacobian are the design, not a finding about the test.
+        on_secant = [t["test_id"] for t in tests
+                     if t["jacobian"] != "forward-mode" and "FitOptions.jacobian" not in t["jacobian"]]
         if on_secant:
             warnings.append(f"tests {', '.join(on_secant)}: forward-mode derivatives are not the trend a fit needs "
                             "(non-finite, or rough where the bit's axial velocity passes through the friction "
