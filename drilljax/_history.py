@@ -30,6 +30,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
 
@@ -146,8 +147,6 @@ def history_from_path(theta, u, history_cells: int, blades: int, *, surface: boo
     sector forward (``ValueError`` otherwise). Backward motion is handled as the forward
     envelope: an angle is taken where the running maximum of theta first reached it.
     """
-    import numpy as np
-
     theta = np.asarray(theta, np.float64)
     u = np.asarray(u, np.float64)
     theta = theta - theta[-1]

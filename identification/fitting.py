@@ -22,27 +22,28 @@ rig's own weights (SPEC §5: W_top the drop's manifest ``weight_n`` if given, el
 ``rig.weight_top_n``; never the drilling load ``operation.applied_weight_n``). The
 simulated features come from the simulated series sampled like the data (the same
 sampling step, WOB and current averaged over each sample interval as a DAQ does; each
-test's data are compared over their own steady window, the simulation over windows as long
-after ``FitOptions.settle_s`` of settling, averaged over ``FitOptions.phase_windows`` shifted
-across ``phase_span_s`` (the limit cycle's amplitude beats slowly), so that neither start
-matters, their scatter flooring each residual's sigma; Hann-
-weighted on both sides so that the phase of a limit cycle at the window's edges does not
-leak into the features: ``FitOptions.window_taper``; the "measured" values in the report
-are therefore these weighted averages, not the loader's flat ones) and reduced by the
-loaders' own estimators (``identification.estimators``: ROP with the 1x-6x angle
-harmonics fitted out, TOB by eq. B.4 from the RMS current where the data give current),
-so every estimator bias is the same on both sides and cancels.
+test's data are compared over their own steady window. Each test is simulated from its
+record's own measured state ``FitOptions.lead_s`` before that window
+(``FitOptions.start = "record"``, :mod:`identification._record_start`), so that it runs on the
+cycle the record is on where several coexist, and its window lines up with the record's in time;
+with ``start = "steady"`` it starts from drilljax's steady state, settles for
+``FitOptions.settle_s`` and is averaged over ``FitOptions.phase_windows`` shifted windows. Both
+sides are Hann-weighted (``FitOptions.window_taper``; the "measured" values in the report are
+these weighted averages, not the loader's flat ones) and reduced by the loaders' own estimators
+(``identification.estimators``: ROP with the 1x-6x angle harmonics fitted out, TOB by eq. B.4
+from the RMS current where the data give current), so every estimator bias is the same on both
+sides and cancels.
 
-Jacobians: forward mode (``jax.jacfwd`` of each test's features with respect to
-z, memory independent of the simulated time). Where the bit loses contact
-(V or Omega through zero), explicit Euler steps through the c1 = -2e5 sigmoid band
-and the pathwise derivative is meaningless (non-finite or absurdly large; see the
-README). Such a test is flagged and its Jacobian is taken as a secant over
-a finite step (``FitOptions.secant_step`` in z, i.e. a few percent in the
-parameters), which averages over the fast switching. Which test used which is
-reported; nothing is silent.
+Passes: Levenberg-Marquardt (:func:`levenberg_marquardt`), which rejects a step whose residuals
+jump off the Gauss-Newton prediction (``FitOptions.consistency``: the loss has cliffs where a
+coexisting cycle ends). The first pass runs twice from the start (``FitOptions.jacobian =
+"both"``): with forward-mode tangents (``jax.jacfwd``, memory independent of the simulated time;
+a secant where the tangent is non-finite or disagrees with the secant) and with robust secants
+(``FitOptions.secant = "robust"``: both one-sided slopes over ``secant_step``, the gentler at a
+jump); the fit goes on from the end with the lower 1/2 chi^2, with secants. Which test used which
+Jacobian is reported; nothing is silent.
 
-Chaos: twin runs with the start kick changed by 1e-6 and by 1e-7 measure how much
+Chaos: twin runs (from the record's state) with the start kick changed by 1e-6 and by 1e-7 measure how much
 each test's features depend on the start. That spread is added to the residual
 sigmas; a test whose spread exceeds ``chaos_limit`` and does not shrink with the
 kick is chaotic and excluded, at the start or at the optimum (then the fit is repeated
@@ -59,8 +60,11 @@ Standard errors: the larger of two, per parameter (both are reported).
   moves when one drill-off or drop test is left out. Gauss-Newton takes every residual as
   independent; a record's residuals share its model error (a drop's 1e5 samples, a test's
   beat phase and what the integrator and the model leave out), which the fit absorbs into
-  the parameters, most into those the data pin weakly (k_s, R_d). On the 600 kN/m study's
-  draw 3 under imex-switch, k_s is +0.67 % off at 9.8 standard errors, jackknife included (docs/identification.md).
+  the parameters, most into those the data pin weakly (k_s, R_d).
+
+At the end every test is also run from drilljax's steady start, and a test whose ROP or axial
+features differ by more than ``COEXISTING_LIMIT`` is reported ``coexisting``
+(:func:`_settled_motion_rows`).
 """
 
 from __future__ import annotations
@@ -308,7 +312,7 @@ def _settled_motion_rows(problem: FitProblem, z, info, rows: list, options: FitO
                         dataclasses.replace(options, start="steady"), start)
     steady.mask = problem.mask
     other, _, _, _ = steady.drilloff(np.asarray(z), jacobian=False)
-    problem.simulations += steady.simulations * 2  # each run about twice the record start's length
+    problem.simulations += steady.simulations
     here = np.asarray(info["value"]) + problem.step_bias  # the runs' own features (no step correction)
     compared = problem.mask.copy()
     compared[:, :2] = False  # WOB and TOB: set by the weights, the same on every cycle
@@ -332,10 +336,12 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     """Fit the free parameters of a variant-2 config to drill-off and drop-test data.
 
     The stages: the start (of two candidates, the better fit); twin runs for chaos and the beat's
-    scatter; Levenberg-Marquardt with the initial sigmas; the integrator's step error taken out;
-    a second pass with each residual group's sigma from its residuals; a chaos check at the
-    optimum (tests chaotic there are left out and the pass repeated, once); the roughness into
-    the sigmas; the Gauss-Newton and jackknife standard errors; the report.
+    scatter; Levenberg-Marquardt with the initial sigmas (twice, with tangents and with secants,
+    the better end kept: ``FitOptions.jacobian``); the integrator's step error taken out; a second
+    pass with each residual group's sigma from its residuals; a chaos check at the optimum (tests
+    chaotic there are left out and the pass repeated, once); the roughness into the sigmas; the
+    Gauss-Newton and jackknife standard errors; each test's settled motion against the steady
+    start; the report.
 
     Args:
       config: the rig ``Config`` (variant 2): known constants and the starting values
