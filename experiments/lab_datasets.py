@@ -49,8 +49,9 @@ from identification.synthetic import SAMPLE_RATE_HZ, SensorNoise
 
 ROCK = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu")
 
-# Seed streams: the study's and the holdout's draws never share a generator state.
-SETS = {"study": 3001, "holdout": 9001}
+# Seed streams: the sets' draws never share a generator state. "holdout" was fitted once and then
+# read to diagnose its two misses (2026-12-24), so it is tuning data now; "holdout2" is the fresh one.
+SETS = {"study": 3001, "holdout": 9001, "holdout2": 9002}
 
 TOOLS = {
     # preset the user gives; the truth's tool (k_s range, R_d range) and the weights' range [N]

@@ -7,6 +7,7 @@ the per-parameter rows (truth, fit, standard error, error/SE, covered, converged
 
     python experiments/lab_datasets.py --set holdout            # the data (seconds per draw)
     python experiments/operating_space_study.py --set holdout [--tools T] [--draws 1,2] [--out results]
+    python experiments/operating_space_study.py --set holdout --merge DIR1 DIR2    # runs side by side
 
 Writes ``OUT/operating_space_<set>.csv`` and ``.md`` (the study's summary table) and
 ``OUT/operating_space_<set>_tests.csv`` (per test: its operating point, whether the fit excluded it,
@@ -32,7 +33,7 @@ import pandas as pd
 
 import drilljax.outputs as dio
 from experiments.identification_study import identify, summary_markdown
-from experiments.lab_datasets import SIZE, TOOLS, dataset_folder
+from experiments.lab_datasets import SETS, SIZE, TOOLS, dataset_folder
 
 GROUPS = {"rock": ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu"), "k_s": ("tool_stiffness_n_m",),
           "R_d": ("tool_damping_ns_m",), "R_rp, R_seal": ("rack_pinion_ns_m", "seal_ns_m")}
@@ -74,19 +75,40 @@ def _test_rows(set_name: str, tool: str, draw: int, folder: Path) -> list:
     return rows
 
 
+def _titled(text: str, set_name: str) -> str:
+    return text.replace("# Identification study on independent lab-like data (issue 11)",
+                        f"# The default fit on the {set_name} set (experiments/lab_datasets.py, issue 30)")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--set", default=None, choices=("study", "holdout"))
+    ap.add_argument("--set", default=None, choices=tuple(SETS))
     ap.add_argument("--tools", default=",".join(TOOLS))
     ap.add_argument("--draws", default="1,2,3,4,5")
     ap.add_argument("--data", default=None, help="default: results/lab_datasets/SET")
     ap.add_argument("--out", default="results")
     ap.add_argument("--side-by-side", action="store_true",
                     help="only print the study's and the holdout's tables side by side from OUT's CSVs")
+    ap.add_argument("--merge", nargs="+", default=None, metavar="DIR",
+                    help="only merge the CSVs of earlier runs of --set (e.g. one per core, each with its own "
+                         "--out) into OUT")
     args = ap.parse_args(argv)
+    if args.merge:
+        if args.set is None:
+            ap.error("--merge needs --set")
+        out = Path(args.out)
+        for suffix in ("", "_tests"):
+            parts = [pd.read_csv(Path(d) / f"operating_space_{args.set}{suffix}.csv", keep_default_na=False,
+                                 na_values=[""]) for d in args.merge]
+            dio.write_csv(out / f"operating_space_{args.set}{suffix}.csv", pd.concat(parts, ignore_index=True))
+        frame = pd.read_csv(out / f"operating_space_{args.set}.csv", keep_default_na=False, na_values=[""])
+        text = _titled(summary_markdown(frame, {**SIZE, "fit_options": None}, math.nan), args.set)
+        dio.write_text(out / f"operating_space_{args.set}.md", text)
+        print(text)
+        return 0
     if args.side_by_side:
         frames = {}
-        for name in ("study", "holdout"):
+        for name in SETS:
             path = Path(args.out) / f"operating_space_{name}.csv"
             if path.exists():
                 frames[name] = pd.read_csv(path, keep_default_na=False, na_values=[""])
@@ -102,6 +124,7 @@ def main(argv=None) -> int:
     draws = [int(d) for d in args.draws.split(",")]
     rows, tests, t0 = [], [], time.perf_counter()
     size = {**SIZE, "fit_options": None}
+    total = len(draws) * len(tools)
     for draw in draws:  # draw-major: a run stopped early has whole draws of every tool
         for tool in tools:
             folder = dataset_folder(data, tool, draw)
@@ -121,10 +144,9 @@ def main(argv=None) -> int:
             dio.write_csv(out / f"operating_space_{args.set}_tests.csv", pd.DataFrame(tests))
             frame = pd.DataFrame(rows)
             dio.write_csv(out / f"operating_space_{args.set}.csv", frame)
-            text = summary_markdown(frame, size, time.perf_counter() - t0, partial=True)
-            text = text.replace("# Identification study on independent lab-like data (issue 11)",
-                                f"# The default fit on the {args.set} set (experiments/lab_datasets.py, issue 30)")
-            dio.write_text(out / f"operating_space_{args.set}.md", text)
+            done = frame.drop_duplicates(["tool", "seed"]).shape[0]
+            text = summary_markdown(frame, size, time.perf_counter() - t0, partial=done < total)
+            dio.write_text(out / f"operating_space_{args.set}.md", _titled(text, args.set))
     print((out / f"operating_space_{args.set}.md").read_text())
     return 0
 

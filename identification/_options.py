@@ -133,6 +133,16 @@ class FitOptions:
       at epsilon -6.4 % (57.7), where forward mode went to within 0.6 % (51 and below).
     lead_s: with ``start = "record"``, how long before the steady window the simulation starts
       [s]: the start's mismatch under wrong parameters decays in it, outside the comparison.
+    reweight_rounds, reweight_limit: after the second pass (and any repeat without tests chaotic
+      at the optimum), each residual group's sigma is estimated again from the residuals at the
+      pass's end, with the step error evaluated afresh there; where some group's sigma shrinks
+      below ``reweight_limit`` times the one the pass ran with, the pass is repeated with the new
+      sigmas, at most ``reweight_rounds`` times (iteratively reweighted least squares, stopped when
+      the weights are consistent with the residuals they weight). Why: the second pass's sigmas
+      come from the first pass's end; where that end was far from the optimum they are loose, the
+      stopping rule (``loss_resolution`` in units of those sigmas) fires while the parameters are
+      still several true standard errors from the optimum, and the fit reports converged there.
+      0 rounds: one re-estimate, as before.
     """
 
     max_iterations: int = 40
@@ -158,6 +168,8 @@ class FitOptions:
     lead_s: float = 0.5
     jacobian: str = "both"
     consistency: float = 1.0
+    reweight_rounds: int = 2
+    reweight_limit: float = 0.5
 
     def __post_init__(self):
         if self.window_taper not in estimators.TAPERS:
@@ -169,6 +181,9 @@ class FitOptions:
             raise ValueError(f"FitOptions.jacobian = {self.jacobian!r}: expected 'both', 'secant' or 'auto'")
         if self.start not in ("record", "steady"):
             raise ValueError(f"FitOptions.start = {self.start!r}: expected 'record' or 'steady'")
+        if self.reweight_rounds < 0 or not 0 < self.reweight_limit <= 1:
+            raise ValueError(f"FitOptions.reweight_rounds = {self.reweight_rounds!r}, reweight_limit = "
+                             f"{self.reweight_limit!r}: need rounds >= 0 and 0 < limit <= 1")
         if not self.lead_s >= 0:
             raise ValueError(f"FitOptions.lead_s = {self.lead_s!r}: must be non-negative")
         if not self.max_step > 0:

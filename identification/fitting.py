@@ -41,7 +41,9 @@ coexisting cycle ends). The first pass runs twice from the start (``FitOptions.j
 a secant where the tangent is non-finite or disagrees with the secant) and with robust secants
 (``FitOptions.secant = "robust"``: both one-sided slopes over ``secant_step``, the gentler at a
 jump); the fit goes on from the end with the lower 1/2 chi^2, with secants. Which test used which
-Jacobian is reported; nothing is silent.
+Jacobian is reported; nothing is silent. The second pass weighs each residual group by the sigma
+of its residuals at the first pass's end; the sigmas are estimated again at each pass's end and
+the pass repeated while some group's shrinks below half (``FitOptions.reweight_rounds``).
 
 Chaos: twin runs (from the record's state) with the start kick changed by 1e-6 and by 1e-7 measure how much
 each test's features depend on the start. That spread is added to the residual
@@ -293,6 +295,19 @@ def _drop_unresolved(problem, relative, limit: float) -> list:
             f"dt and dt/2 (FitOptions.unresolved_limit): " + "; ".join(parts)]
 
 
+def _sigma_shrink(old: dict, new: dict, mask) -> tuple:
+    """The smallest ratio new/old of a residual group's sigma (RMS over the compared tests for each
+    drill-off feature; one value per drop kind), and that group's name."""
+    ratios = []
+    for j, name in enumerate(FEATURES if mask is not None else ()):
+        m = mask[:, j]
+        if m.any():
+            ratios.append((math.sqrt(np.mean(new["drilloff"][m, j] ** 2) / np.mean(old["drilloff"][m, j] ** 2)), name))
+    ratios += [(new[kind] / old[kind], f"{kind} drops") for kind in ("head", "string")
+               if kind in old and kind in new and old[kind] > 0]
+    return min(ratios) if ratios else (1.0, "")
+
+
 COEXISTING_LIMIT = 0.02  # the steady start's window features this far (relative) from the record start's
 
 
@@ -339,7 +354,9 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     scatter; Levenberg-Marquardt with the initial sigmas (twice, with tangents and with secants,
     the better end kept: ``FitOptions.jacobian``); the integrator's step error taken out; a second
     pass with each residual group's sigma from its residuals; a chaos check at the optimum (tests
-    chaotic there are left out and the pass repeated, once); the roughness into the sigmas; the
+    chaotic there are left out and the pass repeated, once, with a fresh step error); the sigmas
+    re-estimated at the end and the pass repeated while they shrink (``FitOptions.reweight_rounds``);
+    the roughness into the sigmas; the
     Gauss-Newton and jackknife standard errors; each test's settled motion against the steady
     start; the report.
 
@@ -426,10 +443,30 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
         warnings.append(f"tests {', '.join(late)} excluded at the optimum and the fit repeated without them: "
                         f"chaotic there (window means move by up to {worst:.1e} under a 1e-6 "
                         "change of the start kick)" + _friction_band_advice(config))
+        if options.step_correction:
+            problem.step_bias = problem.step_error(end.z)  # the old one was taken with those tests' pull
         problem.sigma, problem.phase = problem.sigma_from_residuals(end.z, len(free))
         end = lm(end.z, label=f"pass again without {', '.join(late)}", first=steps + 1)
         stopping.append({"pass": f"again without {', '.join(late)}", "converged": end.converged, "steps": end.steps,
                          "reason": end.reason})
+        history += end.losses
+        converged, steps = converged and end.converged, steps + end.steps
+    for _ in range(options.reweight_rounds):
+        # Iteratively reweighted: the pass's sigmas came from an earlier end point. Where the
+        # residuals here are much smaller than the sigmas they were weighted with, the stopping
+        # rule fired too early (FitOptions.reweight_rounds); weigh again and repeat the pass.
+        sigma, phase = problem.sigma_from_residuals(end.z, len(free))
+        ratio, group = _sigma_shrink(problem.sigma, sigma, problem.mask if problem.tests else None)
+        if ratio >= options.reweight_limit:
+            break
+        if options.step_correction and problem.tests:
+            problem.step_bias = problem.step_error(end.z)  # taken afresh where the pass ended
+            sigma, phase = problem.sigma_from_residuals(end.z, len(free))
+        problem.sigma, problem.phase = sigma, phase
+        end = lm(end.z, label=f"pass again, the sigmas re-estimated ({group}'s shrank to {ratio:.2f} of the "
+                 "pass's)", first=steps + 1)
+        stopping.append({"pass": f"again with re-estimated sigmas ({group} x{ratio:.2f})",
+                         "converged": end.converged, "steps": end.steps, "reason": end.reason})
         history += end.losses
         converged, steps = converged and end.converged, steps + end.steps
     z = end.z
