@@ -19,7 +19,8 @@ import numpy as np
 EXIT_OK = 0
 EXIT_FAILED = 1  # a run that faulted, or an unexpected error
 EXIT_USAGE = 2  # bad input: a config, CSV or argument, named; or a busy output folder
-EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM
+EXIT_INTERRUPTED = 130  # Ctrl-C (SIGINT): 128 + 2, the shell's convention
+EXIT_TERMINATED = 143  # SIGTERM: 128 + 15
 
 
 def _version() -> str:
@@ -266,7 +267,8 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
 
 
 def main(argv=None) -> int:
-    """Parse, check the output folder, run; exit codes: 0 done, 1 a run faulted, 2 usage, 130 interrupted."""
+    """Parse, check the output folder, run; exit codes: 0 done, 1 a run faulted, 2 usage, 130 interrupted
+    (SIGINT), 143 terminated (SIGTERM)."""
     import warnings
 
     from drilljax.outputs import unwritable_reason
@@ -289,10 +291,11 @@ def main(argv=None) -> int:
     previous_term = _terminate_as_interrupt()
     try:
         return args.func(args)
-    except KeyboardInterrupt:
-        print(f"drilljax {args.command}: interrupted; finished files are whole, unfinished ones were not written",
-              file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as err:
+        terminated = isinstance(err, Terminated)
+        print(f"drilljax {args.command}: {'terminated' if terminated else 'interrupted'}; finished files are whole, "
+              f"unfinished ones were not written", file=sys.stderr)
+        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
     except OSError as err:  # a full disk, a folder that vanished: the environment, not the input
         if debug:
             raise
@@ -311,10 +314,15 @@ def main(argv=None) -> int:
             signal.signal(signal.SIGTERM, previous_term)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program runs: a KeyboardInterrupt, so every clean-up written for Ctrl-C
+    (output sets, locks) runs for it too, told apart only for the exit status (143, not 130)."""
+
+
 def _terminate_as_interrupt():
-    """SIGTERM raises KeyboardInterrupt, so output sets clean up as on Ctrl-C; returns the old handler."""
+    """SIGTERM raises :class:`Terminated`, so output sets clean up as on Ctrl-C; returns the old handler."""
     def handler(signum, frame):
-        raise KeyboardInterrupt
+        raise Terminated
 
     try:
         return signal.signal(signal.SIGTERM, handler)

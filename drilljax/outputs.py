@@ -7,10 +7,12 @@ either the old file (or none) or the complete new one is there.
 from __future__ import annotations
 
 import contextlib
+import errno
 import io
 import json
 import math
 import os
+import stat
 import tempfile
 from pathlib import Path
 
@@ -87,14 +89,19 @@ def unwritable_reason(out_dir) -> str | None:
     """Why ``out_dir`` could not receive a command's outputs, or None if it can.
 
     Checked before any compute (a run that cannot save its results should not start):
-    an empty name, a path through a file, or a folder (or, where it does not exist yet,
-    its nearest existing parent) without write and search permission.
+    an empty name, a path through a file, a symbolic link to nothing, or a folder (or, where
+    it does not exist yet, its nearest existing parent) without write and search permission.
+    Only the folder itself needs them: an output set's temporary files live inside it.
     """
     if str(out_dir).strip() == "":
         return "the output folder is empty; give a folder name"
     path = Path(out_dir).absolute()
     probe = path
     while not probe.exists():
+        if probe.is_symlink():  # mkdir would fail on it with a bare "File exists"
+            return (f"{probe} is a symbolic link to {os.readlink(probe)}, which does not exist"
+                    + ("" if probe == path else f" (a parent of {path})")
+                    + "; create the folder it points to, remove the link, or choose another --out")
         if probe.parent == probe:
             return f"{path}: no existing parent folder"
         probe = probe.parent
@@ -110,14 +117,19 @@ class OutputBusy(RuntimeError):
 
 
 _HELD: set = set()  # output folders whose lock this process holds
+LOCK_NAME = ".drilljax.lock"
 
 
 @contextlib.contextmanager
 def folder_lock(out_dir):
-    """Hold ``out_dir/.drilljax.lock`` (created exclusively, holding this process's pid) while the
-    block runs: one writer per output folder. A lock whose process is gone (killed) is taken
-    over; a live one raises ``OutputBusy`` naming its pid. The folder is created. Re-entrant
-    within a process. On taking it, a killed writer's temporary files are removed."""
+    """Hold ``out_dir/.drilljax.lock`` while the block runs: one writer per output folder.
+
+    The lock holds its owner's pid from the moment it exists (:func:`_take_lock`). A live
+    owner's lock raises ``OutputBusy`` naming its pid; a stale one is taken over: its pid no
+    longer runs (a killed writer), or it holds no pid at all (0 bytes, text). The folder is
+    created. Re-entrant within a process. On taking it, a killed writer's temporary files are
+    removed.
+    """
     out_dir = Path(out_dir)
     created = not out_dir.exists()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -125,49 +137,126 @@ def folder_lock(out_dir):
     if key in _HELD:  # this process holds it already (a command locks before its compute)
         yield out_dir
         return
-    lock = out_dir / ".drilljax.lock"
-    for _ in range(2):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            break
-        except FileExistsError:
-            try:
-                pid = int(lock.read_text().strip() or 0)
-                os.kill(pid, 0)
-            except (ValueError, ProcessLookupError, FileNotFoundError):
-                with contextlib.suppress(FileNotFoundError):
-                    lock.unlink()
-                continue
-            except PermissionError:
-                pass
-            raise OutputBusy(f"{out_dir}: another drilljax process (pid {pid}) is writing there; wait for it "
-                             f"or choose another --out (if no such process runs, remove {lock})") from None
-    else:
-        raise OutputBusy(f"{out_dir}: cannot take the lock {lock}")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(str(os.getpid()))
+    lock = out_dir / LOCK_NAME
+    try:
+        _take_lock(lock)
+    except BaseException:
+        if created:
+            with contextlib.suppress(OSError):  # a refused or failed run leaves no empty folder behind
+                out_dir.rmdir()
+        raise
     _remove_debris(out_dir)
     _HELD.add(key)
     try:
         yield out_dir
     finally:
         _HELD.discard(key)
-        with contextlib.suppress(FileNotFoundError):
-            lock.unlink()
+        if _lock_pid(lock) == os.getpid():  # never another's lock, had ours been taken over
+            with contextlib.suppress(FileNotFoundError):
+                lock.unlink()
         if created:
             with contextlib.suppress(OSError):  # a failed first run leaves no empty folder behind
                 out_dir.rmdir()
 
 
+def _lock_pid(lock: Path):
+    """The pid a lock file holds; None if it holds none (0 bytes, text) or is gone."""
+    try:
+        text = lock.read_text(errors="replace").strip()
+    except FileNotFoundError:
+        return None
+    return int(text) if text.isascii() and text.isdigit() and int(text) > 0 else None
+
+
+def _pid_runs(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # it runs, as another user
+        return True
+    except OverflowError:  # a pid no system has
+        return False
+    return True
+
+
+def _take_lock(lock: Path) -> None:
+    """Create ``lock`` holding this process's pid, atomically, or raise ``OutputBusy``.
+
+    The pid is written to a temporary file first, which is then hard-linked as the lock: the
+    link either fails (a lock exists) or makes a lock that already holds the pid, so a full
+    disk or a kill can never leave an empty lock behind. A stale lock is renamed aside before
+    it is removed, and put back if it no longer holds what was judged stale, so that a process
+    taking over a stale lock does not remove the fresh one another took meanwhile.
+    """
+    for _ in range(4):
+        fd, tmp = tempfile.mkstemp(prefix=f"{lock.name}.{TEMP_MARK}", dir=lock.parent)
+        try:
+            try:
+                with os.fdopen(fd, "w") as fh:
+                    fh.write(str(os.getpid()))
+            except OSError as err:  # a full disk: name what could not be written
+                raise OSError(err.errno, f"cannot write the lock {lock.name}: {err.strerror}",
+                              str(lock.parent)) from None
+            os.chmod(tmp, 0o644)
+            try:
+                os.link(tmp, lock)
+                return
+            except FileExistsError:
+                pass
+            except FileNotFoundError:  # the holder's debris sweep took our temporary file: look again
+                continue
+            except OSError as err:
+                if err.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.ENOSYS, errno.EXDEV):
+                    raise
+                # A file system without hard links: an exclusive create, briefly empty (a reader that
+                # sees it so takes it for stale; the window is the one write below).
+                try:
+                    lock_fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+                except FileExistsError:
+                    pass
+                else:
+                    with os.fdopen(lock_fd, "w") as fh:
+                        fh.write(str(os.getpid()))
+                    return
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        pid = _lock_pid(lock)
+        if pid is not None and _pid_runs(pid):
+            raise OutputBusy(f"{lock.parent}: another drilljax process (pid {pid}) is writing there; wait for "
+                             f"it or choose another --out (if no such process runs, remove {lock})")
+        _remove_stale(lock, pid)
+    raise OutputBusy(f"{lock.parent}: cannot take the lock {lock}: other processes keep taking it; "
+                     f"wait for them or choose another --out")
+
+
+def _remove_stale(lock: Path, pid) -> None:
+    """Remove ``lock``, judged stale while it held ``pid`` (None: no pid), unless it changed since."""
+    aside = lock.with_name(f"{lock.name}.{TEMP_MARK}stale-{os.getpid()}")
+    try:
+        os.replace(lock, aside)
+    except FileNotFoundError:  # another process removed it first
+        return
+    if _lock_pid(aside) != pid:  # a fresh lock was taken meanwhile: put it back
+        with contextlib.suppress(OSError):
+            os.link(aside, lock)
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(aside)
+
+
 def _remove_debris(out_dir: Path) -> None:
-    """Remove what a killed writer of ``out_dir`` left: temporary files inside it and its output sets'
-    temporary folders beside it (only the lock holder, the caller, makes either)."""
+    """Remove what a killed writer of ``out_dir`` left: its temporary files and output sets' temporary
+    folders inside it, and such folders beside it (only the lock holder, the caller, makes them)."""
     import shutil
 
     for item in out_dir.glob(f".*.{TEMP_MARK}*"):
-        with contextlib.suppress(OSError):
-            item.unlink()
-    for item in out_dir.parent.glob(f".{out_dir.name}.{TEMP_MARK}*"):
+        if item.is_dir() and not item.is_symlink():
+            shutil.rmtree(item, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                item.unlink()
+    for item in out_dir.parent.glob(f".{out_dir.name}.{TEMP_MARK}*"):  # where sets were once made
         shutil.rmtree(item, ignore_errors=True)
 
 
@@ -175,23 +264,76 @@ def _remove_debris(out_dir: Path) -> None:
 def output_set(out_dir):
     """Write a command's outputs as a set (SPEC §5): one writer per folder, all or nothing.
 
-    Yields a temporary folder beside ``out_dir``; write every output there. On success
-    each file is renamed into ``out_dir`` (atomic per file); on any error nothing is, and
-    the temporary folder is removed. The folder is locked meanwhile (:func:`folder_lock`).
+    Yields a temporary folder inside ``out_dir``; write every output there. On success the
+    set is committed (:func:`_commit`): every file of it replaces its namesake in ``out_dir``,
+    or, if any cannot, none does. On any error nothing is, and the temporary folder is
+    removed. The folder is locked meanwhile (:func:`folder_lock`).
     """
     import shutil
 
     out_dir = Path(out_dir)
     with folder_lock(out_dir):
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.{TEMP_MARK}", dir=out_dir.parent))
+        tmp = Path(tempfile.mkdtemp(prefix=f".set.{TEMP_MARK}", dir=out_dir))
         try:
             yield tmp
-            for item in sorted(tmp.iterdir()):
-                target = out_dir / item.name
-                if item.is_dir() and target.is_dir():
-                    # a folder of the set (synth's drilloff/): the previous run's goes first; os.replace
-                    # cannot replace a non-empty folder
-                    shutil.rmtree(target)
-                os.replace(item, target)
+            _commit(tmp, out_dir)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _in_the_way(item: Path, target: Path):
+    """The error of a target that the set's ``item`` must not replace, or None."""
+    try:
+        mode = os.lstat(target).st_mode
+    except FileNotFoundError:
+        return None
+    if stat.S_ISDIR(mode) and not item.is_dir():
+        # A user's folder, not an earlier output: replacing it would delete what it holds.
+        return IsADirectoryError(errno.EISDIR, f"a folder stands where this run writes the file {item.name}; "
+                                 "move the folder away or choose another --out", str(target))
+    if item.is_dir() and not stat.S_ISDIR(mode):
+        return NotADirectoryError(errno.ENOTDIR, f"a file stands where this run writes the folder {item.name}; "
+                                  "move the file away or choose another --out", str(target))
+    return None
+
+
+def _commit(tmp: Path, out_dir: Path) -> None:
+    """Move the set in ``tmp`` into ``out_dir``, all or nothing.
+
+    Every target is checked before any is touched (a folder where a file goes is refused);
+    then each earlier output is moved aside and the new one renamed in. If any step fails,
+    or a signal arrives, the new files moved so far are removed and the earlier ones put
+    back, so ``out_dir`` holds the previous set or this one, never a mix.
+    """
+    import shutil
+
+    items = sorted(tmp.iterdir())
+    for item in items:
+        problem = _in_the_way(item, out_dir / item.name)
+        if problem is not None:
+            raise problem
+    old = Path(tempfile.mkdtemp(prefix=f".old.{TEMP_MARK}", dir=out_dir))
+    done = []  # [target, where its earlier version went (or None), whether the new one is in place]
+    try:
+        for item in items:
+            target = out_dir / item.name
+            entry = [target, None, False]
+            done.append(entry)
+            if os.path.lexists(target):
+                os.replace(target, old / item.name)
+                entry[1] = old / item.name
+            os.replace(item, target)
+            entry[2] = True
+    except BaseException:
+        for target, earlier, placed in reversed(done):
+            with contextlib.suppress(OSError):
+                if placed:
+                    if target.is_dir() and not target.is_symlink():
+                        shutil.rmtree(target)
+                    else:
+                        target.unlink()
+                if earlier is not None:
+                    os.replace(earlier, target)
+        raise
+    finally:
+        shutil.rmtree(old, ignore_errors=True)

@@ -23,14 +23,15 @@ Typical use::
     text = cfg.to_toml()                            # complete, explicit, re-loadable
 
 The modules: ``_schema`` (the key table, its lookups, ``ConfigError``),
-``_resolve`` (reading, overrides, validation, :class:`Config`), ``_render`` (the
+``_resolve`` (reading, overrides, validation, :class:`Config`; :func:`read_toml`, the one
+reader of config files, which the riser's config uses too), ``_render`` (the
 TOML and Markdown writers), ``_numerics`` (the history-cell and float64 rules),
 ``_format`` (values as TOML and in messages).
 """
 
 from drilljax.config._numerics import FLOAT32_REASON, history_limits
 from drilljax.config._render import config_reference_markdown
-from drilljax.config._resolve import Config, load_config, parse_overrides
+from drilljax.config._resolve import Config, load_config, parse_overrides, read_toml
 from drilljax.config._schema import (
     SCHEMA,
     SECTIONS,
@@ -52,6 +53,7 @@ __all__ = [
     "Config",
     "load_config",
     "parse_overrides",
+    "read_toml",
     "param_key",
     "schema_for",
     "key_spec",

@@ -35,6 +35,18 @@ def _floor_sig(x: float, digits: int = 3) -> str:
     return f"{value:.{digits}g}"
 
 
+def _ceil_sig(x: float, digits: int = 3) -> str:
+    """x rounded *up* to ``digits`` significant digits, so the printed lower limit is accepted."""
+    if x <= 0 or not math.isfinite(x):
+        return _fmt(x)
+    exponent = math.floor(math.log10(x)) - (digits - 1)
+    scaled = math.ceil(x / 10.0**exponent - 1e-9)  # 2e-9 stays 2e-9, not 2.01e-9, despite round-off
+    text = f"{scaled * 10.0**exponent:.{digits}g}"
+    if float(text) < x:  # as read back, the printed limit must hold
+        text = f"{(scaled + 1) * 10.0**exponent:.{digits}g}"
+    return text
+
+
 def _toml_string(text: str) -> str:
     out = ['"']
     for ch in text:

@@ -3,6 +3,7 @@
 - The angular history (SPEC §2) needs at most one cell crossing per step:
   :func:`history_limits`, with the headroom ``_SPEED_FACTOR`` for the bit's
   peak speed during slip.
+- A run takes at most :data:`MAX_STEPS` steps.
 - The state accumulates without bound, so only float64 is accepted:
   :data:`FLOAT32_REASON` says why, in the refusal and in the reference.
 """
@@ -22,24 +23,53 @@ FLOAT32_REASON = (
 # Headroom of the history check: the bit's peak speed in stick-slip exceeds Omega_o.
 _SPEED_FACTOR = 1.5
 
+# history_limits reports K up to this (exact in a float64, far above the schema's 2**20); and it
+# corrects a division's round-off by at most this many steps (a few ulps are needed).
+_MAX_CELLS = 2**52
+_ROUND_OFF_STEPS = 8
+
+# The most steps a run may take (numerics.duration_s / numerics.dt_s): at the simulator's 0.1-0.5 us
+# per step, days of compute for one run; more is a unit error in dt_s or duration_s, and the bound
+# keeps the step count far from the float64 and int64 limits. (The saved samples' memory is checked
+# on its own, after this.)
+MAX_STEPS = 10**12
+
 
 def history_limits(omega_rad_s: float, dt_s: float, blades: int, history_cells: int) -> dict:
     """The "at most one history-cell crossing per step" rule (SPEC §2).
 
     A step rotates at most about ``1.5 * omega_rad_s * dt_s`` [rad]; one cell is
     ``2 pi/(blades * history_cells)`` [rad] wide. Returns a dict with ``ok`` (the
-    rule holds), ``max_history_cells`` (largest K accepted at this dt, 0 if none)
-    and ``max_dt_s`` (largest dt accepted at this K) [s].
+    rule holds), ``max_history_cells`` (largest K accepted at this dt, 0 if none,
+    at most ``_MAX_CELLS``) and ``max_dt_s`` (largest dt accepted at this K, inf
+    where no finite dt breaks the rule, 0 where none passes it) [s].
+
+    Bounded in time for any positive finite inputs: the estimates come from one
+    division each and are then corrected by a few steps only (the round-off of a
+    division is a few ulps), so 1e-300 or 1e300 cost what 21.28 does.
     """
     def ok(dt, k):
         return not (_SPEED_FACTOR * omega_rad_s * dt > 2.0 * math.pi / (blades * k))
 
-    k_max = int(math.floor(2.0 * math.pi / (blades * _SPEED_FACTOR * omega_rad_s * dt_s)))
-    while k_max > 0 and not ok(dt_s, k_max):  # guard the floor against round-off
-        k_max -= 1
-    while ok(dt_s, k_max + 1):
-        k_max += 1
-    dt_max = 2.0 * math.pi / (blades * history_cells * _SPEED_FACTOR * omega_rad_s)
-    while not ok(dt_max, history_cells):
-        dt_max = math.nextafter(dt_max, 0.0)
+    step = _SPEED_FACTOR * omega_rad_s * dt_s  # underflows to 0 for a tiny Omega*dt
+    k_est = 2.0 * math.pi / (blades * step) if step > 0.0 else math.inf
+    if not k_est < _MAX_CELLS:  # inf or beyond: every K a config can give fits
+        k_max = _MAX_CELLS
+    else:
+        k_max = int(math.floor(k_est))
+        for _ in range(_ROUND_OFF_STEPS):  # guard the floor against round-off
+            if k_max > 0 and not ok(dt_s, k_max):
+                k_max -= 1
+            elif ok(dt_s, k_max + 1):
+                k_max += 1
+    denominator = blades * history_cells * _SPEED_FACTOR * omega_rad_s
+    dt_max = (2.0 * math.pi / denominator if math.isfinite(denominator)
+              else 2.0 * math.pi / (blades * history_cells * _SPEED_FACTOR) / omega_rad_s)
+    if math.isfinite(dt_max):
+        for _ in range(_ROUND_OFF_STEPS):
+            if ok(dt_max, history_cells):
+                break
+            dt_max = math.nextafter(dt_max, 0.0)
+        else:  # 1.5 * omega overflows (omega > 1.2e308): no positive step passes the check
+            dt_max = 0.0
     return {"ok": ok(dt_s, history_cells), "max_history_cells": k_max, "max_dt_s": dt_max}

@@ -22,8 +22,8 @@ from typing import Optional
 
 from drilljax import _presets
 from drilljax._parameters import Params, Settings, params_class
-from drilljax.config._format import _floor_sig, _fmt, _show, _toml_value
-from drilljax.config._numerics import _SPEED_FACTOR, FLOAT32_REASON, history_limits
+from drilljax.config._format import _ceil_sig, _floor_sig, _fmt, _show, _toml_value
+from drilljax.config._numerics import _SPEED_FACTOR, FLOAT32_REASON, MAX_STEPS, history_limits
 from drilljax.config._render import full_toml, user_toml
 from drilljax.config._schema import (
     _BY_FULL,
@@ -40,6 +40,7 @@ from drilljax.config._schema import (
     param_key,
     schema_for,
 )
+from drilljax.inputs import NotRegularFileError, read_regular_file
 from drilljax.outputs import write_text
 
 # --------------------------------------------------------------------------- origins and errors
@@ -181,27 +182,45 @@ def parse_overrides(overrides) -> list:
 
 # --------------------------------------------------------------------------- loading
 
-def _read_toml(path: Path) -> dict:
+def read_toml(path, empty_hint: str) -> dict:
+    """The table of the TOML config file ``path``, read as every command reads one.
+
+    Refused with a ``ConfigError`` naming the file: a path that is not a regular file (a
+    named pipe would block the read, :mod:`drilljax.inputs`), a byte-order mark, text that
+    is not UTF-8 or not TOML, and a file with no keys at all (0 bytes, or only comments),
+    which would otherwise run a default case the user never chose; ``empty_hint`` says what
+    to give instead ("give variant = 1 or 2, or a preset").
+    """
+    path = Path(path)
     ctx = _Context(path)
     try:
-        with open(path, "rb") as fh:
-            raw = fh.read()
+        raw = read_regular_file(path)
         if raw.startswith(b"\xef\xbb\xbf"):
             # Windows editors save "UTF-8 with BOM"; TOML forbids it, tomllib says only
             # "Invalid statement". Name it rather than guess.
             raise ctx.error("invalid TOML: the file starts with a UTF-8 byte-order mark (BOM), which TOML "
                             "does not allow; save it as plain UTF-8 (\"UTF-8 without BOM\")")
-        return tomllib.loads(raw.decode("utf-8"))
+        tree = tomllib.loads(raw.decode("utf-8"))
     except RecursionError:
         raise ctx.error("invalid TOML: arrays or tables nested too deeply to read") from None
     except FileNotFoundError:
         raise ctx.error("config file not found") from None
+    except NotRegularFileError as exc:
+        raise ctx.error(f"{exc.strerror}: a config is a TOML file") from None
     except OSError as exc:
         raise ctx.error(f"cannot read config file: {exc.strerror or exc}") from None
     except UnicodeDecodeError as exc:
         raise ctx.error(f"invalid TOML: the file is not UTF-8 ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ctx.error(f"invalid TOML: {exc}") from None
+    if not tree:
+        raise ctx.error(f"the config is empty (no keys); {empty_hint}")
+    return tree
+
+
+# What an empty drilljax config is asked for.
+_EMPTY_HINT = ('give a preset (e.g. preset = "table4.1-sim2") or variant = 1 (field string) or 2 (lab rig); '
+               'presets: ' + ", ".join(_presets.PRESETS))
 
 
 def _nest_dotted(tree: Mapping) -> dict:
@@ -243,7 +262,7 @@ def load_config(source, overrides=None) -> "Config":
         return source.replace(overrides or {})
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
-        tree = _read_toml(path)
+        tree = read_toml(path, _EMPTY_HINT)
     elif isinstance(source, Mapping):
         path = None
         tree = source
@@ -403,7 +422,14 @@ def _cross_checks(variant, values, origins, explicit, ctx):
     dt = values["numerics.dt_s"]
     duration = values["numerics.duration_s"]
     save_every = values["numerics.save_every"]
-    n_steps = round(duration / dt)
+    steps = duration / dt  # a float: inf for duration_s = 1e308, so it is bounded before round()
+    if not steps <= MAX_STEPS:
+        raise ctx.error(
+            f"numerics.duration_s = {_fmt(duration)} s{origins['numerics.duration_s'].suffix()} at "
+            f"numerics.dt_s = {_fmt(dt)} s{origins['numerics.dt_s'].suffix()} is {steps:.3g} steps, more than "
+            f"{MAX_STEPS:.0e}: check the units of both (seconds); use numerics.duration_s <= "
+            f"{_floor_sig(MAX_STEPS * dt)} s or numerics.dt_s >= {_ceil_sig(duration / MAX_STEPS)} s")
+    n_steps = round(steps)
     if n_steps < save_every:
         raise ctx.error(
             f"numerics.duration_s = {_fmt(duration)} s is shorter than numerics.dt_s * "
@@ -456,7 +482,9 @@ def _cross_checks(variant, values, origins, explicit, ctx):
         f_p = values["hydraulics.pump_off_force_n"] * math.exp(min(values["hydraulics.pump_off_rate_per_gpm"]
                                                                   * values["operation.flow_gpm"], 700.0))
         p_bhp = values["operation.bhp_psi"]
-        f_bhp = (values["hydraulics.bhp_quadratic_n_per_psi2"] * p_bhp**2
+        # p_bhp * p_bhp, not p_bhp**2: the float power raises OverflowError for 1e308 psi, a product gives
+        # inf, which the check below refuses with the keys named.
+        f_bhp = (values["hydraulics.bhp_quadratic_n_per_psi2"] * (p_bhp * p_bhp)
                  + values["hydraulics.bhp_linear_n_per_psi"] * p_bhp + values["hydraulics.bhp_constant_n"])
         limit = 10.0 * max(values["operation.applied_weight_n"], values["rig.weight_top_n"])
         if not abs(f_p + f_bhp) <= limit:

@@ -11,12 +11,11 @@ import dataclasses
 import difflib
 import math
 import os
-import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 
-from drilljax.config import ConfigError, parse_overrides
-from drilljax.riser._model import RiserParams
+from drilljax.config import ConfigError, parse_overrides, read_toml
+from drilljax.riser._model import RiserParams, derive
 from drilljax.riser._solve import SOLVERS, SolverSettings
 
 _INF = math.inf
@@ -97,6 +96,9 @@ PRESETS = {
     },
 }
 DEFAULT_PRESET = "appendix-c-table1"
+# What an empty riser config file is asked for (drilljax.config.read_toml refuses one).
+_EMPTY_HINT = (f'give kind = "riser" and preset = "{DEFAULT_PRESET}" for the Table 1 case, with the [riser], '
+               "[numerics] or [analysis] keys to change")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -176,15 +178,7 @@ def load_riser_config(source, overrides=None) -> RiserConfig:
     path = None
     if isinstance(source, (str, os.PathLike)):
         path = Path(source)
-        try:
-            with open(path, "rb") as fh:
-                tree = tomllib.load(fh)
-        except FileNotFoundError:
-            raise ConfigError(f"{path}: config file not found") from None
-        except OSError as exc:
-            raise ConfigError(f"{path}: cannot read config file: {exc.strerror or exc}") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+        tree = read_toml(path, _EMPTY_HINT)
     elif isinstance(source, Mapping):
         tree = dict(source)
     else:
@@ -218,6 +212,9 @@ def load_riser_config(source, overrides=None) -> RiserConfig:
     if kind != "riser":
         raise ConfigError(f"kind{_where(origin)}: a riser config has kind = \"riser\", got {kind!r}")
     preset = top.get("preset", DEFAULT_PRESET)
+    if not isinstance(preset, str):  # before the lookup: a list is not hashable
+        raise ConfigError(f"preset{_where(origin)}: expected the name of a riser preset (a string), got "
+                          f"{preset!r}; presets: " + ", ".join(PRESETS))
     if preset not in PRESETS:
         raise ConfigError(f"preset{_where(origin)}: unknown riser preset {preset!r}; presets: "
                           + ", ".join(PRESETS))
@@ -258,4 +255,42 @@ def load_riser_config(source, overrides=None) -> RiserConfig:
         if nm["step_s"] > nm["save_dt_s"] or abs(ratio - round(ratio)) > 1e-9 * ratio:
             raise ConfigError(f"numerics.step_s{_where(origin_of('numerics.step_s'))} = {nm['step_s']:g}: "
                               f"numerics.save_dt_s = {nm['save_dt_s']:g} must be a whole multiple of it")
-    return RiserConfig(tree=out, source=path)
+        # The fixed-step solver's budget is the adaptive one's: the most numerics.max_steps allows.
+        budget = BY_FULL["numerics.max_steps"].high
+        if not nm["duration_s"] / nm["step_s"] <= budget:
+            raise ConfigError(f"numerics.step_s{_where(origin_of('numerics.step_s'))} = {nm['step_s']:g} s is "
+                              f"{nm['duration_s'] / nm['step_s']:.3g} steps over numerics.duration_s = "
+                              f"{nm['duration_s']:g} s, more than {budget:.0e}: raise step_s to at least "
+                              f"{nm['duration_s'] / budget:.3g} s or shorten duration_s")
+    config = RiserConfig(tree=out, source=path)
+    _check_tension(config, origin_of("riser.top_tension_factor"))
+    return config
+
+
+def _check_tension(config: RiserConfig, origin: str) -> None:
+    """The tension T(x) = T_top - (W_f - W_b)_total x/d must stay >= 0 along the riser (eq. 10).
+
+    It is linear in x, so its two ends decide: T_top = k n (W_f - W_b) > 0 and the bottom's
+    (k - 1) n (W_f - W_b) >= 0. A compressed riser still integrates (it buckles) and gives
+    numbers, so it is refused here rather than reported. k = 1, Table 2's first column,
+    leaves the bottom just tension-free and is accepted.
+    """
+    k = config.params.top_tension_factor
+    c = derive(config.params, config.segments)
+    net = config.segments * (float(c.weight_n) - float(c.buoyancy_n))  # the riser's weight in water [N]
+    top = float(c.top_tension_n)
+    bottom = top - net
+    at = _where(origin)
+    if not net > 0:
+        raise ConfigError(
+            f"riser.top_tension_factor{at} = {k:g}: the riser floats: its weight in water n (W_f - W_b) = {net:.4g} N "
+            f"is not positive (riser.pipe_density_kg_m3 and riser.mud_density_kg_m3 against "
+            f"riser.water_density_kg_m3), so T_top = k n (W_f - W_b) is no tension for any k; make the riser "
+            f"heavier than the water it displaces")
+    if bottom < -1e-12 * net:  # round-off at k = 1
+        raise ConfigError(
+            f"riser.top_tension_factor{at} = {k:g} is out of range: T_top = k n (W_f - W_b) = {top:.4g} N is less "
+            f"than the riser's weight in water, {net:.4g} N, so the bottom tension is {bottom:.4g} N and the riser "
+            f"is compressed; the tension must stay >= 0 along the riser: allowed [1, "
+            f"{BY_FULL['riser.top_tension_factor'].high:g}] (Table 2: 1.0 to 1.6)")
+

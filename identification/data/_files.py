@@ -11,15 +11,36 @@ import csv
 import dataclasses
 import difflib
 import math
+import unicodedata
 import warnings
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
 
+from drilljax.inputs import regular_file_problem
+
 # Column aliases: a name a file may use in place of a known one, and the factor to it.
 ALIASES = {"omega_rpm": ("omega_rad_s", 2.0 * math.pi / 60.0)}
 DELIMITERS = (",", ";", "\t")
+# No cell of a lab file holds a magnitude beyond this in its column's unit (a time stamp in
+# epoch seconds is 1.7e9, a sieve size in µm at most 1.25e5): larger is a corrupted cell or a
+# program's overflow, refused before it can overflow a sum (1e308 WOB gave a slope of -inf).
+MAGNITUDE_MAX = 1e15
+# Bounds of single columns, by name in any loader (SI, or the unit the name gives): a larger
+# magnitude is beyond what the column can hold physically: (limit, unit, what it is beyond).
+COLUMN_MAX = {
+    "wob_n": (1e7, "N", "any weight on bit (field WOB stays below ~0.5 MN)"),
+    "applied_weight_n": (1e7, "N", "any weight on bit (field WOB stays below ~0.5 MN)"),
+    "weight_n": (1e7, "N", "any weight a rig hangs on its head"),
+    "tob_nm": (1e6, "N m", "any torque on bit (a top drive gives below ~0.1 MN m)"),
+    "mesh_um": (1e6, "µm", "any test sieve (the coarsest standard sieve is 125 mm = 125000 µm)"),
+    "retained_g": (1e6, "g", "any sieved portion (1 t)"),
+}
+# Unicode categories refused in text cells: controls (NUL, ESC, DEL...), invisible format
+# characters (zero-width space, BOM), surrogates, line and paragraph separators. They would be
+# carried into regression.json and fit.json, and make ids that look alike yet differ.
+_HIDDEN_CATEGORIES = ("Cc", "Cf", "Cs", "Zl", "Zp")
 
 
 class DataWarning(UserWarning):
@@ -71,10 +92,20 @@ class Table:
         return column in self.cells
 
     def strings(self, column: str) -> list:
-        return self.cells[column]
+        """The column's cells as text; a cell holding a control or invisible character is refused."""
+        values = self.cells[column]
+        for i, text in enumerate(values):
+            if not text.isprintable():  # fast path: every printable cell passes without a per-character loop
+                for k, char in enumerate(text):
+                    if unicodedata.category(char) in _HIDDEN_CATEGORIES:
+                        name = unicodedata.name(char, "a control character")  # controls have no name
+                        raise self.error(f"{text!r} holds U+{ord(char):04X} ({name}) at position {k + 1}, a "
+                                         "character no text cell may hold; remove it", i, column)
+        return values
 
     def numbers(self, column: str) -> np.ndarray:
-        """The column as float64; non-numeric, empty, NaN and inf cells are refused."""
+        """The column as float64; non-numeric, empty, NaN and inf cells are refused, and so are
+        magnitudes above :data:`MAGNITUDE_MAX` or, for a column of :data:`COLUMN_MAX`, its bound."""
         raw = self.cells[column]
         # Python's float() reads "1_567.0" as 1567 (digit grouping in code, not in data):
         # a cell like that is a typo or another program's format, so it is refused.
@@ -103,6 +134,19 @@ class Table:
         if bad.size:
             i = int(bad[0])
             raise self.error(f"{raw[i]!r} is not a finite number (NaN/inf are refused)", i, column)
+        huge = np.flatnonzero(np.abs(values) > MAGNITUDE_MAX)
+        if huge.size:
+            i = int(huge[0])
+            raise self.error(f"{raw[i]!r} is beyond any value a lab file holds (|value| > {MAGNITUDE_MAX:g}): a "
+                             "corrupted cell or an overflow? give the measured value", i, column)
+        if column in COLUMN_MAX:
+            limit, unit, what = COLUMN_MAX[column]
+            scaled = values * self.factors.get(column, 1.0)
+            big = np.flatnonzero(np.abs(scaled) > limit)
+            if big.size:
+                i = int(big[0])
+                raise self.error(f"{raw[i]!r} {unit} is beyond {what}: |value| > {limit:g} {unit}; a corrupted "
+                                 f"cell or another unit? the column is in {unit}", i, column)
         return values * self.factors[column] if column in self.factors else values
 
 
@@ -143,9 +187,9 @@ def is_series_manifest(path) -> bool:
 
 
 def _check_file(path: Path, referenced_from) -> None:
-    if path.is_file():
+    what = regular_file_problem(path)  # drilljax's one rule: a FIFO would block the reader
+    if what is None:
         return
-    what = "no such file" if not path.exists() else "not a regular file"
     if referenced_from is None:
         raise DataError(what, file=path)
     table, row, column = referenced_from
