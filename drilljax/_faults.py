@@ -38,7 +38,8 @@ class Fault(NamedTuple):
     state: NamedTuple
 
 
-def describe_fault(fault: Fault, settings, *, trajectory=None, member: Optional[tuple] = None) -> str:
+def describe_fault(fault: Fault, settings, *, trajectory=None, member: Optional[tuple] = None,
+                   hint: bool = True) -> str:
     """The message of one run's fault: its time, its kind, what is known of the state, what to change.
 
     Args:
@@ -51,6 +52,8 @@ def describe_fault(fault: Fault, settings, *, trajectory=None, member: Optional[
         before the fault in which every field is finite.
       member: ``(index, size, faulted)``: the run is member ``index`` of a batch
         of ``size``, of which ``faulted`` members faulted.
+      hint: end with what to change in the numerics; False where the cause is known to be
+        elsewhere (a parameter out of its range, named beside it).
 
     Returns:
       ``"simulation faulted at t = T s (step N): KIND (non-finite: FIELDS) (member
@@ -58,7 +61,7 @@ def describe_fault(fault: Fault, settings, *, trajectory=None, member: Optional[
       HINT"``, each part present when known.
     """
     step, code = int(fault.step), int(fault.code)
-    name, hint = _KINDS[code]
+    name, change = _KINDS[code]
     state = None if fault.state is None else {k: float(v) for k, v in fault.state._asdict().items()}
     bad = [k for k, v in (state or {}).items() if not np.isfinite(v)]
     detail = f" (non-finite: {', '.join(bad)})" if bad else ""
@@ -69,7 +72,8 @@ def describe_fault(fault: Fault, settings, *, trajectory=None, member: Optional[
     if trajectory is not None:
         good = _last_finite_sample(trajectory, step, settings.save_every)
         parts.append(f"Last finite sample: {_fields_text(good)}." if good else "No sample before it is finite.")
-    parts.append(hint.format(method=settings.method))
+    if hint:
+        parts.append(change.format(method=settings.method))
     return " ".join(parts)
 
 

@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple, Union
+from typing import NamedTuple, Optional, Union
+
+import numpy as np
 
 
 class FieldStringParams(NamedTuple):
@@ -162,3 +164,38 @@ class Settings:
 def params_class(variant: int):
     """The parameter NamedTuple class of a variant."""
     return {1: FieldStringParams, 2: LabRigParams}[variant]
+
+
+def params_problem(params, *, skip=lambda value: False) -> Optional[str]:
+    """What is wrong with the first field of ``params`` that no rig can have, in words; None if none.
+
+    Each field must be a real scalar, finite and inside its config key's range (SPEC §4, the
+    bounds ``drilljax.load_config`` applies: masses, inertias and stiffnesses > 0, dampings >= 0,
+    Ω > 0 ...). ``skip(value)``: fields to leave unchecked (traced values under ``jit``).
+    """
+    from drilljax.config._schema import key_spec, param_key  # the config package imports this module
+
+    variant = 1 if isinstance(params, FieldStringParams) else 2
+    for name, value in zip(params._fields, params, strict=True):
+        if skip(value):
+            continue
+        key = param_key(name, variant)
+        spec = key_spec(key)
+        label = f"params.{name} ({key}, {spec.description} [{spec.unit}])"
+        if value is None:
+            return f"{label} is None; give a number"
+        try:
+            array = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            return f"{label} = {value!r} is not a real number"
+        if array.shape != ():
+            return (f"{label} has shape {array.shape}; simulate takes one parameter set, every field a scalar "
+                    "(batch them with drilljax.simulate_batch or jax.vmap)")
+        x = float(array)
+        if not math.isfinite(x):
+            return f"{label} = {x} is not a finite number"
+        below = spec.lo is not None and (x <= spec.lo if spec.lo_open else x < spec.lo)
+        above = spec.hi is not None and (x >= spec.hi if spec.hi_open else x > spec.hi)
+        if below or above:
+            return f"{label} = {x:.6g} must be {spec.range_text}"
+    return None

@@ -28,7 +28,7 @@ from drilljax import _field_string, _integrator, _lab_rig
 from drilljax._bit_rock import bit_rock_forces, bit_rock_split, contact_argument
 from drilljax._faults import CROSSED_CELLS, NO_FAULT, NON_FINITE, Fault, describe_fault
 from drilljax._history import History, advance, previous_position, resting_history, steady_history
-from drilljax._parameters import Settings
+from drilljax._parameters import Settings, params_problem
 
 STICK_THRESHOLD = 0.05  # stuck when Omega <= 0.05 Omega_o (SPEC §6)
 SEVERITY_THRESHOLD = 0.05  # torsional oscillation when severity >= 0.05
@@ -486,8 +486,12 @@ _blocks_jit = jax.jit(_run_blocks, static_argnums=(3, 4))
 _assemble_jit = jax.jit(_assemble, static_argnums=(3, 4))
 
 
+def _is_tracer(x) -> bool:
+    return isinstance(x, jax.core.Tracer)
+
+
 def _is_traced(tree) -> bool:
-    return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
+    return any(_is_tracer(x) for x in jax.tree_util.tree_leaves(tree))
 
 
 def simulate(params, settings: Settings, *, progress: bool = False, check: bool = True,
@@ -496,7 +500,11 @@ def simulate(params, settings: Settings, *, progress: bool = False, check: bool 
 
     Args:
       params: ``FieldStringParams`` (variant 1) or ``LabRigParams`` (variant 2),
-        floats or scalar arrays, SI units. Every field is differentiable.
+        floats or scalar arrays, SI units. Every field is differentiable. Each concrete field
+        is checked before anything runs, as ``drilljax.load_config`` checks its key (a real
+        finite scalar in the key's range: masses, inertias, stiffnesses and Ω > 0, dampings
+        >= 0): ``ValueError`` naming the field. Traced fields (under ``jit``/``vmap``) are
+        checked by ``throw=True`` at run time, or left to ``trajectory.fault``.
       settings: static ``Settings`` (sizes, steps, flags). Changing them
         recompiles; changing parameter values does not.
       progress: show a tqdm bar counting simulated seconds (eager calls only);
@@ -510,8 +518,9 @@ def simulate(params, settings: Settings, *, progress: bool = False, check: bool 
         naming its time and state. Under ``jit``/``vmap``/``jacfwd`` the caller
         reads ``trajectory.fault`` instead.
       chunk_samples: samples per chunk when ``progress`` (0: about 1 % of the run).
-      throw: under ``jit``/``vmap``/``jacfwd`` too, raise at run time if the run faulted (a host
-        callback after the run; JAX wraps the ``SimulationError``, the fault and its time, in
+      throw: under ``jit``/``vmap``/``jacfwd`` too, raise at run time if a traced parameter is
+        outside its range or the run faulted (a host callback after the run; JAX wraps the
+        ``ValueError`` naming the field, or the ``SimulationError``, the fault and its time, in
         its runtime error). Off by default, as maps, batches and fits read
         ``trajectory.fault`` and go on; the eager ``check`` gives the full message with the state.
       initial: the start ``State`` (mechanical state and angular history, same pytree as
@@ -530,11 +539,14 @@ def simulate(params, settings: Settings, *, progress: bool = False, check: bool 
         raise TypeError(f"variant {settings.variant} needs {expected}, got {type(params).__name__}")
     if initial is not None and settings.start != "steady":
         raise ValueError(f'simulate(initial=...) needs numerics.start = "steady", not {settings.start!r}')
+    problem = params_problem(params, skip=_is_tracer)  # the concrete fields, traced or not
+    if problem is not None:
+        raise ValueError(f"simulate: {problem}")
     if _is_traced(params) or _is_traced(initial):
         trajectory = _simulate_pure(params, settings, initial)
         if throw:
             jax.debug.callback(functools.partial(_throw_on_fault, settings), trajectory.fault.step,
-                               trajectory.fault.code)
+                               trajectory.fault.code, _as_arrays(params))
         return trajectory
     params = _as_arrays(params)
     trajectory = _simulate_chunked(params, settings, chunk_samples, progress=progress, initial=initial)
@@ -579,14 +591,28 @@ def _simulate_chunked(params, settings: Settings, chunk_samples: int, *, progres
     return _assemble_jit(params, carry[1], samples, 0, settings)
 
 
-def _throw_on_fault(settings: Settings, step, code) -> None:
-    """``simulate(throw=True)``'s host callback: raise ``SimulationError`` if any member faulted."""
+def _throw_on_fault(settings: Settings, step, code, params=None) -> None:
+    """``simulate(throw=True)``'s host callback: raise ``ValueError`` naming a parameter out of its
+    range (with the fault it caused, if any), else ``SimulationError`` if any member faulted."""
     step, code = np.atleast_1d(np.asarray(step)), np.atleast_1d(np.asarray(code))
     faulted = np.flatnonzero(step >= 0)
+    fault = member = None
     if faulted.size:
         i = int(faulted[0])
         member = (i, step.size, faulted.size) if step.size > 1 else None
-        raise SimulationError(describe_fault(Fault(step[i], code[i], None), settings, member=member))
+        fault = Fault(step[i], code[i], None)
+    if params is not None:
+        leaves = [np.asarray(x) for x in params]
+        size = max((x.shape[0] for x in leaves if x.ndim), default=0)  # 0: one parameter set
+        for k in range(size) if size else (None,):
+            problem = params_problem(type(params)(*(x[k] if x.ndim else x for x in leaves)) if size else params)
+            if problem is not None:
+                where = f" (member {k} of {size})" if size else ""
+                caused = "" if fault is None else (
+                    " The run faulted from it: " + describe_fault(fault, settings, member=member, hint=False))
+                raise ValueError(f"simulate: {problem}{where}.{caused}")
+    if fault is not None:
+        raise SimulationError(describe_fault(fault, settings, member=member))
 
 
 def raise_on_fault(trajectory: Trajectory, settings: Settings) -> None:

@@ -19,12 +19,15 @@ for every sample and returns a :class:`CuttingsResult` (the SPEC §7 table and t
 
 Refusals are :class:`identification.data.DataError` naming the file, line and column:
 the shared CSV reader's (missing, duplicate or empty columns, ragged rows, empty files),
-non-numeric, NaN or infinite cells, negative masses or sizes, a sieve listed twice for a
+non-numeric, NaN or infinite cells, magnitudes beyond the reader's bounds (1e15 in any column, a
+sieve above 1 m, a sieved mass above 1 t: :data:`identification.data.COLUMN_MAX`), control or
+invisible characters in text cells, negative masses or sizes, a sieve listed twice for a
 sample, a sample with no pan row, no sieve above the pan or no mass at all, sizes evidently
 in mm (every sieve below :data:`MESH_MIN_UM`), and, with a samples file, duplicate sample
 ids, negative depth, WOB, ROP, rpm <= 0, WOB evidently in kN or ROP evidently in m/s, and a
 sieved sample missing from the samples file. Extra columns are ignored with one warning
-(:class:`CuttingsWarning`) naming them and the closest known column. The four figures are
+(:class:`CuttingsWarning`) naming them and the closest known column; a d′ more than
+:data:`RR_EXTRAPOLATION_FACTOR` times outside a sample's sieves is warned of as well. The four figures are
 in :mod:`identification.cuttings_plots`; the command (``drilljax cuttings``,
 :func:`identification.run_cuttings`) in ``identification/_cuttings_command.py``.
 """
@@ -59,6 +62,7 @@ __all__ = [
     "SIEVE_COLUMNS",
     "SAMPLE_COLUMNS",
     "RR_RETAINED_AT_DPRIME",
+    "RR_EXTRAPOLATION_FACTOR",
 ]
 
 SIEVE_COLUMNS = (("sample_id", "mesh_um", "retained_g"), ())
@@ -75,6 +79,9 @@ WOB_MIN_N = 100.0
 # 1 cm/h is below any drilling ROP; a whole column below it is evidently in m/s.
 ROP_MIN_M_H = 0.01
 RR_RETAINED_AT_DPRIME = math.exp(-1.0)  # 36.79 %: R(d') = 1/e
+# A d' more than this factor beyond the sample's coarsest sieve, or below its finest, is the
+# Rosin-Rammler line extrapolated far outside the data (999999 g on one sieve gave 1.3 km): warned.
+RR_EXTRAPOLATION_FACTOR = 10.0
 
 
 class CuttingsWarning(UserWarning):
@@ -496,6 +503,13 @@ def analyse(sieves, samples=None) -> CuttingsResult:
             elif not math.isfinite(rr.dprime_um):
                 warnings.warn(f"sample {sample_id!r}: no Rosin-Rammler line (the cumulative % retained does not "
                               "fall with size over its sieves)", CuttingsWarning, stacklevel=2)
+            else:
+                sizes = result.mesh_um[result.mesh_um > 0]
+                if not sizes.min() / RR_EXTRAPOLATION_FACTOR <= rr.dprime_um <= RR_EXTRAPOLATION_FACTOR * sizes.max():
+                    warnings.warn(f"sample {sample_id!r}: d' = {rr.dprime_um:.4g} µm lies more than "
+                                  f"{RR_EXTRAPOLATION_FACTOR:g}x outside its sieves ({sizes.min():g}-{sizes.max():g} "
+                                  "µm): the Rosin-Rammler line extrapolated; check its masses", CuttingsWarning,
+                                  stacklevel=2)
             results.append(result)
         sets = {tuple(r.mesh_um) for r in results}
         if len(sets) > 1:

@@ -48,13 +48,21 @@ __all__ = [
     "parameter_values",
     "parameter_jacobian",
     "regress",
+    "unphysical_parameters",
     "plot_regression",
+    "STRENGTH_MAX_PA",
 ]
 
 PARAMETER_NAMES = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu")
 DERIVED_NAMES = ("E0_pa", "beta")
 _ALL_NAMES = PARAMETER_NAMES + DERIVED_NAMES
 CROSS_COVARIANCE = ("independent", "estimated")
+# Above any rock: the intrinsic specific energy and the contact stress of the hardest rocks are
+# below ~1 GPa (their UCS ~0.4 GPa). Beyond this a unit is wrong (time_s in ms gave 8.8e10 Pa).
+STRENGTH_MAX_PA = 1e10
+# The signs the model needs (SPEC §4's bounds of [rock]: epsilon, zeta > 0; sigma, gamma_mu >= 0).
+# E0 = (1 - beta) epsilon may be negative: Table 5.1's lab rock has beta = gamma_mu zeta = 1.54.
+_POSITIVE, _NONNEGATIVE = ("epsilon_pa", "zeta"), ("sigma_pa", "gamma_mu")
 
 
 class RegressionError(ValueError):
@@ -176,6 +184,9 @@ class RegressionResult:
       residual_correlation: correlation of the WOB and TOB residuals.
       cross_covariance: "independent" or "estimated" (module docstring).
       warnings: notes on the data (non-physical signs, n = 2...).
+      unphysical: the names among :data:`PARAMETER_NAMES` + :data:`DERIVED_NAMES` whose values
+        are non-finite, of a sign the model excludes, or beyond :data:`STRENGTH_MAX_PA`
+        (:func:`unphysical_parameters`); each is explained in ``warnings``.
     """
 
     parameters: dict
@@ -194,6 +205,7 @@ class RegressionResult:
     residual_correlation: float
     cross_covariance: str
     warnings: tuple
+    unphysical: tuple = ()
 
     @property
     def n_tests(self) -> int:
@@ -260,7 +272,29 @@ class RegressionResult:
             "radius_m": self.radius_m,
             "wearflat_length_m": self.wearflat_length_m,
             "warnings": list(self.warnings),
+            "unphysical": list(self.unphysical),
         }
+
+
+def unphysical_parameters(values) -> list:
+    """(name, reason) for each of (ε, ζ, σ, γμ, E0, β) = ``values`` that no rock can have.
+
+    Non-finite values; ε or ζ <= 0, σ or γμ < 0 (the bounds SPEC §4 puts on ``[rock]``); ε or σ
+    above :data:`STRENGTH_MAX_PA`. A negative E0 (β > 1) is not among them: Table 5.1's rock has one.
+    """
+    out = []
+    for name, value in zip(_ALL_NAMES, values, strict=True):
+        unit = " Pa" if name.endswith("_pa") else ""
+        if not math.isfinite(value):
+            out.append((name, f"{name} = {value} is not finite"))
+        elif name in _POSITIVE and not value > 0:
+            out.append((name, f"{name} = {value:.6g}{unit} is not positive"))
+        elif name in _NONNEGATIVE and value < 0:
+            out.append((name, f"{name} = {value:.6g}{unit} is negative"))
+        elif name in ("epsilon_pa", "sigma_pa") and value > STRENGTH_MAX_PA:
+            out.append((name, f"{name} = {value:.6g} Pa is above {STRENGTH_MAX_PA:g} Pa, beyond any rock (time_s "
+                              "in ms, or positions or depths of cut in another unit?)"))
+    return out
 
 
 def _column(frame, name):
@@ -319,8 +353,10 @@ def regress(summary_frame, radius_m: float, wearflat_length_m: float, *,
         # eq. 5.3-5.4 divide by the slopes (epsilon = 2 m2/a^2, zeta = m1/(epsilon a)); a flat line
         # means the data do not show cutting (a constant torque channel, a frozen sensor)
         if not line.slope > 0:
-            raise RegressionError(f"{what} does not grow with the depth of cut (slope {line.slope:.4g}); "
-                                  f"eq. 5.1-5.4 need {what} rising with d: check the {what} channel")
+            source = summary_frame.attrs.get("source") if hasattr(summary_frame, "attrs") else None
+            raise RegressionError(f"{source + ': ' if source else ''}{what} does not grow with the depth of cut "
+                                  f"(slope {line.slope:.4g}); eq. 5.1-5.4 need {what} rising with d: check the "
+                                  f"{what} channel")
     theta = np.array([wline.slope, wline.intercept, tline.slope, tline.intercept])
     cov_theta = np.zeros((4, 4))
     cov_theta[:2, :2] = wline.covariance
@@ -353,12 +389,18 @@ def regress(summary_frame, radius_m: float, wearflat_length_m: float, *,
                          f"gives non-physical parameters; are all tests in full contact?")
     if np.any(d <= 0):
         notes.append("some tests have d <= 0: their E and S are undefined")
+    flagged = unphysical_parameters(values)
+    if flagged:
+        notes.append(f"unphysical result ({', '.join(name for name, _ in flagged)}): "
+                     f"{'; '.join(reason for _, reason in flagged)}; these are no rock's parameters: check the data "
+                     "and their units before using them")
     return RegressionResult(
         parameters=parameters, covariance=cov, theta_covariance=cov_theta, wob_line=wline, tob_line=tline,
         radius_m=a, wearflat_length_m=l, test_ids=ids, depth_of_cut_m=d, wob_n=wob, tob_nm=tob,
         specific_energy_pa=np.asarray(e_pa, dtype=np.float64),
         drilling_strength_pa=np.asarray(s_pa, dtype=np.float64),
         residual_correlation=rho, cross_covariance=cross_covariance, warnings=tuple(notes),
+        unphysical=tuple(name for name, _ in flagged),
     )
 
 

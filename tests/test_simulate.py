@@ -203,25 +203,26 @@ def test_a_chunked_run_compiles_its_blocks_once(preset):
     assert simulation._blocks_jit._cache_size() == before + 1
 
 
-def test_nonfinite_state_stops_with_time_and_state(sim2):
-    # A NaN slipped past the config (params built by hand) poisons the first step.
+def test_nonfinite_input_is_refused_naming_the_field(sim2):
+    # A NaN slipped past the config (params built by hand) is the input's fault, not the step's: it is
+    # refused before the run, naming the field (it was "reduce numerics.dt_s").
     p = sim2.params._replace(sigma_pa=float("nan"))
-    with pytest.raises(SimulationError) as err:
+    with pytest.raises(ValueError, match=r"params\.sigma_pa .* = nan is not a finite number"):
         simulate(p, sim2.replace({"numerics.duration_s": 0.1}).settings)
+
+
+def test_nonfinite_state_stops_with_time_and_state(lab):
+    # A state that goes non-finite by itself (an absurd weight on a 1 g bottom mass): the fault names the
+    # time, the state, the last finite sample, and the run's own method (it said "The Euler step" under
+    # the imex methods too).
+    p = lab.params._replace(mass_bottom_kg=1e-3, applied_weight_n=1e306)
+    with pytest.raises(SimulationError) as err:
+        simulate(p, lab.replace({"numerics.duration_s": 0.01}).settings)
     msg = str(err.value)
     assert msg.startswith("simulation faulted at t = 0 s (step 0): non-finite state")
-    # theta and U still advance with the finite Omega(0), V(0); the rates are what went NaN.
-    assert "(non-finite: omega, twist, v)" in msg
-    # Sample 0's TOB is already NaN (sigma): it is not reported as a finite sample ("wob=nan").
-    assert "No sample before it is finite" in msg and "Last finite sample" not in msg
-    assert "The euler step is probably unstable here: reduce numerics.dt_s" in msg
-
-
-def test_nonfinite_hint_names_the_runs_own_method(lab):
-    # It said "The Euler step" under the imex methods too.
-    p = lab.params._replace(sigma_pa=float("nan"))
-    with pytest.raises(SimulationError, match="The imex-switch step is probably unstable"):
-        simulate(p, lab.replace({"numerics.duration_s": 0.01}).settings)
+    assert "(non-finite: omega, v, tool_compression)" in msg
+    assert "Last finite sample: t=0," in msg
+    assert "The imex-switch step is probably unstable here: reduce numerics.dt_s" in msg
 
 
 def test_throw_raises_under_jit_and_vmap_and_changes_nothing_else(sim2):

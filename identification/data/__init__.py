@@ -28,9 +28,11 @@ thresholds behind the "evidently wrong unit" ones (module constants, SI):
 * header: no empty, duplicate or missing column (a missing column's message names
   a look-alike the file has); at least one data row (:data:`MIN_SAMPLES` rows in a
   time series); every row with as many fields as the header;
-* cells: numeric where a number is expected, and finite (no NaN/inf);
-  ``test_id`` non-empty and unique; ``tool`` one of :data:`drilljax.TOOLS`;
-  drop ``kind`` one of ``head``, ``string``; a drop's ``weight_n`` > 0;
+* cells: numeric where a number is expected, and finite (no NaN/inf), of magnitude at most
+  :data:`MAGNITUDE_MAX` (1e15) and, for the columns of :data:`COLUMN_MAX` (WOB and weights
+  10 MN, TOB 1 MN m, sieve sizes 1 m, sieved masses 1 t), their bound; text cells without control
+  or invisible characters (NUL, ESC, zero-width space...); ``test_id`` non-empty and unique;
+  ``tool`` one of :data:`drilljax.TOOLS`; drop ``kind`` one of ``head``, ``string``; a drop's ``weight_n`` > 0;
   referenced files exist;
 * time: strictly increasing and uniform to within DAQ jitter: every step within
   :data:`TIME_STEP_REL_TOL` (10 %) of the median step; jittered time stamps are
@@ -49,7 +51,13 @@ thresholds behind the "evidently wrong unit" ones (module constants, SI):
   metres (m/s); a motor current with median magnitude above
   :data:`CURRENT_MAX_A` (100 A; the calibration spans 1-2 A) for mA. When a
   summary gives both ``depth_of_cut_mm`` and ``rop_mm_s, omega_rad_s`` they must
-  agree within :data:`DEPTH_CONSISTENCY_REL_TOL` (5 %).
+  agree within :data:`DEPTH_CONSISTENCY_REL_TOL` (5 %); ``time_s`` in ms, per record: more than
+  :data:`TIME_UNITS_TURNS_PER_SAMPLE` turns per sample with d below
+  :data:`TIME_UNITS_RECORD_DEPTH_MM`, or a step :data:`TIME_UNITS_STEP_RATIO` times the finest
+  record's with d :data:`TIME_UNITS_DEPTH_RATIO` times below the others', and over the
+  dataset, d below :data:`TIME_UNITS_DEPTH_MM` in every test;
+* a record with both ``tob_nm`` and ``motor_current_a``: TOB from ``tob_nm``, named in a
+  :class:`DataWarning` with the TOB that eq. B.4 gives from the current.
 """
 
 from identification.data._calibration import TorqueCalibration
@@ -71,6 +79,10 @@ from identification.data._dataset import (
     SUMMARY_COLUMNS,
     TIME_STEP_REL_TOL,
     TIME_UNITS_DEPTH_MM,
+    TIME_UNITS_DEPTH_RATIO,
+    TIME_UNITS_RECORD_DEPTH_MM,
+    TIME_UNITS_STEP_RATIO,
+    TIME_UNITS_TURNS_PER_SAMPLE,
     UNSTEADY_SPREAD,
     WOB_CONTACT_N,
     DrilloffDataset,
@@ -83,7 +95,16 @@ from identification.data._dataset import (
     load_drilloff_summary,
     load_drop_tests,
 )
-from identification.data._files import DataError, DataWarning, Table, is_series_manifest, read_header, read_table
+from identification.data._files import (
+    COLUMN_MAX,
+    MAGNITUDE_MAX,
+    DataError,
+    DataWarning,
+    Table,
+    is_series_manifest,
+    read_header,
+    read_table,
+)
 from identification.data._steady import MIN_SAMPLES, SteadyDetection, detect_steady_start, steady_state_check
 
 __all__ = [
@@ -121,6 +142,12 @@ __all__ = [
     "DEPTH_OF_CUT_MAX_M",
     "DEPTH_OF_CUT_MIN_MM",
     "TIME_UNITS_DEPTH_MM",
+    "TIME_UNITS_TURNS_PER_SAMPLE",
+    "TIME_UNITS_RECORD_DEPTH_MM",
+    "TIME_UNITS_STEP_RATIO",
+    "TIME_UNITS_DEPTH_RATIO",
+    "MAGNITUDE_MAX",
+    "COLUMN_MAX",
     "WOB_CONTACT_N",
     "CURRENT_MAX_A",
     "DEPTH_CONSISTENCY_REL_TOL",

@@ -16,7 +16,7 @@ from drilljax import TOOLS
 from drilljax.outputs import write_csv
 from identification import estimators
 from identification.data._calibration import TorqueCalibration
-from identification.data._files import DataError, Table, _choices, _ids, _nonnegative, read_table
+from identification.data._files import DataError, DataWarning, Table, _choices, _ids, _nonnegative, read_table
 from identification.data._steady import MIN_SAMPLES, SteadyDetection, steady_state_check
 
 # ---------------------------------------------------------------- thresholds (SI)
@@ -33,6 +33,17 @@ CURRENT_MAX_A = 100.0
 DEPTH_CONSISTENCY_REL_TOL = 0.05
 DROP_RELEASE_POSITION_TOL_M = 1e-3
 UNSTEADY_SPREAD = 0.10
+# time_s in ms, per record (the dataset-wide TIME_UNITS_DEPTH_MM misses one such record among
+# good ones, and every record of a rig that cuts over 1 mm per turn). A lab DAQ resolves the
+# rotation (1 kHz: 250 samples per turn at 25 rad/s); ms stamps make that 4 turns per sample and
+# the depth of cut 1000x too small. Refused: a record with more than TIME_UNITS_TURNS_PER_SAMPLE
+# turns per sample and d below TIME_UNITS_RECORD_DEPTH_MM; a record sampled TIME_UNITS_STEP_RATIO
+# times more coarsely than the finest and cutting TIME_UNITS_DEPTH_RATIO times less than those
+# (fit refuses mixed rates).
+TIME_UNITS_TURNS_PER_SAMPLE = 0.25
+TIME_UNITS_RECORD_DEPTH_MM = 0.01
+TIME_UNITS_STEP_RATIO = 200.0
+TIME_UNITS_DEPTH_RATIO = 20.0
 
 DROP_KINDS = ("head", "string")
 
@@ -108,12 +119,16 @@ def _time_axis(table: Table) -> tuple:
 # ---------------------------------------------------------------- summary
 
 
-def load_drilloff_summary(path) -> pd.DataFrame:
+def load_drilloff_summary(path, *, for_fit: bool = False) -> pd.DataFrame:
     """Load a drill-off summary CSV (SPEC §5), one row per test.
 
     File columns: ``test_id, wob_n, tob_nm`` and either ``depth_of_cut_mm`` or both
     ``rop_mm_s, omega_rad_s`` (d = 2π·ROP/Ω, as the thesis derives d from ROP);
     optional ``applied_weight_n, bhp_psi, flow_gpm, tool``.
+
+    With ``for_fit`` (``drilljax fit --summary``: each mean it holds against the simulated one, at
+    the test's own operating point) ``wob_n`` and ``tob_nm`` are optional, ``applied_weight_n`` and
+    ``omega_rad_s`` required, and the file must hold at least one mean (ROP or d, WOB, TOB).
 
     Returns:
       DataFrame with one row per test, in file order: ``test_id`` (str), ``wob_n``
@@ -125,10 +140,19 @@ def load_drilloff_summary(path) -> pd.DataFrame:
       DataError: see the module docstring for every check.
     """
     path = Path(path)
-    table = read_table(path, SUMMARY_COLUMNS, what="drill-off summary")
+    table = read_table(path, SUMMARY_COLUMNS, what="drill-off summary",
+                       optional_required=("wob_n", "tob_nm") if for_fit else ())
     has_depth = table.has("depth_of_cut_mm")
-    has_rop = table.has("rop_mm_s") or table.has("omega_rad_s")
-    if not has_depth and not has_rop:
+    has_rop = table.has("rop_mm_s") or (table.has("omega_rad_s") and not for_fit)
+    if for_fit:
+        for name in ("applied_weight_n", "omega_rad_s"):
+            if not table.has(name):
+                raise table.error("missing column (a fit from averages simulates each test at its own "
+                                  "operating point: it needs applied_weight_n and omega_rad_s)", column=name)
+        if not (has_depth or has_rop or table.has("wob_n") or table.has("tob_nm")):
+            raise table.error("no measured mean to fit: give rop_mm_s or depth_of_cut_mm, wob_n or tob_nm",
+                              column="rop_mm_s")
+    elif not has_depth and not has_rop:
         raise table.error("missing column: give depth_of_cut_mm, or both rop_mm_s and omega_rad_s",
                           column="depth_of_cut_mm")
     if has_rop:
@@ -140,13 +164,16 @@ def load_drilloff_summary(path) -> pd.DataFrame:
 
     ids = _ids(table)
     data = {"test_id": ids}
-    wob = table.numbers("wob_n")
-    _nonnegative(table, "wob_n", wob)
-    tob = table.numbers("tob_nm")
-    _nonnegative(table, "tob_nm", tob)
-    data["wob_n"], data["tob_nm"] = wob, tob
+    wob = np.full(table.n_rows, np.nan)
+    for name in ("wob_n", "tob_nm"):
+        if table.has(name):
+            values = table.numbers(name)
+            _nonnegative(table, name, values)
+            data[name] = values
+    if table.has("wob_n"):
+        wob = data["wob_n"]
 
-    depth_from_rop = None
+    depth_from_rop = depth = None
     if has_rop:
         rop_mm = table.numbers("rop_mm_s")
         _nonnegative(table, "rop_mm_s", rop_mm)
@@ -168,13 +195,21 @@ def load_drilloff_summary(path) -> pd.DataFrame:
                     f"{depth_mm[i]:.6g} mm disagrees with 2*pi*rop_mm_s/omega_rad_s = "
                     f"{depth_from_rop[i] * 1e3:.6g} mm by more than {DEPTH_CONSISTENCY_REL_TOL:.0%}",
                     i, "depth_of_cut_mm")
-    else:
+    elif depth_from_rop is not None:
         _depth_units(table, "rop_mm_s", depth_from_rop, wob, "m/s under a _mm_s column")
         depth = depth_from_rop
-    data["depth_of_cut_m"] = depth
+    if depth is not None:
+        data["depth_of_cut_m"] = depth
     if has_rop:
         data["rop_m_s"] = rop_mm * 1e-3
         data["omega_rad_s"] = omega
+    elif for_fit:
+        omega = table.numbers("omega_rad_s")
+        _nonnegative(table, "omega_rad_s", omega, strict=True)
+        _omega_not_rpm(table, "omega_rad_s", omega)
+        data["omega_rad_s"] = omega
+        if has_depth:  # the fit compares ROP, the thesis's d = 2 pi ROP/Omega read backwards
+            data["rop_m_s"] = depth * omega / TWO_PI
     for name in ("applied_weight_n", "bhp_psi", "flow_gpm"):
         if table.has(name):
             values = table.numbers(name)
@@ -456,7 +491,7 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
     flow_gpm, tool`` (``file`` relative to the manifest's folder), optional
     ``steady_start_s`` (empty cell: detect). Each file: uniformly sampled ``time_s,
     wob_n, omega_rad_s, bit_position_m`` (down positive, any constant offset) and
-    ``tob_nm`` or ``motor_current_a`` (tob_nm wins if both); optional
+    ``tob_nm`` or ``motor_current_a`` (tob_nm wins if both, named in a DataWarning); optional
     ``head_position_m``, ``tool_deflection_m``. ``omega_rpm`` may stand for
     ``omega_rad_s`` in the manifest and the files.
 
@@ -502,7 +537,7 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
     _distinct_files(table, manifest_path, files)
     starts = _steady_overrides(table, ids, steady_start_s)
 
-    tests, notes = [], []
+    tests, notes, torque_notes, first_step_lines = [], [], [], []
     for i, test_id in enumerate(ids):
         path = manifest_path.parent / files[i]
         series = _load_series(table, i, path)
@@ -537,6 +572,10 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
                 f"the steady ROP {averages.rop_m_s:.6g} m/s gives a depth of cut of "
                 f"{averages.depth_of_cut_m * 1e3:.6g} mm per revolution (> {DEPTH_OF_CUT_MAX_M * 1e3:g} mm): "
                 f"positions in mm?", index, "bit_position_m")
+        _record_time_units(series_table, test_id, t, averages)
+        first_step_lines.append(int(series_table.lines[1]))
+        if "tob_nm" in series and "motor_current_a" in series:
+            torque_notes.append(_two_torques(path, test_id, series, index, averages, calibration))
         tests.append(DrilloffTest(
             test_id=test_id, file=path, manifest_line=int(table.lines[i]),
             applied_weight_n=float(weights[i]), imposed_omega_rad_s=float(omegas[i]), bhp_psi=float(bhp[i]),
@@ -549,9 +588,12 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
             averages=averages, calibration=calibration,
         ))
     _time_units(table, tests)
+    _mixed_time_units(tests, first_step_lines)
     # Warn only once everything has been validated.
     for note in notes:
         warnings.warn(note, SteadyStateWarning, stacklevel=2)
+    for note in torque_notes:
+        warnings.warn(note, DataWarning, stacklevel=2)
     return DrilloffDataset(manifest_path, tuple(tests), calibration)
 
 
@@ -581,6 +623,54 @@ def _time_units(table: Table, tests: list) -> None:
             f"test {t.test_id!r}: the steady depth of cut is {t.averages.depth_of_cut_m * 1e3:.3g} mm per "
             f"revolution at {t.averages.wob_n:.4g} N, and below {TIME_UNITS_DEPTH_MM:g} mm in every test: is "
             f"time_s in ms (or positions not in m)?", file=t.file, line=1, column="time_s")
+
+
+def _record_time_units(table: Table, test_id: str, t: np.ndarray, avg: SteadyAverages) -> None:
+    """Refuse one record whose time stamps are evidently ms (:data:`TIME_UNITS_RECORD_DEPTH_MM`)."""
+    dt = float((t[-1] - t[0]) / (len(t) - 1))
+    turns = avg.omega_rad_s * dt / TWO_PI
+    depth_mm = abs(avg.depth_of_cut_m) * 1e3
+    if turns > TIME_UNITS_TURNS_PER_SAMPLE and depth_mm < TIME_UNITS_RECORD_DEPTH_MM and avg.wob_n >= WOB_CONTACT_N:
+        raise table.error(
+            f"test {test_id!r}: one sample every {dt:.6g} s is {turns:.3g} turns per sample at "
+            f"{avg.omega_rad_s:.4g} rad/s, and the steady depth of cut {depth_mm:.3g} mm per revolution at "
+            f"{avg.wob_n:.4g} N is below {TIME_UNITS_RECORD_DEPTH_MM:g} mm: is time_s in ms? (time_s is in s: "
+            "divide ms by 1000)", 1, "time_s")
+
+
+def _mixed_time_units(tests: list, first_step_lines: list) -> None:
+    """Refuse a record sampled far more coarsely than the others and cutting far less: ms among s stamps."""
+    if len(tests) < 2:
+        return
+    steps = np.array([t.dt_s for t in tests])
+    depths = np.abs([t.averages.depth_of_cut_m for t in tests])
+    finest = int(np.argmin(steps))
+    coarse = steps >= TIME_UNITS_STEP_RATIO * steps[finest]
+    if not coarse.any():
+        return
+    reference = float(np.median(depths[~coarse]))
+    for k in np.flatnonzero(coarse):
+        t = tests[k]
+        if depths[k] * TIME_UNITS_DEPTH_RATIO <= reference and t.averages.wob_n >= WOB_CONTACT_N:
+            other = tests[finest]
+            raise DataError(
+                f"test {t.test_id!r} is sampled every {steps[k]:.6g} s, {steps[k] / steps[finest]:.4g} times "
+                f"the step of test {other.test_id!r} ({steps[finest]:.6g} s, {other.file}), and its steady depth "
+                f"of cut {depths[k] * 1e3:.3g} mm per revolution is {reference / max(depths[k], 1e-300):.4g} "
+                f"times below the others' (median {reference * 1e3:.3g} mm): is time_s in ms in this file? "
+                "(time_s is in s: divide ms by 1000)", file=t.file, line=first_step_lines[k], column="time_s")
+
+
+def _two_torques(path: Path, test_id: str, series: dict, index: int, avg: SteadyAverages,
+                 calibration: TorqueCalibration) -> str:
+    """The warning for a record with both torque channels: which one the TOB comes from, and the other's."""
+    window = slice(index, None)
+    other = float(estimators.tob_from_current(series["omega_rad_s"][window], series["motor_current_a"][window],
+                                              np.ones(len(series["time_s"]) - index), calibration))
+    apart = abs(avg.tob_nm - other) / max(abs(avg.tob_nm), abs(other), 1e-300)
+    return (f"{path}: test {test_id!r} has both columns 'tob_nm' and 'motor_current_a': the TOB is the mean of "
+            f"'tob_nm' ({avg.tob_nm:.6g} N m); 'motor_current_a' would give {other:.6g} N m by eq. B.4 "
+            f"({apart:.1%} apart) and is not used for it; remove the column you do not trust")
 
 
 def _averages(series: dict, index: int, calibration: TorqueCalibration,
