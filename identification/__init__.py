@@ -10,10 +10,13 @@ The public API (imported on first use, so that ``drilljax --help`` does not load
 - the fit of the lab-rig model: :func:`fit`, :class:`FitOptions`, :class:`FitResult`,
   :class:`FitError`, :func:`default_free`, :func:`jackknife_covariance`, and :class:`FitProblem`, the
   fit's model of a dataset (its features, residuals and sensitivities at any parameters);
+- the fit from drill-off averages (``drilljax fit --summary``): :func:`fit_summary`, :class:`SummaryOptions`,
+  :func:`simulated_means` (a summary's tests simulated as that fit simulates them);
 - what the commands do, as functions: :func:`run_regression` (``drilljax regress``), :func:`run_fit`
-  (``drilljax fit``), :func:`run_cuttings` (``drilljax cuttings``), each loading, computing and writing
-  its output set; :func:`plot_fit` (``fit.png``); :func:`load_summary_or_manifest` (a drill-off
-  summary CSV, or a time-series manifest reduced to one);
+  (``drilljax fit``), :func:`run_summary_fit` (``drilljax fit --summary``), :func:`run_cuttings`
+  (``drilljax cuttings``), each loading, computing and writing its output set; :func:`plot_fit`
+  (``fit.png``); :func:`load_summary_or_manifest` (a drill-off summary CSV, or a time-series
+  manifest reduced to one);
 - :class:`Estimate`: what ``result.parameters[name]`` holds for both (``.value``, ``.stderr``);
   each result's ``to_frame()`` is the parameter table.
 """
@@ -36,6 +39,10 @@ _EXPORTS = {
     "FitProblem": "identification.fitting",
     "default_free": "identification.fitting",
     "jackknife_covariance": "identification.fitting",
+    "fit_summary": "identification._summary_fit",
+    "SummaryOptions": "identification._summary_fit",
+    "simulated_means": "identification._summary_fit",
+    "run_summary_fit": "identification._commands",
     "Estimate": "identification._estimates",
     "load_summary_or_manifest": "identification._commands",
     "run_regression": "identification._commands",

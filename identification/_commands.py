@@ -110,10 +110,13 @@ def format_table(result) -> str:
 
 def _cmd_regress(args) -> int:
     from drilljax.config import ConfigError, load_config
-    from identification.data import DataError, SteadyStateWarning
+    from identification.data import DataError, SteadyStateWarning, is_series_manifest
     from identification.regression import RegressionError
 
     try:
+        if args.steady_start_s is not None and not is_series_manifest(args.summary):
+            raise DataError("--steady-start-s applies to a time-series manifest (the steady part of each record); "
+                            "a drill-off summary holds averages already: drop the option", file=args.summary)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", SteadyStateWarning)
             config = load_config(args.config, overrides=args.set)
@@ -369,20 +372,89 @@ def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, stead
     return result, reg
 
 
+def parse_free(text):
+    """``--free``'s names: None where not given; refused where empty or a name repeats (FitError)."""
+    from identification.fitting import FIT_PARAMETERS, FitError
+
+    if text is None:
+        return None
+    names = [f.strip() for f in text.split(",")]
+    if not any(names) or not all(names):
+        raise FitError(f"--free {text!r}: give comma-separated names among {', '.join(FIT_PARAMETERS)}, with none "
+                       "empty (leave --free out for what the data inform)")
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise FitError(f"--free {text!r}: {', '.join(repeated)} given more than once")
+    return tuple(names)
+
+
+def run_summary_fit(config, summary, out_dir="out", *, free, progress=True, options=None):
+    """Load a drill-off summary, fit ``free`` to its means (``fit_summary``), and write fit.json, fitted.toml,
+    fit.png and tests.csv (all or none). Returns the ``FitResult``."""
+    import pandas as pd
+
+    from drilljax import outputs
+    from drilljax.config import Config, load_config
+    from identification._summary_fit import SummaryOptions, fit_summary
+    from identification.data import load_drilloff_summary
+
+    cfg = config if isinstance(config, Config) else load_config(config)
+    frame = load_drilloff_summary(summary, for_fit=True)
+    result = fit_summary(cfg, frame, free=free, options=options or SummaryOptions(), progress=progress)
+    payload = result.to_json_dict()
+    payload["source"] = str(summary)
+    tests = pd.DataFrame(result.tests)
+    tests["excluded_reason"] = [result.exclusions.get(t, "") for t in tests["test_id"]]
+    payload["tests"] = _records(tests)
+    png = _render_png(plot_fit(result))
+    toml = result.fitted_config.to_user_toml([
+        "drilljax fit --summary: the rig config with the fitted parameters (" + ", ".join(result.free)
+        + "); a valid CONFIG for drilljax simulate", "[operation]: the operating point of the test of median "
+        f"applied weight of {summary}"])
+    with outputs.output_set(Path(out_dir)) as tmp:  # all of them or none
+        outputs.write_json(tmp / "fit.json", payload)
+        outputs.write_text(tmp / "fitted.toml", toml)
+        (tmp / "fit.png").write_bytes(png)
+        outputs.write_csv(tmp / "tests.csv", tests)
+    return result
+
+
 def _cmd_fit(args) -> int:
     from drilljax.config import ConfigError, load_config
     from identification.data import DataError
     from identification.fitting import FitError
 
-    free = tuple(f.strip() for f in args.free.split(",") if f.strip()) if args.free else None
     try:
+        free = parse_free(args.free)
+        if args.summary is not None:
+            clash = [name for name, value in (("--drilloff", args.drilloff), ("--drop", args.drop),
+                                              ("--steady-start-s", args.steady_start_s)) if value is not None]
+            if clash:
+                raise FitError(f"{', '.join(clash)} cannot go with --summary: a fit from averages simulates each "
+                               "summary row from drilljax's steady start (docs/identification.md)")
+        elif args.window_s is not None:
+            raise FitError("--window-s applies to --summary (a time-series fit compares each record's own steady "
+                           "window)")
+        if args.summary is not None:
+            if free is None:
+                raise FitError("--summary needs --free: name the parameters the means should determine, e.g. "
+                               "--free tool_stiffness_n_m,tool_damping_ns_m")
         config = load_config(args.config, overrides=args.set)
         note = config.inheritance_note()
         if note and not args.quiet:
             print(note)
-        result, _ = run_fit(config, args.drilloff, args.drop, args.out, free=free,
-                            steady_start_s=args.steady_start_s, settle_s=args.settle_s,
-                            progress=not args.quiet)
+        if args.summary is not None:
+            from identification._summary_fit import SummaryOptions
+
+            options = SummaryOptions()
+            options = dataclasses.replace(options, **{k: v for k, v in (("settle_s", args.settle_s),
+                                                                        ("window_s", args.window_s)) if v is not None})
+            result = run_summary_fit(config, args.summary, args.out, free=free, progress=not args.quiet,
+                                     options=options)
+        else:
+            result, _ = run_fit(config, args.drilloff, args.drop, args.out, free=free,
+                                steady_start_s=args.steady_start_s, settle_s=args.settle_s,
+                                progress=not args.quiet)
     except (DataError, ConfigError, FitError) as err:
         print(f"drilljax fit: {err}\nNothing was written.", file=sys.stderr)
         return EXIT_USAGE
@@ -407,6 +479,13 @@ def _non_negative_seconds(text: str) -> float:
     return value
 
 
+def _positive_seconds(text: str) -> float:
+    value = _non_negative_seconds(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a positive number of seconds")
+    return value
+
+
 def add_fit_command(subparsers) -> argparse.ArgumentParser:
     from identification.fitting import FIT_PARAMETERS
 
@@ -414,6 +493,9 @@ def add_fit_command(subparsers) -> argparse.ArgumentParser:
                               description="Joint least squares over drill-off and drop tests with the "
                                           "variant-2 model; writes fit.json, fitted.toml and fit.png.")
     p.add_argument("--drilloff", metavar="MANIFEST.csv", help="drill-off time-series manifest (SPEC §5)")
+    p.add_argument("--summary", metavar="SUMMARY.csv",
+                   help="drill-off summary (averages only, SPEC §5) with applied_weight_n and omega_rad_s per "
+                        "test: fit its means (ROP or d, WOB, TOB) through the simulator; needs --free")
     p.add_argument("--drop", metavar="MANIFEST.csv", help="drop-test manifest (SPEC §5)")
     p.add_argument("--config", required=True, metavar="RIG.toml", help="rig configuration (variant 2)")
     p.add_argument("--free", metavar="NAMES",
@@ -425,7 +507,10 @@ def add_fit_command(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--settle-s", type=_non_negative_seconds, default=None, metavar="S",
                    help="simulate every test from drilljax's steady start, settled for S seconds before "
                         "the compared stretch, instead of from its record's measured state (the default; "
-                        "docs/identification.md); 0 only for data simulated from drilljax's own start")
+                        "docs/identification.md); 0 only for data simulated from drilljax's own start. With "
+                        "--summary: the settling before each test's means (default 6 s)")
+    p.add_argument("--window-s", type=_positive_seconds, default=None, metavar="S",
+                   help="with --summary: each test's means over S seconds after --settle-s (defaults 4 and 6 s)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a config key (repeatable), e.g. --set numerics.dt_s=5e-6")
     p.add_argument("--quiet", action="store_true", help="no iteration log")

@@ -22,6 +22,7 @@ from identification._features import AXIAL, FEATURES, apply_z, drilloff_function
 from identification._operating_point import FitError, test_config
 from identification._options import FitOptions
 from identification._record_start import record_start, start_index_bounds
+from identification._secant import combine_slopes
 from identification.data import SteadyDetection
 
 __all__ = ["FitProblem", "Chaos"]
@@ -334,22 +335,10 @@ class FitProblem:
         features at z, shape (len(tests), len(FEATURES)) (FitOptions.secant)."""
         h = self.options.secant_step
         eye = np.eye(z.size) * h
-        up = self._shifted(z, tests, eye)
-        if self.options.secant == "central":
-            down = self._shifted(z, tests, -eye)
-            jac = (up - down) / (2 * h)
-        elif self.options.secant == "robust":
-            # Both one-sided differences: where they agree (within half their sizes), the central one;
-            # where one is far steeper, the other. A step that crosses a cliff of the loss (the test's
-            # simulation switched to another coexisting cycle on that side) makes its side's slope
-            # the jump over h; the other side's is the branch's own.
-            value = np.asarray(value)[:, None, :]
-            forward, backward = (up - value) / h, (value - self._shifted(z, tests, -eye)) / h
-            agree = np.abs(forward - backward) <= 0.5 * (np.abs(forward) + np.abs(backward))
-            gentler = np.where(np.abs(forward) <= np.abs(backward), forward, backward)
-            jac = np.where(agree, 0.5 * (forward + backward), gentler)
-        else:
-            jac = (up - np.asarray(value)[:, None, :]) / h
+        value = np.asarray(value)[:, None, :]
+        forward = (self._shifted(z, tests, eye) - value) / h
+        backward = (value - self._shifted(z, tests, -eye)) / h if self.options.secant != "forward" else None
+        jac = combine_slopes(forward, backward, self.options.secant)
         return np.transpose(jac, (0, 2, 1))
 
     def drop(self, target, z, *, jacobian: bool):

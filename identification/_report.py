@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Optional
 
 import numpy as np
 
@@ -41,6 +42,10 @@ class FitResult:
     stopping: list = dataclasses.field(default_factory=list)  # per pass: {"pass", "converged", "steps", "reason"}
     simulation_start: str = "record"  # FitOptions.start: where each test's simulation started
     exclusions: dict = dataclasses.field(default_factory=dict)  # excluded test id -> why
+    # The fit from averages (``fit --summary``) only: its global stage's grid ({names, values, loss})
+    # and each mean's relative residual sigma.
+    grid: Optional[dict] = None
+    relative_sigma: dict = dataclasses.field(default_factory=dict)
 
     def to_frame(self):
         """The free parameters as a DataFrame: index ``parameter``, columns value, stderr, start,
@@ -72,6 +77,8 @@ class FitResult:
             "stopping": self.stopping,
             "simulation_start": self.simulation_start,
             "exclusions": self.exclusions,
+            **({"grid": self.grid} if self.grid is not None else {}),
+            **({"relative_sigma": self.relative_sigma} if self.relative_sigma else {}),
         }
 
 
