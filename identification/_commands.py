@@ -351,7 +351,13 @@ def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, stead
     options = options or FitOptions()
     if settle_s is not None:  # settling is the steady start's (a record start needs none)
         options = dataclasses.replace(options, settle_s=settle_s, start="steady")
-    result = fit(cfg, dataset, drops, free=free, start=start, options=options, progress=progress)
+    try:
+        result = fit(cfg, dataset, drops, free=free, start=start, options=options, progress=progress)
+    except KeyboardInterrupt as err:
+        partial = getattr(err, "partial_fit", None)
+        if partial is not None:
+            _write_partial_fit(partial, cfg, Path(out_dir))
+        raise
     if start_note:
         result.warnings.insert(0, start_note)
     payload = result.to_json_dict()
@@ -419,6 +425,21 @@ def run_summary_fit(config, summary, out_dir="out", *, free, progress=True, opti
     return result
 
 
+def _write_partial_fit(result, cfg, out_dir: Path) -> None:
+    """An interrupted fit's best point so far as its own set (fit.json marked ``converged: false`` with the
+    reason, fitted.toml): quick, so that the signal's exit is not held up."""
+    from drilljax import outputs
+
+    payload = {**result.to_json_dict(), "interrupted": True}
+    toml = result.fitted_config.to_user_toml(["drilljax fit, INTERRUPTED: the best point so far, not an optimum ("
+                                              + ", ".join(result.free) + ")"])
+    with outputs.output_set(out_dir) as tmp:
+        outputs.write_json(tmp / "fit.json", payload)
+        outputs.write_text(tmp / "fitted.toml", toml)
+    print(f"drilljax fit: the best point so far was written to {out_dir / 'fit.json'} and fitted.toml "
+          "(converged: false, no standard errors)", file=sys.stderr)
+
+
 def _cmd_fit(args) -> int:
     from drilljax.config import ConfigError, load_config
     from identification.data import DataError
@@ -452,9 +473,13 @@ def _cmd_fit(args) -> int:
             result = run_summary_fit(config, args.summary, args.out, free=free, progress=not args.quiet,
                                      options=options)
         else:
+            from identification.fitting import FitOptions
+
+            steer = {k: v for k, v in (("max_iterations", args.max_iterations), ("time_limit_s", args.time_limit))
+                     if v is not None}
             result, _ = run_fit(config, args.drilloff, args.drop, args.out, free=free,
                                 steady_start_s=args.steady_start_s, settle_s=args.settle_s,
-                                progress=not args.quiet)
+                                progress=not args.quiet, options=FitOptions(**steer))
     except (DataError, ConfigError, FitError) as err:
         print(f"drilljax fit: {err}\nNothing was written.", file=sys.stderr)
         return EXIT_USAGE
@@ -476,6 +501,16 @@ def _non_negative_seconds(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
     if not (value >= 0 and value < float("inf")):
         raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number of seconds >= 0")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be at least 1")
     return value
 
 
@@ -509,6 +544,13 @@ def add_fit_command(subparsers) -> argparse.ArgumentParser:
                         "the compared stretch, instead of from its record's measured state (the default; "
                         "docs/identification.md); 0 only for data simulated from drilljax's own start. With "
                         "--summary: the settling before each test's means (default 6 s)")
+    p.add_argument("--max-iterations", type=_positive_int, default=None, metavar="N",
+                   help="Levenberg-Marquardt steps per pass at most (default 40); a pass that reaches it is "
+                        "reported not converged")
+    p.add_argument("--time-limit", type=_positive_seconds, default=None, metavar="S",
+                   help="wall-clock seconds for the whole fit: past it no further step is tried and the point "
+                        "reached is written, marked not converged (default: no limit). Ctrl-C writes the best "
+                        "point so far too")
     p.add_argument("--window-s", type=_positive_seconds, default=None, metavar="S",
                    help="with --summary: each test's means over S seconds after --settle-s (defaults 4 and 6 s)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",

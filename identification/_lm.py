@@ -16,7 +16,8 @@ its end as an :class:`LMPass` and changes nothing else.
 from __future__ import annotations
 
 import math
-from typing import Callable, NamedTuple
+import time
+from typing import Callable, NamedTuple, Optional
 
 import jax
 import jax.numpy as jnp
@@ -77,7 +78,9 @@ class LMPass(NamedTuple):
 def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance: float, loss_resolution: float,
                         initial_damping: float, max_step: float, broyden: bool = False,
                         consistency: float = float("inf"),
-                        say: Callable[[str], None] = lambda text: None, label: str = "", first: int = 1) -> LMPass:
+                        say: Callable[[str], None] = lambda text: None, label: str = "", first: int = 1,
+                        deadline: Optional[float] = None,
+                        on_accept: Optional[Callable] = None) -> LMPass:
     """One Levenberg-Marquardt pass from z.
 
     Args:
@@ -101,7 +104,13 @@ def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance
         coexist at its operating point, a cliff in the loss), and a step across a jump is no
         descent on the branch the pass is on. inf: no such check.
       say: where the log goes, a line at a time; ``label`` heads it, and its steps are
-        numbered from ``first`` (the passes of one fit continue one count).
+        numbered from ``first`` (the passes of one fit continue one count). Each step's line ends
+        with the time so far and a bound on the pass's remaining time (its steps left at the
+        mean time per step).
+      deadline: ``time.monotonic()`` after which no further step is tried: the pass ends, not
+        converged, with reason "the time limit" (``FitOptions.time_limit_s``).
+      on_accept: called as ``on_accept(z, loss)`` at the start and at every accepted point: the
+        caller's record of the best point so far (what an interrupted fit writes).
 
     The rules, in the order they are checked:
 
@@ -128,6 +137,14 @@ def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance
     tried = 0
     reason = f"{max_iterations} steps"
     say(f"{label}: loss {loss:.6g} (1/2 chi^2)")
+    started = time.monotonic()
+    if on_accept is not None:
+        on_accept(z, loss)
+
+    def timing() -> str:
+        spent = time.monotonic() - started
+        left = (max_iterations - tried) * spent / max(tried, 1)
+        return f"  [{_clock(spent)} in this pass; at most ~{_clock(left)} more]"
 
     def refresh():
         # A rule that would stop, or a rejected step, on an updated Jacobian is no verdict on the
@@ -140,6 +157,9 @@ def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance
         state = state._replace(damping=state.damping * 3.0)
 
     for _ in range(max_iterations):
+        if deadline is not None and time.monotonic() > deadline:
+            reason = "the time limit (FitOptions.time_limit_s, --time-limit)"
+            break
         grad = jnp.asarray(jac.T @ r)
         hess = jnp.asarray(jac.T @ jac)
         step, state = opt.update(grad, state, z, hessian=hess, improved=improved)
@@ -164,7 +184,8 @@ def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance
                 why = (f"the residuals jumped {jump:.3g} sigmas from the linear model's prediction "
                        f"(|J s| = {float(np.linalg.norm(linear)):.3g})")
         say(f"  step {first + tried - 1}: loss {loss:.6g} -> {loss_try:.6g}, "
-            + ("accepted" if improved else f"rejected ({why}), damping now {float(state.damping):.2g}"))
+            + ("accepted" if improved else f"rejected ({why}), damping now {float(state.damping):.2g}")
+            + timing())
         if improved:
             decrease = (loss - loss_try) / max(loss, 1e-300)
             significant = loss - loss_try >= loss_resolution
@@ -182,10 +203,14 @@ def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance
                 fresh = True
             if not significant:
                 losses.append(0.5 * float(r @ r))
+                if on_accept is not None:
+                    on_accept(z, losses[-1])
                 converged, reason = True, f"a gain below {loss_resolution:g} in 1/2 chi^2"
                 break
             loss = 0.5 * float(r @ r)
             losses.append(loss)
+            if on_accept is not None:
+                on_accept(z, loss)
             if small:
                 converged, reason = True, "the relative decrease and the step are below the tolerance"
                 break
@@ -208,3 +233,10 @@ def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance
     say(f"  {'converged' if converged else 'NOT converged'} at loss {0.5 * float(r @ r):.6g} after {tried} "
         f"step{'s' if tried != 1 else ''}: {reason}")
     return LMPass(z, r, jac, info, converged, tried, reason, losses)
+
+
+def _clock(seconds: float) -> str:
+    """m:ss (or h:mm:ss) of a duration."""
+    seconds = int(round(seconds))
+    h, rest = divmod(seconds, 3600)
+    return f"{h}:{rest // 60:02d}:{rest % 60:02d}" if h else f"{rest // 60}:{rest % 60:02d}"

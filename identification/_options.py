@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import Optional
 
 from identification import estimators
 
@@ -143,6 +144,10 @@ class FitOptions:
       stopping rule (``loss_resolution`` in units of those sigmas) fires while the parameters are
       still several true standard errors from the optimum, and the fit reports converged there.
       0 rounds: one re-estimate, as before.
+    time_limit_s: wall-clock seconds for the whole fit (None: no limit; ``drilljax fit --time-limit``).
+      Past it no further step is tried; the fit reports the point reached, not converged, with
+      "the time limit" as its stopping reason, skipping the stages after the passes that cost
+      simulations (the chaos check at the optimum, the roughness, the settled-motion rows).
     """
 
     max_iterations: int = 40
@@ -170,6 +175,7 @@ class FitOptions:
     consistency: float = 1.0
     reweight_rounds: int = 2
     reweight_limit: float = 0.5
+    time_limit_s: Optional[float] = None
 
     def __post_init__(self):
         if self.window_taper not in estimators.TAPERS:
@@ -181,6 +187,8 @@ class FitOptions:
             raise ValueError(f"FitOptions.jacobian = {self.jacobian!r}: expected 'both', 'secant' or 'auto'")
         if self.start not in ("record", "steady"):
             raise ValueError(f"FitOptions.start = {self.start!r}: expected 'record' or 'steady'")
+        if self.time_limit_s is not None and not self.time_limit_s > 0:
+            raise ValueError(f"FitOptions.time_limit_s = {self.time_limit_s!r}: must be positive (or None)")
         if self.reweight_rounds < 0 or not 0 < self.reweight_limit <= 1:
             raise ValueError(f"FitOptions.reweight_rounds = {self.reweight_rounds!r}, reweight_limit = "
                              f"{self.reweight_limit!r}: need rounds >= 0 and 0 < limit <= 1")

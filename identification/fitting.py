@@ -74,6 +74,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import time
 from typing import Optional
 
 import jax.numpy as jnp
@@ -183,9 +184,12 @@ def _starting_point(problem: FitProblem, config, values: dict, say) -> tuple:
         z = z_config
         warnings.append(f"started from the config's values (loss {losses[1]:.4g}), which fit the data better "
                         f"than the given start (loss {losses[0]:.4g})")
-    chosen = "the config's values" if losses[1] < losses[0] else "the given start (e.g. the regression)"
-    say(f"start: {chosen}, of the given start (loss {losses[0]:.6g}) and the config's values "
-        f"(loss {losses[1]:.6g}) the one that fits the data better")
+    if losses[1] < losses[0]:
+        say(f"start: the config's values (loss {losses[1]:.6g}), which fit the data better than the given "
+            f"start, e.g. the regression's (loss {losses[0]:.6g})")
+    else:
+        say(f"start: the given start, e.g. the regression's (loss {losses[0]:.6g}), which fits the data better "
+            f"than the config's values (loss {losses[1]:.6g})")
     return z, warnings
 
 
@@ -291,8 +295,12 @@ def _drop_unresolved(problem, relative, limit: float) -> list:
         rows = np.flatnonzero(unresolved[:, j])
         tests = ", ".join(f"{problem.tests[i].test_id} ({relative[i, j]:.0%})" for i in rows)
         parts.append(f"{FEATURES[j]} of {tests}")
+    dt = problem.config.dt_s
     return [f"not compared from the second pass on, the step changing them by more than {limit:.0%} between "
-            f"dt and dt/2 (FitOptions.unresolved_limit): " + "; ".join(parts)]
+            f"dt and dt/2 (FitOptions.unresolved_limit): " + "; ".join(parts)
+            + f". To compare them, fit at a smaller step (--set numerics.dt_s={dt / 4:g}, slower), or check those "
+            "records' columns (a feature near zero in the data, e.g. a flat head_position_m, changes by more "
+            "than itself)"]
 
 
 def _sigma_shrink(old: dict, new: dict, mask) -> tuple:
@@ -372,17 +380,76 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
 
     Returns:
       ``FitResult``.
+
+    Raises:
+      FitError: the data cannot identify what was asked.
+      KeyboardInterrupt: Ctrl-C or SIGTERM during the passes, re-raised with ``partial_fit`` set to a
+        ``FitResult`` of the best point so far (``converged`` False, no standard errors, no rows),
+        which ``run_fit`` writes before the command exits.
     """
     free = _check_request(config, dataset, drops, free)
     values = {name: float(getattr(config.params, name)) for name in FIT_PARAMETERS}
     values.update({k: float(v) for k, v in (start or {}).items()})
     problem = FitProblem(config, dataset, drops, free, options, values)
+    best = _BestPoint()
+    try:
+        return _fit(problem, config, values, options, progress, best)
+    except KeyboardInterrupt as err:
+        if best.z is not None:
+            err.partial_fit = best.result(problem, config, values)
+        raise
+
+
+class _BestPoint:
+    """The fit's best point so far: the lowest loss at the current sigmas (a re-estimate starts a new
+    epoch, whose first point replaces the last); what an interrupted fit reports."""
+
+    def __init__(self):
+        self.z, self.loss, self.epoch, self.at = None, math.inf, -1, ""
+        self.current_epoch, self.label, self.history, self.stopping = 0, "", [], []
+
+    def accept(self, z, loss):
+        if self.current_epoch > self.epoch or loss < self.loss:
+            self.z, self.loss, self.epoch, self.at = np.asarray(z).copy(), float(loss), self.current_epoch, self.label
+
+    def result(self, problem, config, values) -> FitResult:
+        free = problem.free
+        fitted = {name: float(problem.reference[i] * np.exp(float(self.z[i]))) for i, name in enumerate(free)}
+        parameters = {name: Estimate(value=fitted[name], stderr=math.nan, start=values[name]) for name in free}
+        note = (f"interrupted: the parameters are the best point so far ({self.at}, 1/2 chi^2 {self.loss:.6g}), "
+                "not an optimum; no standard errors or per-test rows. Rerun to finish, or give --time-limit "
+                "for a fit that stops by itself with its errors")
+        return FitResult(parameters=parameters, fixed={n: values[n] for n in FIT_PARAMETERS if n not in free},
+                         correlation=np.full((len(free), len(free)), np.nan), free=free,
+                         loss_history=list(self.history), converged=False, iterations=len(self.history),
+                         tests=[], drops=[], warnings=[note],
+                         fitted_config=fitted_config(config, fitted, problem.tests),
+                         simulations=problem.simulations,
+                         stopping=[*self.stopping, {"pass": self.label, "converged": False, "steps": 0,
+                                                    "reason": "interrupted"}],
+                         simulation_start=problem.options.start)
+
+
+def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progress: bool,
+         best: _BestPoint) -> FitResult:
+    """fit()'s stages (its docstring), recording the best point in ``best``."""
+    free = problem.free
     say = functools.partial(print, flush=True) if progress else (lambda text: None)
-    lm = functools.partial(levenberg_marquardt, lambda z, jacobian: problem.residuals(z, jacobian=jacobian),
-                           max_iterations=options.max_iterations, tolerance=options.tolerance,
-                           loss_resolution=options.loss_resolution, initial_damping=options.initial_damping,
-                           max_step=options.max_step, broyden=options.broyden, consistency=options.consistency,
-                           say=say)
+    deadline = time.monotonic() + options.time_limit_s if options.time_limit_s is not None else None
+
+    def out_of_time() -> bool:
+        return deadline is not None and time.monotonic() > deadline
+
+    def lm(z, label, first=1):
+        best.label = label.split(" (")[0]
+        end = levenberg_marquardt(lambda zz, jacobian: problem.residuals(zz, jacobian=jacobian), z,
+                                  max_iterations=options.max_iterations, tolerance=options.tolerance,
+                                  loss_resolution=options.loss_resolution, initial_damping=options.initial_damping,
+                                  max_step=options.max_step, broyden=options.broyden,
+                                  consistency=options.consistency, say=say, label=label, first=first,
+                                  deadline=deadline, on_accept=best.accept)
+        best.history += end.losses
+        return end
 
     z, warnings = _starting_point(problem, config, values, say)
     z_start = np.asarray(z)
@@ -395,8 +462,9 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     both = options.jacobian == "both" and bool(problem.tests)
     end = lm(z, label="pass 1 (initial residual sigmas" + (", forward-mode tangents)" if both else ")"))
     stopping = [{"pass": "pass 1", "converged": end.converged, "steps": end.steps, "reason": end.reason}]
+    best.stopping = stopping
     history, converged, steps = list(end.losses), end.converged, end.steps
-    if both:
+    if both and not out_of_time():
         # A second local search from the same start with the other derivative model, and the better end
         # by the same loss: where cycles coexist, forward mode's local tangents keep to the record's
         # cycle, while the secant follows the statistics' trend (FitOptions.jacobian).
@@ -413,7 +481,7 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
             end = other
         else:
             stopping[-1]["converged"] = True  # the search not taken does not decide convergence
-    if options.step_correction and problem.tests:
+    if options.step_correction and problem.tests and not out_of_time():
         # The data are the dt -> 0 limit: take the integrator's step error out of the simulated
         # features (near the optimum, where it is evaluated once) before the second pass.
         problem.step_bias = problem.step_error(end.z)
@@ -423,14 +491,16 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
                         + (f", {relative[:, 3:].max():.1e} in the axial features" if problem.mask[:, 3:].any()
                            else ""))
         warnings += _drop_unresolved(problem, relative, options.unresolved_limit)
-    problem.sigma, problem.phase = problem.sigma_from_residuals(end.z, len(free))
     second_pass = len(history)  # the loss is not comparable across the re-estimate
-    end = lm(end.z, label="pass 2 (each residual group's sigma from its residuals; the loss is on another scale)",
-             first=steps + 1)
-    stopping.append({"pass": "pass 2", "converged": end.converged, "steps": end.steps, "reason": end.reason})
-    history += end.losses
-    converged, steps = converged and end.converged, steps + end.steps
-    for attempt in range(2 if problem.tests else 0):
+    if not out_of_time():
+        problem.sigma, problem.phase = problem.sigma_from_residuals(end.z, len(free))
+        best.current_epoch += 1
+        end = lm(end.z, label="pass 2 (each residual group's sigma from its residuals; the loss is on another "
+                 "scale)", first=steps + 1)
+        stopping.append({"pass": "pass 2", "converged": end.converged, "steps": end.steps, "reason": end.reason})
+        history += end.losses
+        converged, steps = converged and end.converged, steps + end.steps
+    for attempt in range(2 if problem.tests and not out_of_time() else 0):
         # The optimum may sit where the response of some tests is chaotic although the start
         # did not. Exclude those and fit again from there, once; refuse if that recurs or
         # leaves too few tests.
@@ -446,6 +516,7 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
         if options.step_correction:
             problem.step_bias = problem.step_error(end.z)  # the old one was taken with those tests' pull
         problem.sigma, problem.phase = problem.sigma_from_residuals(end.z, len(free))
+        best.current_epoch += 1
         end = lm(end.z, label=f"pass again without {', '.join(late)}", first=steps + 1)
         stopping.append({"pass": f"again without {', '.join(late)}", "converged": end.converged, "steps": end.steps,
                          "reason": end.reason})
@@ -455,6 +526,8 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
         # Iteratively reweighted: the pass's sigmas came from an earlier end point. Where the
         # residuals here are much smaller than the sigmas they were weighted with, the stopping
         # rule fired too early (FitOptions.reweight_rounds); weigh again and repeat the pass.
+        if out_of_time():
+            break
         sigma, phase = problem.sigma_from_residuals(end.z, len(free))
         ratio, group = _sigma_shrink(problem.sigma, sigma, problem.mask if problem.tests else None)
         if ratio >= options.reweight_limit:
@@ -463,6 +536,7 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
             problem.step_bias = problem.step_error(end.z)  # taken afresh where the pass ended
             sigma, phase = problem.sigma_from_residuals(end.z, len(free))
         problem.sigma, problem.phase = sigma, phase
+        best.current_epoch += 1
         end = lm(end.z, label=f"pass again, the sigmas re-estimated ({group}'s shrank to {ratio:.2f} of the "
                  "pass's)", first=steps + 1)
         stopping.append({"pass": f"again with re-estimated sigmas ({group} x{ratio:.2f})",
@@ -470,10 +544,19 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
         history += end.losses
         converged, steps = converged and end.converged, steps + end.steps
     z = end.z
-
-    rough, r, jac, s2_floor, rough_tests, notes = _roughness_into_sigmas(problem, z, end.r, end.jac, end.info,
-                                                                          options)
-    warnings += notes
+    timed_out = out_of_time()
+    if timed_out:
+        converged = False
+        warnings.append(f"stopped at the time limit ({options.time_limit_s:g} s, --time-limit) in "
+                        f"{stopping[-1]['pass']}: the parameters are the point reached, not an optimum, and the "
+                        "stages after the passes (the chaos check at the optimum, the roughness, each test's "
+                        "settled motion) were skipped; the standard errors are from its last Jacobian. Give "
+                        "more time, or fix parameters (--free) to make each step cheaper")
+        rough, r, jac, s2_floor, rough_tests = None, end.r, end.jac, 0.0, []
+    else:
+        rough, r, jac, s2_floor, rough_tests, notes = _roughness_into_sigmas(problem, z, end.r, end.jac, end.info,
+                                                                              options)
+        warnings += notes
     errors = standard_errors(jac, r, end.info["clusters"], free, s2_floor)
     warnings += errors.warnings
     fitted = {name: float(problem.reference[i] * np.exp(float(z[i]))) for i, name in enumerate(free)}
@@ -488,7 +571,8 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     tests, drop_rows, drop_curves, notes = record_rows(problem, end.info, rough, config.params, options.secant,
                                                        options.secant_step)
     warnings += notes
-    warnings += _settled_motion_rows(problem, z, end.info, tests, options)
+    if not timed_out:
+        warnings += _settled_motion_rows(problem, z, end.info, tests, options)
     if not converged:
         warnings.append("not converged: " + "; ".join(f"{p['pass']} stopped at {p['reason']}" for p in stopping
                                                          if not p["converged"]))
