@@ -503,3 +503,84 @@ def test_axial_features_the_step_does_not_resolve_are_set_aside_with_a_warning(s
                options=dataclasses.replace(options, unresolved_limit=np.inf), progress=False)
     assert not any(w.startswith("not compared") for w in kept.warnings)
     assert all("measured_wob_deflection_rate_cov_n_m_s" in row for row in kept.tests)
+
+
+def test_a_time_limit_stops_the_fit_with_the_point_reached(small_dataset):
+    # FitOptions.time_limit_s (--time-limit): no step past it; the point reached is reported, not converged,
+    # with the reason in every stopped pass and a warning naming the option.
+    out, _, _ = small_dataset
+    nominal = preset_config("lab-double-strong")
+    drops = load_drop_tests(out / "drops.csv")
+    result = fit(nominal, None, drops, progress=False, options=FitOptions(time_limit_s=1e-6))
+    assert not result.converged and result.iterations == 0
+    assert result.stopping[0]["reason"].startswith("the time limit")
+    assert any("--time-limit" in w for w in result.warnings)
+    assert all(np.isfinite(e.value) for e in result.parameters.values())
+
+
+def test_an_interrupted_fit_carries_its_best_point(small_dataset, monkeypatch):
+    # Ctrl-C (or SIGTERM, a KeyboardInterrupt here) in a pass: the exception carries the best point so far,
+    # which the command writes; it is the last accepted point, not the start.
+    out, _, _ = small_dataset
+    nominal = preset_config("lab-double-strong")
+    drops = load_drop_tests(out / "drops.csv")
+    calls = {"n": 0}
+    original = FitProblem.residuals
+
+    def interrupted(self, z, *, jacobian):
+        calls["n"] += 1
+        if calls["n"] > 6:
+            raise KeyboardInterrupt
+        return original(self, z, jacobian=jacobian)
+
+    monkeypatch.setattr(FitProblem, "residuals", interrupted)
+    with pytest.raises(KeyboardInterrupt) as err:
+        fit(nominal, None, drops, progress=False)
+    partial = err.value.partial_fit
+    assert not partial.converged and partial.stopping[-1]["reason"] == "interrupted"
+    assert "interrupted" in partial.warnings[0]
+    start = {n: float(getattr(nominal.params, n)) for n in partial.free}
+    assert any(partial.parameters[n].value != start[n] for n in partial.free)  # it moved: a step was accepted
+    assert all(np.isnan(partial.parameters[n].stderr) for n in partial.free)
+
+
+def test_fit_command_writes_the_best_point_when_interrupted(small_dataset, tmp_path, monkeypatch):
+    import identification
+    import identification.fitting as fitting
+
+    out, _, _ = small_dataset
+    calls = {"n": 0}
+    original = FitProblem.residuals
+
+    def interrupted(self, z, *, jacobian):
+        calls["n"] += 1
+        if calls["n"] > 6:
+            raise KeyboardInterrupt
+        return original(self, z, jacobian=jacobian)
+
+    monkeypatch.setattr(fitting.FitProblem, "residuals", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        identification.run_fit(preset_config("lab-double-strong"), None, out / "drops.csv", tmp_path / "o",
+                               progress=False)
+    payload = json.loads((tmp_path / "o" / "fit.json").read_text())
+    assert payload["converged"] is False and payload["interrupted"] is True
+    assert (tmp_path / "o" / "fitted.toml").is_file()
+
+
+def test_sigmas_are_reestimated_until_consistent(small_dataset):
+    # FitOptions.reweight_rounds: where a group's sigma shrinks below reweight_limit of the pass's at its end,
+    # the pass is repeated with the new sigmas. Passes of one step each end far from the optimum, so pass 2's
+    # sigmas (from pass 1's end) are loose: the head drops' shrinks to ~0.1 at pass 2's end, and one more pass
+    # follows; after it the sigmas agree with the residuals and the fit stops.
+    out, true, _ = small_dataset
+    nominal = preset_config("lab-double-strong")
+    drops = load_drop_tests(out / "drops.csv")
+    result = fit(nominal, None, drops, progress=False, options=FitOptions(max_iterations=1))
+    again = [p for p in result.stopping if p["pass"].startswith("again with re-estimated sigmas")]
+    assert len(again) == 1 and "head drops" in again[0]["pass"]
+    for name in result.free:
+        assert abs(result.parameters[name].value / getattr(true.params, name) - 1) < 0.002, name
+    once = fit(nominal, None, drops, progress=False, options=FitOptions(max_iterations=1, reweight_rounds=0))
+    assert [p["pass"] for p in once.stopping] == ["pass 1", "pass 2"]
+    with pytest.raises(ValueError, match="reweight"):
+        FitOptions(reweight_limit=0.0)
