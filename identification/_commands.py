@@ -5,7 +5,7 @@
 SUMMARY is a drill-off summary CSV or a drill-off time-series manifest (it has a
 ``file`` column); a manifest is reduced to its steady averages first. The config
 gives a (``bit.radius_m``) and l (``bit.wearflat_length_m``). Writes
-``regression.json`` and ``regression.png`` to DIR (default ``out``), each
+``regression.json`` and ``regression.png`` to DIR (default ``out/regress``), each
 atomically and only after everything has been computed, and prints the
 parameters with their standard errors. Data or config errors: the message on
 stderr, exit status 2, nothing written.
@@ -21,7 +21,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from drilljax.cli import EXIT_FAILED, EXIT_USAGE
+from drilljax.cli import EXIT_FAILED, EXIT_USAGE, FORCE_HELP, QUIET_HELP
 
 _UNITS = {"epsilon_pa": "Pa", "zeta": "-", "sigma_pa": "Pa", "gamma_mu": "-", "E0_pa": "Pa", "beta": "-"}
 
@@ -147,7 +147,8 @@ def add_regress_command(subparsers) -> argparse.ArgumentParser:
                    help="drill-off summary CSV, or a time-series manifest (has a 'file' column), SPEC §5")
     p.add_argument("--config", required=True, metavar="RIG.toml",
                    help="configuration giving the bit radius and wearflat length")
-    p.add_argument("--out", default="out", help="output directory (default: out)")
+    p.add_argument("--out", default="out/regress", help="output directory (default: out/regress)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a config key (repeatable), e.g. --set bit.wearflat_length_m=0.005")
     p.add_argument("--steady-start-s", type=float, default=None, metavar="S",
@@ -161,7 +162,8 @@ def add_regress_command(subparsers) -> argparse.ArgumentParser:
 
 
 def plot_fit(result, measured=None):
-    """fit.png: measured against simulated per test, the relative residuals, the drop curves, the result.
+    """fit.png: every compared feature measured against simulated per test, their relative residuals, the
+    drop curves, the loss history and the result.
 
     ``measured``: the dataset's summary frame (``DrilloffDataset.summary_frame()``); with it the
     tests the fit excluded are drawn too, as hollow red markers.
@@ -171,64 +173,74 @@ def plot_fit(result, measured=None):
 
     if not result.tests:
         return _plot_drop_fit(result)
+    means = [("wob_n", "mean WOB [N]", 1.0), ("tob_nm", "mean TOB [N·m]", 1.0), ("rop_m_s", "ROP [mm/s]", 1e3)]
     axial = [("deflection_std_m", "tool deflection spread [µm]", 1e6),
              ("head_vibration_std_m", "head vibration spread [µm]", 1e6),
              ("wob_deflection_rate_cov_n_m_s", "cov(WOB, deflection rate) [N·mm/s]", 1e3)]
-    has_axial = any(f"measured_{feat}" in row for row in result.tests for feat, _, _ in axial)
-    fig, axes = plt.subplots(3 if has_axial else 2, 3, figsize=(15, 12.5 if has_axial else 8.5))
-    panels = [("wob_n", "mean WOB [N]", 1.0), ("tob_nm", "mean TOB [N·m]", 1.0), ("rop_m_s", "ROP [mm/s]", 1e3)]
-    weights = [row["applied_weight_n"] for row in result.tests]
-    coexisting = [row.get("settled_motion") == "coexisting" for row in result.tests]
+
+    def compared(feat):
+        return any(f"measured_{feat}" in row for row in result.tests)
+
+    rows = [[m for m in means if compared(m[0])], [m for m in axial if compared(m[0])]]
+    rows = [r for r in rows if r]
+    fig, axes = plt.subplots(len(rows) + 1, 3, figsize=(15, 4.2 * (len(rows) + 1) + 1.0), squeeze=False)
+    weights = np.asarray([row["applied_weight_n"] for row in result.tests])
+    coexisting = np.asarray([row.get("settled_motion") == "coexisting" for row in result.tests])
     excluded = None
     if measured is not None and result.excluded:
         excluded = measured[measured["test_id"].isin(result.excluded)]
-    rows = [(axes[0], panels)] + ([(axes[2], axial)] if has_axial else [])
-    for row_axes, row_panels in rows:
-        for ax, (feat, label, scale) in zip(row_axes, row_panels, strict=True):
+    for row_axes, panels in zip(axes, rows, strict=False):
+        for ax, (feat, label, scale) in zip(row_axes, panels, strict=False):
             meas = np.asarray([row.get(f"measured_{feat}", np.nan) * scale for row in result.tests])
             sim = np.asarray([row.get(f"simulated_{feat}", np.nan) * scale for row in result.tests])
-            ax.plot(weights, meas, "o", label="measured")
-            ax.plot(weights, sim, "x", ms=9, label="simulated (fitted)")
-            if any(coexisting):
-                w = np.asarray(weights)[coexisting]
-                ax.plot(w, meas[coexisting], "s", mfc="none", mec="tab:purple", ms=11,
+            # hollow circles and crosses: both stay visible where the fit matches
+            ax.plot(weights, meas, "o", mfc="none", mec="k", ms=10, label="measured")
+            ax.plot(weights, sim, "x", color="tab:orange", ms=8, mew=2, label="simulated (fitted)")
+            if coexisting.any():
+                ax.plot(weights[coexisting], meas[coexisting], "s", mfc="none", mec="tab:purple", ms=14,
                         label="another cycle coexists (steady start)")
             if excluded is not None and len(excluded) and feat in excluded:
                 ax.plot(excluded["applied_weight_n"], excluded[feat] * scale, "o", mfc="none", mec="tab:red",
-                        ms=9, label="excluded (chaotic)")
+                        ms=10, label="excluded (chaotic)")
             for wx, m, row in zip(weights, meas, result.tests, strict=True):
                 if np.isfinite(m):
-                    ax.annotate(row["test_id"], (wx, m), fontsize=6, xytext=(3, 3), textcoords="offset points")
+                    ax.annotate(row["test_id"], (wx, m), fontsize=6, xytext=(4, 4), textcoords="offset points")
             ax.set_xlabel("total applied weight [N]")
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
+        for ax in row_axes[len(panels):]:
+            ax.axis("off")
     axes[0][0].legend(fontsize=8)
-    ax = axes[1][0]
-    for feat, label, _ in panels:
+    bottom = axes[-1]
+    ax = bottom[0]
+    for feat, label, _ in means + axial:
+        if not compared(feat):
+            continue
         rel = [100 * (row[f"simulated_{feat}"] / row[f"measured_{feat}"] - 1) if f"measured_{feat}" in row
                else np.nan for row in result.tests]
         ax.plot(weights, rel, "o-", ms=4, label=label.split(" [")[0])
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("total applied weight [N]")
     ax.set_ylabel("simulated / measured − 1 [%]")
-    ax.set_title("relative residuals at the fit", fontsize=10)
-    if result.tests:
-        ax.legend(fontsize=8)
+    ax.set_title("relative residuals at the fit, every compared feature", fontsize=10)
+    ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
-    _drop_panel(axes[1][1], result, "drop tests: dots measured, lines fitted")
-    _result_panel(axes[1][2], result)
-    fig.tight_layout()
+    _drop_panel(bottom[1], result, "drop tests: dots measured, lines fitted")
+    _loss_panel(bottom[2], result)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.text(0.01, 0.005, _result_text(result), family="monospace", fontsize=8, va="bottom")
     return fig
 
 
 def _plot_drop_fit(result):
-    """fit.png of a drop-only fit: the drop curves and the result."""
+    """fit.png of a drop-only fit: the drop curves, the loss history and the result."""
     import matplotlib.pyplot as plt
 
-    fig, (ax, text) = plt.subplots(1, 2, figsize=(12, 4.8), gridspec_kw={"width_ratios": [1.4, 1]})
+    fig, (ax, loss) = plt.subplots(1, 2, figsize=(13, 5.4), gridspec_kw={"width_ratios": [1.4, 1]})
     _drop_panel(ax, result, "drop tests: dots measured, lines fitted (no drill-off tests)")
-    _result_panel(text, result)
-    fig.tight_layout()
+    _loss_panel(loss, result)
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
+    fig.text(0.01, 0.005, _result_text(result), family="monospace", fontsize=8, va="bottom")
     return fig
 
 
@@ -251,35 +263,36 @@ def _drop_panel(ax, result, title: str):
         ax.text(0.5, 0.5, "no drop tests given", ha="center", va="center", transform=ax.transAxes)
 
 
-def _result_panel(ax, result):
-    """The parameters, convergence and the loss history (an inset) on an axis with no frame."""
-    import numpy as np
-
-    ax.axis("off")
-    lines = [f"{k}: {v['value']:.5g} ± {v['stderr']:.2g}" for k, v in result.parameters.items()]
-    lines.append(("converged" if result.converged else "NOT converged") + f" after {result.iterations} iterations")
+def _result_text(result) -> str:
+    """The parameters, convergence and exclusions, a few lines for the figure's foot."""
+    items = [f"{k}: {v['value']:.5g} ± {v['stderr']:.2g}" for k, v in result.parameters.items()]
+    lines = ["   ".join(items[i:i + 4]) for i in range(0, len(items), 4)]
+    status = ("converged" if result.converged else "NOT converged") + f" after {result.iterations} iterations"
     if result.excluded:
-        lines.append(f"excluded: {', '.join(result.excluded)}")
+        status += f"; excluded: {', '.join(result.excluded)}"
     if result.rough_tests:
-        lines.append(f"NOT RELIABLE: rough tests {', '.join(result.rough_tests)}")
-    ax.text(0.0, 1.0, "\n".join(lines), va="top", family="monospace", fontsize=9, transform=ax.transAxes)
-    inset = ax.inset_axes([0.12, 0.0, 0.85, 0.32])
-    from matplotlib.ticker import LogFormatterSciNotation, MaxNLocator
+        status += f"; NOT RELIABLE: rough tests {', '.join(result.rough_tests)}"
+    return "\n".join(lines + [status])
 
-    history = np.asarray(result.loss_history)
+
+def _loss_panel(ax, result):
+    """The loss at every accepted point, one line per scale of the sigmas (pass 1; re-estimated after)."""
+    import numpy as np
+    from matplotlib.ticker import MaxNLocator
+
+    history = np.asarray(result.loss_history, float)
     split = result.second_pass_start if 0 < result.second_pass_start < len(history) else len(history)
-    # two passes, two lines: the loss is not comparable across the sigma re-estimate
-    inset.semilogy(np.arange(split), history[:split], "o-", ms=3, color="tab:blue", label="pass 1")
+    # the loss is not comparable across the sigma re-estimate: two lines
+    ax.semilogy(np.arange(split), history[:split], "o-", ms=3, color="tab:blue", label="pass 1 (initial sigmas)")
     if split < len(history):
-        inset.semilogy(np.arange(split, len(history)), history[split:], "s-", ms=3, color="tab:orange",
-                       label="pass 2 (sigmas re-estimated)")
-        inset.legend(fontsize=6, loc="upper right")
-    inset.xaxis.set_major_locator(MaxNLocator(integer=True))
-    inset.yaxis.set_major_formatter(LogFormatterSciNotation(labelOnlyBase=False, minor_thresholds=(2, 0.5)))
-    inset.set_xlabel("accepted iteration", fontsize=8)
-    inset.set_ylabel("loss ½Σr²", fontsize=8)
-    inset.tick_params(labelsize=7)
-    inset.grid(alpha=0.3)
+        ax.semilogy(np.arange(split, len(history)), history[split:], "s-", ms=3, color="tab:orange",
+                    label="later passes (sigmas re-estimated)")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_xlabel("accepted iteration")
+    ax.set_ylabel("loss ½Σr² (residuals in sigmas)")
+    ax.set_title("loss history", fontsize=10)
+    ax.legend(fontsize=7, loc="best")
+    ax.grid(alpha=0.3, which="both")
 
 
 def _tests_table(frame, fit_rows=None, excluded=(), reasons=None):
@@ -536,7 +549,8 @@ def add_fit_command(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--free", metavar="NAMES",
                    help=f"comma-separated parameters to fit, among {', '.join(FIT_PARAMETERS)} "
                         "(default: what the data inform)")
-    p.add_argument("--out", default="out", help="output directory (default: out)")
+    p.add_argument("--out", default="out/fit", help="output directory (default: out/fit)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.add_argument("--steady-start-s", type=float, default=None, metavar="S",
                    help="start of the steady part [s] for every test (default: detected)")
     p.add_argument("--settle-s", type=_non_negative_seconds, default=None, metavar="S",
@@ -610,12 +624,20 @@ def add_synth_command(subparsers) -> argparse.ArgumentParser:
                                           "(the drops fall under the rig's own weight, rig.weight_top_n, "
                                           "not the applied weights).")
     p.add_argument("--config", required=True, metavar="RIG.toml", help="variant-2 config with the true parameters")
-    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
-    p.add_argument("--weights", default="1300:2300:6", metavar="LO:HI:N", help="applied weights [N]")
-    p.add_argument("--duration", type=float, default=4.0, help="record length per drill-off test [s]")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="synthetic", help="output directory (default: synthetic)")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a config key of the true rig (repeatable), e.g. --set rock.epsilon_pa=6e7")
+    p.add_argument("--weights", default="1300:2300:6", metavar="LO:HI:N",
+                   help="applied weights [N]: N drill-off tests from LO to HI (default: 1300:2300:6)")
+    p.add_argument("--duration", type=float, default=4.0, metavar="S",
+                   help="record length per drill-off test [s] (default: 4)")
+    p.add_argument("--seed", type=int, default=0, metavar="N",
+                   help="seed of the sensor noise and the rotor unbalance phases: the same seed writes the "
+                        "same files (default: 0)")
+    p.add_argument("--out", default="synthetic", metavar="DIR",
+                   help="output folder of the dataset (default: synthetic); a folder holding another "
+                        "command's outputs is refused (see --force)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
+    p.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     p.set_defaults(func=_cmd_synth)
     return p
 
@@ -640,8 +662,9 @@ def demo_stage(out: Path, quiet: bool, quick: bool = False) -> None:
     """Regress and fit the shipped lab-like dataset; print truth, regression and fit side by side.
 
     ``quick``: the drill-off regression and a fit of the drop tests alone (R_rp, R_seal: seconds);
-    the full demo fits every parameter the data inform through the simulator (about 10 minutes on
-    2 cores). Registered as the ``drilljax.demo`` entry point: ``drilljax demo`` calls it.
+    the full demo fits every parameter the data inform through the simulator (the fit alone: about
+    2.5 minutes on 2 cores, as the README's Quickstart states). Registered as the ``drilljax.demo``
+    entry point: ``drilljax demo`` calls it.
     """
     import json
     import warnings
