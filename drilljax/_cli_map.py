@@ -1,14 +1,16 @@
 """``drilljax map``: a stability map over two config keys, to map.csv and map.png (SPEC §6).
 
     drilljax map CONFIG.toml --x KEY=LO:HI:N --y KEY=LO:HI:N [--set KEY=VALUE]... [--out DIR]
-                 [--chunk-cells N] [--quiet]
+                 [--force] [--chunk-cells N] [--quiet]
                  [--distributed [--coordinator HOST:PORT --num-processes N --process-id I]]
 
 ``--x operation.omega_rad_s=5:25:41`` sweeps Omega_o over ``numpy.linspace(5, 25,
 41)`` [rad/s]; values are in the key's SI unit (N, Pa, m, rad/s, ...). Every
-argument, the config and every swept value are checked before any compute;
-errors go to stderr with status 2. A rerun with the same arguments resumes an
-interrupted map from ``DIR/map.csv``.
+argument, the config and every swept value are checked before any compute (an
+unknown key with the closest valid one, as ``--set``); errors go to stderr with
+status 2. A rerun with the same arguments resumes an interrupted map from
+``DIR/map.csv`` (default DIR: ``out/map``). ``--quiet``: no progress bar and no
+regime table, one line ``wrote ...``.
 
 The lead wires :func:`add_map_command` into ``drilljax.cli.build_parser``.
 """
@@ -23,6 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from drilljax.cli import EXIT_USAGE
+
+OUTPUTS = ("map.csv", "map.meta.json", "map.png")
 
 
 class AxisError(ValueError):
@@ -76,7 +80,8 @@ def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, tit
     Args:
       config: validated base Config.
       x, y: ``(key, values)`` as for ``drilljax.maps.stability_map``.
-      out_dir: output directory (created).
+      out_dir: output directory (created), labelled as a map's (``drilljax.outputs.output_claim``: a folder
+        holding another command's set is refused unless the command line's --force).
       quiet: no progress bar.
       chunk_cells: cells per chunk (default by backend).
       title: figure title (default: the config's source and duration).
@@ -98,7 +103,7 @@ def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, tit
                              progress=not quiet, starts=starts)
     # One writer per folder for the whole run: the CSV grows chunk by chunk, and two maps
     # appending to one file interleave their rows (outputs.OutputBusy names the holder).
-    with outputs.folder_lock(out_dir):
+    with outputs.folder_lock(out_dir), outputs.output_claim(out_dir, OUTPUTS):  # labelled as a map's folder
         frame = stability_map(config, x, y, chunk_cells=chunk_cells, out_csv=out_dir / "map.csv",
                               progress=not quiet, starts=starts)
         where = Path(config.source).name if config.source else f"variant {config.variant}"
@@ -140,6 +145,11 @@ def _cmd_map(args) -> int:
         return EXIT_USAGE
     try:
         config = load_config(args.config, overrides=args.set)
+        for flag, text, key in (("--x", args.x, x[0]), ("--y", args.y, y[0])):
+            try:  # an unknown key gets the closest valid one, as --set does (Config.get)
+                config.get(key)
+            except KeyError as err:
+                raise ConfigError(f"{flag} {text}: {err.args[0]}") from None
         validate_grid(config, x, y)  # every refusal before the distributed runtime starts
         if args.distributed:
             _initialize_distributed(args)
@@ -155,8 +165,9 @@ def _cmd_map(args) -> int:
         if jax.process_index() != 0:
             return 0
     counts = frame["regime"].where(frame["fault"] == "", "fault").value_counts()
-    if not args.quiet:
-        print(f"wrote {out}/map.csv, map.png ({len(frame)} cells)")
+    print(f"wrote {out}/map.csv, map.meta.json, map.png ({len(frame)} cells)")
+    if args.quiet:
+        return 0
     for regime, count in counts.items():
         print(f"  {regime:<24} {count:6d} cells")
     if starts:
@@ -215,7 +226,7 @@ def add_map_command(subparsers) -> argparse.ArgumentParser:
         "map", help="stability map over two config keys (map.csv, map.png)",
         description="Simulate every cell of a grid over two physical parameters and label its regime "
                     "(SPEC §6). Values are in the key's SI unit. A rerun resumes an interrupted map.")
-    from drilljax.cli import add_config_argument
+    from drilljax.cli import add_config_argument, add_output_arguments
 
     add_config_argument(p, "TOML configuration (SPEC §4)")
     p.add_argument("--x", required=True, metavar="KEY=LO:HI:N",
@@ -228,10 +239,9 @@ def add_map_command(subparsers) -> argparse.ArgumentParser:
                    help="also run every cell from these start kicks (numerics.perturbation values, e.g. "
                         "-0.5,0.1,0.3) and a twin kick, and mark the cells whose settled motion depends on the "
                         "start: columns start_spread, twin_spread, settled_motion (unique | coexisting | chaotic)")
-    p.add_argument("--out", default="out", help="output directory (default: out)")
+    add_output_arguments(p, "map")
     p.add_argument("--chunk-cells", type=int, default=None, metavar="N",
                    help="cells per chunk (default: 256 on CPU, 16384 on GPU)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--metric", default="stick_slip_severity", metavar="NAME",
                    help="the map.csv column shown as the heatmap beside the regimes (default: "
                         "stick_slip_severity; e.g. axial_severity, wob_std_n, mse_pa)")

@@ -22,6 +22,22 @@ EXIT_USAGE = 2  # bad input: a config, CSV or argument, named; or a busy output 
 EXIT_INTERRUPTED = 130  # Ctrl-C (SIGINT): 128 + 2, the shell's convention
 EXIT_TERMINATED = 143  # SIGTERM: 128 + 15
 
+# The one meaning of --quiet and --force, in every command's help (SPEC §6).
+QUIET_HELP = ("no progress bars and no tables: only the result files and one line 'wrote ...' (warnings and "
+              "errors still go to stderr)")
+FORCE_HELP = ("write into --out even if it holds another command's output set (its .drilljax-set), replacing "
+              "that set; without it such a folder is refused before any compute")
+
+
+def add_output_arguments(parser: argparse.ArgumentParser, command: str, *, quiet: bool = True) -> None:
+    """``--out`` (default ``out/COMMAND``: each command's own folder), ``--force`` and ``--quiet``."""
+    parser.add_argument("--out", default=f"out/{command}", metavar="DIR",
+                        help=f"output folder (default: out/{command}); a command refuses a folder holding "
+                             "another command's outputs (see --force)")
+    parser.add_argument("--force", action="store_true", help=FORCE_HELP)
+    if quiet:
+        parser.add_argument("--quiet", action="store_true", help=QUIET_HELP)
+
 
 def _version() -> str:
     from importlib.metadata import PackageNotFoundError, version
@@ -67,6 +83,7 @@ def run_simulation(config, out_dir: Path, *, quiet: bool = False, title: str | N
 
     out_dir = Path(out_dir)
     with outputs.folder_lock(out_dir):  # a second writer is refused before the compute, not after
+        outputs.refuse_clash(out_dir)  # and so is a folder holding another command's set
         trajectory = simulate(config.params, config.settings, progress=not quiet)
         summary = summary_dict(trajectory.summary)
         fig = _plotting.plot_trajectory(
@@ -112,9 +129,9 @@ def _cmd_simulate(args) -> int:
     except OutputBusy as err:
         print(f"drilljax simulate: {err}\nNothing was computed.", file=sys.stderr)
         return EXIT_USAGE
+    print(f"wrote {out_dir}/timeseries.csv, summary.json, plot.png")
     if not args.quiet:
-        print(f"wrote {out_dir}/timeseries.csv, summary.json, plot.png")
-    _print_summary(summary)
+        _print_summary(summary)
     return 0
 
 
@@ -131,18 +148,22 @@ def _cmd_riser(args) -> int:
         return EXIT_USAGE
     try:
         summary = run_riser(config, Path(args.out), quiet=args.quiet)
-    except (RiserError, OutputBusy) as err:
+    except OutputBusy as err:  # a busy folder, or another command's set: the input's to change
+        print(f"drilljax riser: {err}\nNothing was written.", file=sys.stderr)
+        return EXIT_USAGE
+    except RiserError as err:
         print(f"drilljax riser: {err}\nNothing was written.", file=sys.stderr)
         return EXIT_FAILED
+    print(f"wrote {args.out}/timeseries.csv, summary.json and the plots")
     if not args.quiet:
-        print(f"wrote {args.out}/timeseries.csv, summary.json and the plots")
-    _print_summary({k: v for k, v in summary.items() if not isinstance(v, list)})
+        _print_summary({k: v for k, v in summary.items() if not isinstance(v, list)})
     return 0
 
 
 DEMO_CASES = (
-    ("field", "table4.1-sim3", "Table 4.1 sim 3 (Ω_o = 19.15 rad/s): growing torsional oscillation"),
-    ("field-stick-slip", "table4.1-sim2", "Table 4.1 base at Ω_o = 10 rad/s: stick-slip"),
+    # Titles name what was simulated; the plot's last title line is the regime the run itself reached.
+    ("field", "table4.1-sim3", "Table 4.1 sim 3 (Ω_o = 19.15 rad/s)"),
+    ("field-stick-slip", "table4.1-sim2", "Table 4.1 base at Ω_o = 10 rad/s"),
     ("lab", "lab-single-strong", "Lab rig, single-strong tool, 1894 N, 120 psi"),
 )
 
@@ -171,11 +192,38 @@ def _demo_map(out: Path, quiet: bool, quick: bool = False) -> None:
             ("operation.omega_rad_s", np.linspace(8.0, 24.0, n)), out / "map", quiet)
 
 
+# The demo's folders under its --out: the three runs, then the identification's and the map's.
+DEMO_FOLDERS = (*(case[0] for case in DEMO_CASES), "regress", "fit", "map")
+
+
 def _cmd_demo(args) -> int:
-    from drilljax.config import load_config
+    import contextlib
+    import io
+
+    from drilljax import outputs
 
     out = Path(args.out)
+    for name in DEMO_FOLDERS:  # every folder checked before the first run, not after minutes of it
+        reason = outputs.clash_reason(out / name)
+        if reason:
+            print(f"drilljax demo: {reason}. Nothing was computed.", file=sys.stderr)
+            return EXIT_USAGE
     started = time.perf_counter()
+    # --quiet: the stages' tables are not shown (warnings and errors still are, on stderr)
+    with contextlib.redirect_stdout(io.StringIO()) if args.quiet else contextlib.nullcontext():
+        _demo_stages(args, out)
+    elapsed = time.perf_counter() - started
+    if args.quiet:
+        made = [name for name in DEMO_FOLDERS if (out / name).is_dir()]
+        print(f"wrote {out}/: {', '.join(made)} (demo finished in {elapsed:.1f} s)")
+    else:
+        print(f"\ndemo finished in {elapsed:.1f} s; outputs under {out}/")
+    return 0
+
+
+def _demo_stages(args, out: Path) -> None:
+    from drilljax.config import load_config
+
     for name, preset_name, title in DEMO_CASES:
         overrides = {"numerics.duration_s": 15.0 if args.quick else 30.0} if name.startswith("field") else {}
         if name == "field-stick-slip":
@@ -192,8 +240,6 @@ def _cmd_demo(args) -> int:
             stage(out, args.quiet, args.quick)
     if not args.no_map:
         _demo_map(out, args.quiet, args.quick)
-    print(f"\ndemo finished in {time.perf_counter() - started:.1f} s; outputs under {out}/")
-    return 0
 
 
 def add_config_argument(parser: argparse.ArgumentParser, help_text: str) -> None:
@@ -225,22 +271,26 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("simulate", help="simulate one configuration")
+    p = sub.add_parser("simulate", help="simulate one configuration",
+                       description="Simulate one configuration (SPEC §4: its preset, its keys and the --set "
+                                   "overrides) and write timeseries.csv, summary.json (the SPEC §6 metrics over "
+                                   "the analysis window, with the regime) and plot.png.")
     add_config_argument(p, "TOML configuration (SPEC §4)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a config key (repeatable), e.g. --set numerics.duration_s=5")
-    p.add_argument("--out", default="out", help="output directory (default: out)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_output_arguments(p, "simulate")
     p.set_defaults(func=_cmd_simulate)
 
     for register in _plugins("drilljax.commands"):  # regress, fit, synth, cuttings (identification)
         register(sub)
-    p = sub.add_parser("riser", help="marine riser of Appendix C (SPEC §8)")
+    p = sub.add_parser("riser", help="marine riser of Appendix C (SPEC §8)",
+                       description="Simulate the marine riser of thesis Appendix C (SPEC §8: a lumped-segment "
+                                   "model under waves, current and top tension) and write timeseries.csv, "
+                                   "summary.json (ω_n1, displacements, stresses) and its plots (docs/riser.md).")
     add_config_argument(p, "riser TOML configuration (SPEC §8; kind = \"riser\")")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a config key (repeatable), e.g. --set riser.top_tension_factor=1.6")
-    p.add_argument("--out", default="out", help="output directory (default: out)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_output_arguments(p, "riser")
     p.set_defaults(func=_cmd_riser)
     try:
         from drilljax._cli_map import add_map_command
@@ -249,14 +299,19 @@ def build_parser() -> argparse.ArgumentParser:
     if add_map_command is not None:
         add_map_command(sub)
 
-    p = sub.add_parser("demo", help="the pipeline on presets and shipped data")
-    p.add_argument("--out", default="demo_out", help="output directory (default: demo_out)")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p = sub.add_parser("demo", help="the pipeline on presets and shipped data",
+                       description="Run the whole pipeline on presets and the shipped lab-like data "
+                                   "(data/examples): two field-string runs and the lab rig, the regression and "
+                                   "the fit of the shipped data, and a coarse stability map, each in its folder "
+                                   "under --out (" + ", ".join(DEMO_FOLDERS) + ").")
+    add_output_arguments(p, "demo")
     p.add_argument("--no-identification", action="store_true", help="skip the regression and fit")
     p.add_argument("--no-map", action="store_true", help="skip the stability map")
     p.add_argument("--quick", action="store_true",
-                   help="about a minute: shorter field runs, a 3 x 3 map, and of the identification the "
-                        "regression and the drop tests only (the full demo: about 12 minutes on 2 cores)")
+                   help="about a minute on 2 cores: shorter field runs, a 3 x 3 map, and of the identification "
+                        "the regression and the drop tests only; without it the demo also fits every parameter "
+                        "to the shipped data through the simulator (the fit alone: about 2.5 minutes on 2 cores, "
+                        "as the README's Quickstart states)")
     p.set_defaults(func=_cmd_demo)
     return parser
 
@@ -271,7 +326,7 @@ def main(argv=None) -> int:
     (SIGINT), 143 terminated (SIGTERM)."""
     import warnings
 
-    from drilljax.outputs import unwritable_reason
+    from drilljax.outputs import OutputBusy, clash_reason, command_scope, unwritable_reason
 
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
@@ -281,8 +336,9 @@ def main(argv=None) -> int:
     if problem:
         print(f"drilljax {args.command}: {problem}", file=sys.stderr)
         return EXIT_USAGE
+    force = bool(getattr(args, "force", False))
     if getattr(args, "out", None) is not None:
-        reason = unwritable_reason(args.out)
+        reason = unwritable_reason(args.out) or clash_reason(args.out, args.command, force)
         if reason:
             print(f"drilljax {args.command}: --out: {reason}. Nothing was computed.", file=sys.stderr)
             return EXIT_USAGE
@@ -290,7 +346,11 @@ def main(argv=None) -> int:
     warnings.showwarning = _one_line_warning
     previous_term = _terminate_as_interrupt()
     try:
-        return args.func(args)
+        with command_scope(args.command, force=force):  # every output set it writes is labelled as its own
+            return args.func(args)
+    except OutputBusy as err:  # a second writer, or another command's set that appeared meanwhile
+        print(f"drilljax {args.command}: {err}. Nothing was written.", file=sys.stderr)
+        return EXIT_USAGE
     except KeyboardInterrupt as err:
         terminated = isinstance(err, Terminated)
         print(f"drilljax {args.command}: {'terminated' if terminated else 'interrupted'}; finished files are whole, "

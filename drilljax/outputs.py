@@ -2,11 +2,19 @@
 
 A crash or an error mid-write never leaves a half-written CSV, JSON or PNG behind:
 either the old file (or none) or the complete new one is there.
+
+A command's outputs are a set (:func:`output_set`), labelled with the command that wrote it in the
+folder's :data:`SET_MARKER` (``.drilljax-set``: the command and the set's files). A command refuses a
+folder that holds another command's set (:class:`OutputClash`) unless forced (``--force``), and a set
+replaces the earlier set of its folder whole: its files, and the earlier set's files it does not
+write again. The command line names the command for every set written while it runs
+(:func:`command_scope`); a library call may pass it, or write an unlabelled set as before.
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import errno
 import io
 import json
@@ -114,6 +122,131 @@ def unwritable_reason(out_dir) -> str | None:
 
 class OutputBusy(RuntimeError):
     """Another writer holds the output folder."""
+
+
+class OutputClash(OutputBusy):
+    """The output folder holds another command's output set (:data:`SET_MARKER`); ``--force`` replaces it."""
+
+
+# ---------------------------------------------------------------- which command's set a folder holds
+
+SET_MARKER = ".drilljax-set"
+# The command writing, and whether it may replace another command's set: set by the command line
+# around a command's run (command_scope), read by output_set and output_claim.
+_COMMAND = contextvars.ContextVar("drilljax_output_command", default=(None, False))
+
+
+@contextlib.contextmanager
+def command_scope(command: str | None, *, force: bool = False):
+    """Label every output set written in the block as ``command``'s (``drilljax.cli.main`` wraps each
+    command's run in it); ``force``: it may replace another command's set."""
+    token = _COMMAND.set((command, bool(force)))
+    try:
+        yield
+    finally:
+        _COMMAND.reset(token)
+
+
+def _resolve(command, force):
+    scope_command, scope_force = _COMMAND.get()
+    return (scope_command if command is None else command), (scope_force if force is None else bool(force))
+
+
+def _safe_name(name) -> bool:
+    """A plain file name of a set (no folder part, no lock, marker or temporary)."""
+    return (isinstance(name, str) and name not in ("", ".", "..") and Path(name).name == name and "/" not in name
+            and "\\" not in name and name not in (SET_MARKER, LOCK_NAME) and TEMP_MARK not in name)
+
+
+def read_set_marker(out_dir) -> dict | None:
+    """``{"command": name, "files": [...]}`` of the set in ``out_dir``, or None: no marker (no set, or one
+    written before sets were labelled, or by a library call), or one that cannot be read."""
+    marker = Path(out_dir) / SET_MARKER
+    try:
+        if not marker.is_file():  # absent, or a FIFO that would block the read
+            return None
+        data = json.loads(marker.read_text())
+    except (OSError, ValueError, UnicodeDecodeError):
+        return None
+    if not isinstance(data, dict) or not isinstance(data.get("command"), str):
+        return None
+    files = data.get("files")
+    return {"command": data["command"], "files": [f for f in files if _safe_name(f)] if isinstance(files, list) else []}
+
+
+def clash_reason(out_dir, command: str | None = None, force: bool | None = None) -> str | None:
+    """Why ``command`` may not write into ``out_dir`` (another command's set is there, and no ``force``),
+    or None. ``command`` and ``force`` default to the :func:`command_scope`'s."""
+    command, force = _resolve(command, force)
+    marker = read_set_marker(out_dir)
+    if command is None or force or marker is None or marker["command"] == command:
+        return None
+    files = ", ".join(marker["files"][:6]) + (", ..." if len(marker["files"]) > 6 else "")
+    return (f"{out_dir} holds the output set of `drilljax {marker['command']}` ({files or 'its files'}; named in "
+            f"{SET_MARKER}); writing `drilljax {command}`'s outputs there would mix the two: choose another --out "
+            f"(each command's default is its own folder), or give --force to replace that set")
+
+
+def refuse_clash(out_dir, command: str | None = None, force: bool | None = None) -> None:
+    """Raise :class:`OutputClash` with :func:`clash_reason`'s message, if any."""
+    reason = clash_reason(out_dir, command, force)
+    if reason is not None:
+        raise OutputClash(reason)
+
+
+def _marker_text(command: str, files) -> str:
+    return json.dumps({"command": command, "files": sorted(files),
+                       "note": f"the output set of `drilljax {command}`; another command refuses this folder "
+                               "unless given --force"}, indent=2) + "\n"
+
+
+@contextlib.contextmanager
+def output_claim(out_dir, files, *, command: str | None = None, force: bool | None = None):
+    """Label ``out_dir`` as ``command``'s for a command that writes its files into it as it goes (a map's
+    CSV grows chunk by chunk, and a rerun resumes it), not as one :func:`output_set`.
+
+    Under the folder's lock: refused (:class:`OutputClash`) if another command's set is there and not
+    ``force``; a forced one's files are moved aside, removed if the block succeeds and put back if it
+    fails. The marker naming ``files`` is written first, so that an interrupted run's files are labelled
+    too; it is taken back if the block fails before any of ``files`` exists.
+    """
+    import shutil
+
+    out_dir = Path(out_dir)
+    command, force = _resolve(command, force)
+    with folder_lock(out_dir):
+        if command is None:
+            yield out_dir
+            return
+        refuse_clash(out_dir, command, force)
+        marker = out_dir / SET_MARKER
+        previous = read_set_marker(out_dir)
+        old_marker = marker.read_bytes() if previous is not None else None
+        aside = None
+        if previous is not None and previous["command"] != command:  # forced: the other set goes
+            aside = Path(tempfile.mkdtemp(prefix=f".old.{TEMP_MARK}", dir=out_dir))
+            for name in previous["files"]:
+                if os.path.lexists(out_dir / name) and not (out_dir / name).is_dir():
+                    os.replace(out_dir / name, aside / name)
+        try:
+            write_text(marker, _marker_text(command, files))
+            yield out_dir
+        except BaseException:
+            if aside is not None:
+                for item in aside.iterdir():
+                    with contextlib.suppress(OSError):
+                        os.replace(item, out_dir / item.name)
+            if aside is not None or not any(os.path.lexists(out_dir / name) for name in files):
+                with contextlib.suppress(OSError):
+                    if old_marker is None:
+                        marker.unlink()
+                    else:
+                        with atomic_path(marker) as tmp:
+                            tmp.write_bytes(old_marker)
+            raise
+        finally:
+            if aside is not None:
+                shutil.rmtree(aside, ignore_errors=True)
 
 
 _HELD: set = set()  # output folders whose lock this process holds
@@ -261,22 +394,35 @@ def _remove_debris(out_dir: Path) -> None:
 
 
 @contextlib.contextmanager
-def output_set(out_dir):
+def output_set(out_dir, *, command: str | None = None, force: bool | None = None):
     """Write a command's outputs as a set (SPEC §5): one writer per folder, all or nothing.
 
     Yields a temporary folder inside ``out_dir``; write every output there. On success the
     set is committed (:func:`_commit`): every file of it replaces its namesake in ``out_dir``,
     or, if any cannot, none does. On any error nothing is, and the temporary folder is
     removed. The folder is locked meanwhile (:func:`folder_lock`).
+
+    ``command`` (default: the :func:`command_scope`'s; None: an unlabelled set) labels the set: its
+    :data:`SET_MARKER` is committed with it, a folder holding another command's set is refused
+    (:class:`OutputClash`, before the block runs) unless ``force``, and the earlier labelled set's
+    files that this one does not write again are removed with the commit (put back if it fails).
     """
     import shutil
 
     out_dir = Path(out_dir)
+    command, force = _resolve(command, force)
     with folder_lock(out_dir):
+        refuse_clash(out_dir, command, force)
+        previous = read_set_marker(out_dir) if command is not None else None
         tmp = Path(tempfile.mkdtemp(prefix=f".set.{TEMP_MARK}", dir=out_dir))
         try:
             yield tmp
-            _commit(tmp, out_dir)
+            stale = ()
+            if command is not None:
+                names = [p.name for p in tmp.iterdir() if p.name != SET_MARKER]
+                write_text(tmp / SET_MARKER, _marker_text(command, names))
+                stale = [n for n in (previous or {}).get("files", ()) if n not in names]
+            _commit(tmp, out_dir, stale)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
 
@@ -297,13 +443,14 @@ def _in_the_way(item: Path, target: Path):
     return None
 
 
-def _commit(tmp: Path, out_dir: Path) -> None:
+def _commit(tmp: Path, out_dir: Path, stale=()) -> None:
     """Move the set in ``tmp`` into ``out_dir``, all or nothing.
 
     Every target is checked before any is touched (a folder where a file goes is refused);
-    then each earlier output is moved aside and the new one renamed in. If any step fails,
-    or a signal arrives, the new files moved so far are removed and the earlier ones put
-    back, so ``out_dir`` holds the previous set or this one, never a mix.
+    then each earlier output is moved aside and the new one renamed in, and the ``stale``
+    files (the earlier set's that this one does not write; never a folder) are moved aside
+    too. If any step fails, or a signal arrives, the new files moved so far are removed and
+    the earlier ones put back, so ``out_dir`` holds the previous set or this one, never a mix.
     """
     import shutil
 
@@ -324,6 +471,11 @@ def _commit(tmp: Path, out_dir: Path) -> None:
                 entry[1] = old / item.name
             os.replace(item, target)
             entry[2] = True
+        for name in stale:
+            target = out_dir / name
+            if _safe_name(name) and os.path.lexists(target) and not stat.S_ISDIR(os.lstat(target).st_mode):
+                done.append([target, old / name, False])
+                os.replace(target, old / name)
     except BaseException:
         for target, earlier, placed in reversed(done):
             with contextlib.suppress(OSError):

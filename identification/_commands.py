@@ -153,7 +153,7 @@ def add_regress_command(subparsers) -> argparse.ArgumentParser:
                    help="override a config key (repeatable), e.g. --set bit.wearflat_length_m=0.005")
     p.add_argument("--steady-start-s", type=float, default=None, metavar="S",
                    help="manifest only: start of the steady part [s] for every test (default: detected)")
-    p.add_argument("--quiet", action="store_true", help="print no parameter table (the files are written)")
+    p.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     p.set_defaults(func=_cmd_regress)
     return p
 
@@ -496,7 +496,10 @@ def _cmd_fit(args) -> int:
     except (DataError, ConfigError, FitError) as err:
         print(f"drilljax fit: {err}\nNothing was written.", file=sys.stderr)
         return EXIT_USAGE
-    print(f"wrote {Path(args.out) / 'fit.json'}, fitted.toml, fit.png")
+    print(f"wrote {Path(args.out) / 'fit.json'}, fitted.toml, fit.png"
+          + ("" if result.converged else " (NOT converged: see fit.json's warnings)"))
+    if args.quiet:  # --quiet everywhere: no progress, no tables, the files and this line
+        return 0
     for name, est in result.parameters.items():
         print(f"  {name:<22} {est['value']:.6g} ± {est['stderr']:.3g}   (start {est['start']:.6g})")
     print("  converged" if result.converged else "  NOT converged")
@@ -569,7 +572,7 @@ def add_fit_command(subparsers) -> argparse.ArgumentParser:
                    help="with --summary: each test's means over S seconds after --settle-s (defaults 4 and 6 s)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a config key (repeatable), e.g. --set numerics.dt_s=5e-6")
-    p.add_argument("--quiet", action="store_true", help="no iteration log")
+    p.add_argument("--quiet", action="store_true", help=QUIET_HELP)
     p.set_defaults(func=_cmd_fit)
     return p
 

@@ -1,13 +1,14 @@
 """``drilljax cuttings`` (SPEC §7): sieve data to PSD, coarseness index and Rosin–Rammler.
 
-    drilljax cuttings SIEVES.csv [--samples SAMPLES.csv] [--out DIR] [--quiet]
+    drilljax cuttings SIEVES.csv [--samples SAMPLES.csv] [--out DIR] [--force] [--quiet]
 
 Writes ``cuttings.csv`` (one row per sample), ``cuttings.json`` and ``psd.png``,
-``rosin_rammler.png``, ``bar_psd.png``, ``trends.png`` to DIR (default ``out``). The
+``rosin_rammler.png``, ``bar_psd.png``, ``trends.png`` to DIR (default ``out/cuttings``). The
 files are written as a set (``drilljax.outputs.output_set``): all of them into a temporary folder
-beside DIR, then renamed into DIR, one writer per folder (a second one is refused). A bad file: the
-message (file, line, column) on stderr, exit status 2, nothing written. Warnings are one
-line each, ``warning: …``.
+inside DIR, then renamed into place, one writer per folder (a second one is refused), and a DIR
+holding another command's set is refused unless ``--force``. A bad file: the message (file,
+line, column) on stderr, exit status 2, nothing written. Warnings are one line each,
+``warning: …``. ``--quiet``: no table, one line ``wrote ...``.
 
 The main CLI registers it with ``add_cuttings_command(subparsers)``.
 """
@@ -19,12 +20,12 @@ import sys
 import warnings
 from pathlib import Path
 
-from drilljax.cli import EXIT_USAGE
+from drilljax.cli import EXIT_USAGE, add_output_arguments
 
 OUTPUTS = ("cuttings.csv", "cuttings.json", "psd.png", "rosin_rammler.png", "bar_psd.png", "trends.png")
 
 
-def run_cuttings(sieves_path, samples_path=None, out_dir="out", *, dpi: int = 120):
+def run_cuttings(sieves_path, samples_path=None, out_dir="out/cuttings", *, dpi: int = 120):
     """Load, analyse, draw, and write the SPEC §7 output set under ``out_dir``.
 
     Returns the :class:`identification.cuttings.CuttingsResult`. Raises DataError (bad
@@ -90,8 +91,8 @@ def _cmd_cuttings(args) -> int:
         if message not in seen:
             seen.add(message)
             print(f"drilljax cuttings: warning: {message}", file=sys.stderr)
+    print(f"wrote {Path(args.out)}/" + ", ".join(OUTPUTS))
     if not args.quiet:
-        print(f"wrote {Path(args.out)}/" + ", ".join(OUTPUTS))
         print(format_table(result))
     return 0
 
@@ -110,7 +111,6 @@ def add_cuttings_command(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--samples", metavar="SAMPLES.csv", default=None,
                    help="per-sample drilling data: sample_id and any of depth_m, wob_n, rop_m_h, rpm, bit, tool, "
                         "formation")
-    p.add_argument("--out", default="out", help="output directory (default: out)")
-    p.add_argument("--quiet", action="store_true", help="print warnings only")
+    add_output_arguments(p, "cuttings")
     p.set_defaults(func=_cmd_cuttings)
     return p

@@ -30,6 +30,8 @@ sieved sample missing from the samples file. Extra columns are ignored with one 
 :data:`RR_EXTRAPOLATION_FACTOR` times outside a sample's sieves is warned of as well. The four figures are
 in :mod:`identification.cuttings_plots`; the command (``drilljax cuttings``,
 :func:`identification.run_cuttings`) in ``identification/_cuttings_command.py``.
+:func:`regrinding_threshold` places the WOB above which the cuttings get finer again (§4.3.1:
+the bit regrinds them), by a two-segment line fitted to d′ or CI against WOB.
 """
 
 from __future__ import annotations
@@ -59,6 +61,8 @@ __all__ = [
     "fit_rosin_rammler",
     "rosin_rammler_retained",
     "normalised_rop",
+    "regrinding_threshold",
+    "RegrindingThreshold",
     "SIEVE_COLUMNS",
     "SAMPLE_COLUMNS",
     "RR_RETAINED_AT_DPRIME",
@@ -353,6 +357,83 @@ def coarseness_index(cumulative_retained_pct) -> float:
 def normalised_rop(rop, rpm):
     """ROP_n = ROP·100/rpm (Appendix D eq. 1): the ROP at 100 rpm, in ROP's unit."""
     return np.asarray(rop, dtype=float) * 100.0 / np.asarray(rpm, dtype=float)
+
+
+# A regrinding threshold needs this many distinct WOBs: two on each side of the break and one more.
+REGRIND_MIN_WOBS = 5
+# ... and a two-segment line whose squared residuals are at most this fraction of a straight
+# line's: the bend must explain most of the scatter (the shipped example, a true break at 72 kN
+# under 0.3 g of weighing noise: 0.0008 for d', 0.005 for CI; found at 71.7 and 71.8 kN).
+REGRIND_MAX_SSR_RATIO = 0.5
+
+
+@dataclasses.dataclass(frozen=True)
+class RegrindingThreshold:
+    """The break of a continuous two-segment line y = a + b·WOB + c·max(WOB − WOB_t, 0) fitted to a
+    cuttings size (d′ or CI) against WOB, least squares with WOB_t scanned (§4.3.1, Appendix D).
+
+    ``detected``: the size rises below WOB_t and falls above it (the bit regrinds its cuttings),
+    over at least :data:`REGRIND_MIN_WOBS` distinct WOBs, and the bend explains most of the
+    scatter (``ssr_ratio``, the two-segment line's SSR over a straight line's, at most
+    :data:`REGRIND_MAX_SSR_RATIO`); otherwise ``reason`` says why. WOB in N, slopes per N.
+    """
+
+    wob_n: float
+    slope_below: float
+    slope_above: float
+    ssr_ratio: float
+    detected: bool
+    reason: str
+    coefficients: tuple = (math.nan, math.nan, math.nan)
+    ssr_line: float = math.nan  # a straight line's sum of squared residuals
+    breaks_n: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    ssr: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+
+    def line(self, wob_n) -> np.ndarray:
+        """The fitted two-segment line at ``wob_n`` [N]."""
+        a, b, c = self.coefficients
+        w = np.asarray(wob_n, dtype=float)
+        return a + b * w + c * np.maximum(w - self.wob_n, 0.0)
+
+
+def regrinding_threshold(wob_n, size, n_breaks: int = 401) -> RegrindingThreshold:
+    """The WOB above which the cuttings get finer again (see :class:`RegrindingThreshold`).
+
+    Args:
+      wob_n: each sample's WOB [N].
+      size: each sample's d′ [µm] or CI (non-finite samples are left out).
+      n_breaks: break points scanned between the second-smallest and second-largest WOB.
+    """
+    w = np.asarray(wob_n, dtype=float)
+    y = np.asarray(size, dtype=float)
+    keep = np.isfinite(w) & np.isfinite(y)
+    w, y = w[keep], y[keep]
+    distinct = np.unique(w)
+    if distinct.size < REGRIND_MIN_WOBS:
+        return RegrindingThreshold(math.nan, math.nan, math.nan, math.nan, False,
+                                   f"{distinct.size} distinct WOBs; a threshold needs {REGRIND_MIN_WOBS}")
+    breaks = np.linspace(distinct[1], distinct[-2], n_breaks)
+    ssr, coefs = [], []
+    for w0 in breaks:
+        design = np.column_stack([np.ones_like(w), w, np.maximum(w - w0, 0.0)])
+        coef, *_ = np.linalg.lstsq(design, y, rcond=None)
+        ssr.append(float(np.sum((y - design @ coef) ** 2)))
+        coefs.append(coef)
+    ssr = np.array(ssr)
+    k = int(np.argmin(ssr))
+    a, b, c = (float(v) for v in coefs[k])
+    line = np.polyfit(w, y, 1)
+    ssr_line = float(np.sum((y - np.polyval(line, w)) ** 2))
+    ratio = ssr[k] / ssr_line if ssr_line > 0 else math.nan
+    if not (b > 0 and b + c < 0):
+        reason = "the size does not rise and then fall with WOB"
+    elif not ratio <= REGRIND_MAX_SSR_RATIO:
+        reason = (f"the bend explains too little: SSR {ratio:.2f} of a straight line's "
+                  f"(at most {REGRIND_MAX_SSR_RATIO:g})")
+    else:
+        reason = ""
+    return RegrindingThreshold(float(breaks[k]), b, b + c, float(ratio), not reason, reason, (a, b, c), ssr_line,
+                               breaks, ssr)
 
 
 @dataclasses.dataclass(frozen=True)

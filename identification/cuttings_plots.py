@@ -6,7 +6,8 @@ Matplotlib Figure (the caller saves and closes it):
 * :func:`plot_psd`: cumulative % passing against sieve size on a log axis (Fig. 4);
 * :func:`plot_rosin_rammler`: ln(−ln R) against ln x with the fitted lines and d′ (Fig. 3);
 * :func:`plot_bar_psd`: one stacked bar per sample, a colour per size fraction (Fig. 6);
-* :func:`plot_trends`: CI, d′, WOB and ROP against sample or depth (Fig. 11 b, c).
+* :func:`plot_trends`: CI, d′, WOB and ROP against sample or depth (Fig. 11 b, c), and against WOB
+  with the regrinding threshold marked.
 """
 
 from __future__ import annotations
@@ -146,15 +147,13 @@ def plot_bar_psd(result, title: str = "", x_labels=None):
     return fig
 
 
-def plot_trends(result, title: str = ""):
-    """CI, d′ (with ±1 SE), WOB and ROP (and ROP_n) against depth, or against the sample where depth is absent.
+def _wob_unit(wob_n) -> tuple:
+    """(unit, factor from N) of a WOB axis: kN from 10 kN up (field wells), N below (the lab rig)."""
+    return ("kN", 1e-3) if float(np.nanmax(wob_n)) >= 1e4 else ("N", 1.0)
 
-    Panels whose column the samples file lacks say so instead of plotting.
-    """
-    table = result.table()
-    by_depth = "depth_m" in table
-    x = table["depth_m"].to_numpy() if by_depth else np.arange(len(table))
-    fig, axes = plt.subplots(4, 1, figsize=(6.4, 8.0), sharex=True)
+
+def _sample_panels(axes, table, x) -> None:
+    """CI, d′ (±1 SE), WOB and ROP (and ROP_n) against ``x``, one per axis."""
     ax = axes[0]
     ax.plot(x, table.coarseness_index, "o-", color="C0")
     ax.set_ylabel("coarseness index CI (-)")
@@ -163,21 +162,113 @@ def plot_trends(result, title: str = ""):
     ax.set_ylabel("RR mean size d′ (µm)")
     ax = axes[2]
     if "wob_n" in table:
-        ax.plot(x, table.wob_n / 1e3, "^-", color="C2")
+        unit, factor = _wob_unit(table.wob_n)
+        ax.plot(x, table.wob_n * factor, "^-", color="C2")
+        ax.set_ylabel(f"WOB ({unit})")
     else:
         ax.text(0.5, 0.5, "no wob_n in the samples file", ha="center", va="center", transform=ax.transAxes)
-    ax.set_ylabel("WOB (kN)")
-    ax = axes[3]
+        ax.set_ylabel("WOB")
+    _rop_panel(axes[3], table, x)
+    for a in axes:
+        a.grid(True, alpha=0.3)
+
+
+def _rop_panel(ax, table, x) -> None:
     if "rop_m_h" in table:
         ax.plot(x, table.rop_m_h, "v-", color="C3", label="ROP")
         if "rop_n_m_h" in table:
             ax.plot(x, table.rop_n_m_h, "v--", color="C4", label="ROP_n (at 100 rpm, eq. 1)")
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="upper left")
     else:
         ax.text(0.5, 0.5, "no rop_m_h in the samples file", ha="center", va="center", transform=ax.transAxes)
     ax.set_ylabel("ROP (m/h)")
+
+
+def _against_wob(axes, table) -> None:
+    """CI, d′ and ROP against WOB, each size with its two-segment fit and regrinding threshold
+    (:func:`identification.cuttings.regrinding_threshold`) marked, and the fit's SSR scan."""
+    from matplotlib.ticker import NullFormatter
+
+    from identification.cuttings import REGRIND_MAX_SSR_RATIO, regrinding_threshold
+
+    order = np.argsort(table.wob_n.to_numpy(), kind="stable")
+    table = table.iloc[order].reset_index(drop=True)
+    unit, factor = _wob_unit(table.wob_n)
+    w = table.wob_n.to_numpy(float)
+    x = w * factor
+    axes[0].plot(x, table.coarseness_index, "o", color="C0", label="sample")
+    axes[0].set_ylabel("coarseness index CI (-)")
+    axes[1].errorbar(x, table.rr_dprime_um, yerr=table.rr_dprime_um_stderr, fmt="s", color="C1", capsize=3,
+                     label="sample (±1 SE)")
+    axes[1].set_ylabel("RR mean size d′ (µm)")
+    _rop_panel(axes[2], table, x)
+    found = []
+    grid = np.linspace(w.min(), w.max(), 200)
+    for ax, column, name, colour in ((axes[0], "coarseness_index", "CI", "C0"),
+                                     (axes[1], "rr_dprime_um", "d′", "C1")):
+        th = regrinding_threshold(w, table[column])
+        if th.breaks_n.size:
+            ax.plot(grid * factor, th.line(grid), "-", lw=0.9, color=colour, alpha=0.7, label="two-segment fit")
+            if th.ssr_line > 0:
+                axes[3].plot(th.breaks_n * factor, th.ssr / th.ssr_line, color=colour, label=name)
+        if th.detected:
+            found.append((name, th.wob_n * factor, colour))
+            ax.axvline(th.wob_n * factor, color="k", lw=0.9, ls="--")
+            at = f"{th.wob_n * factor:.1f} kN" if unit == "kN" else f"{th.wob_n:.0f} N"
+            ax.annotate(f"regrinding threshold\n{at} ({name})",
+                        (th.wob_n * factor, 0.04), xycoords=("data", "axes fraction"), xytext=(4, 0),
+                        textcoords="offset points", fontsize=7, ha="left", va="bottom",
+                        bbox=dict(boxstyle="round,pad=0.15", fc="w", ec="none", alpha=0.8))
+        else:
+            ax.text(0.99, 0.04, f"no regrinding threshold in {name}: {th.reason}", transform=ax.transAxes,
+                    ha="right", va="bottom", fontsize=7, color="0.3",
+                    bbox=dict(boxstyle="round,pad=0.15", fc="w", ec="none", alpha=0.8))
+        ax.legend(fontsize=7, loc="upper left")
+    for name, at, colour in found:
+        for ax in axes[2:]:
+            ax.axvline(at, color=colour, lw=0.9, ls="--", label=f"threshold ({name})" if ax is axes[3] else None)
+    ax = axes[3]
+    if ax.lines:
+        ax.axhline(REGRIND_MAX_SSR_RATIO, color="0.4", lw=0.7, ls=":",
+                   label=f"detection limit {REGRIND_MAX_SSR_RATIO:g}")
+        ax.set_yscale("log")
+        # plain numbers (0.9, 0.01), not 9×10⁻¹: the minor ones labelled only on a narrow range
+        plain = plt.FuncFormatter(lambda v, _: f"{v:g}")
+        lo, hi = ax.get_ylim()
+        ax.yaxis.set_major_formatter(plain)
+        ax.yaxis.set_minor_formatter(plain if hi < 10 * lo else NullFormatter())
+        ax.legend(fontsize=7, loc="upper right")
+    else:
+        ax.text(0.5, 0.5, "too few distinct WOBs for a two-segment fit", ha="center", va="center",
+                transform=ax.transAxes)
+    ax.set_ylabel("SSR / straight line's\n(two-segment fit)")
+    axes[-1].set_xlabel(f"WOB ({unit}); two-segment fit: break point")
     for a in axes:
         a.grid(True, alpha=0.3)
+
+
+def plot_trends(result, title: str = ""):
+    """CI, d′ (with ±1 SE), WOB and ROP (and ROP_n) against depth, or against the sample where depth is absent.
+
+    With a ``wob_n`` column (at least two distinct WOBs) a left column plots CI, d′ and ROP
+    against WOB, as §4.3.1 reads the regrinding threshold, with the threshold that
+    :func:`identification.cuttings.regrinding_threshold` finds in CI and in d′ marked by a
+    vertical line (or a note saying why none), and the two-segment fit's SSR against its break
+    point. Panels whose column the samples file lacks say so instead of plotting.
+    """
+    table = result.table()
+    by_depth = "depth_m" in table
+    x = table["depth_m"].to_numpy() if by_depth else np.arange(len(table))
+    by_wob = "wob_n" in table and np.unique(table.wob_n.to_numpy(float)).size >= 2
+    if by_wob:
+        fig, grid = plt.subplots(4, 2, figsize=(12.0, 8.6), sharex="col", constrained_layout=True)
+        _against_wob(grid[:, 0], table)
+        axes = grid[:, 1]
+        grid[0, 0].set_title("against WOB: the regrinding threshold (§4.3.1)", fontsize=10)
+        axes[0].set_title("against depth" if by_depth else "per sample", fontsize=10)
+    else:
+        fig, axes = plt.subplots(4, 1, figsize=(6.4, 8.0), sharex=True, constrained_layout=True)
+    _sample_panels(axes, table, x)
     if by_depth:
         axes[-1].set_xlabel("depth (m)")
     else:
@@ -185,5 +276,4 @@ def plot_trends(result, title: str = ""):
         axes[-1].set_xticklabels(table.sample_id, rotation=0 if len(x) <= 10 else 60, fontsize=8)
         axes[-1].set_xlabel("sample")
     fig.suptitle(title or "Cuttings size and drilling parameters")
-    fig.tight_layout()
     return fig

@@ -34,8 +34,10 @@ def test_simulate_writes_timeseries_summary_and_plot(tmp_path, capsys):
                                    "tob_nm", "v_top_m_s", "tool_compression_m", "head_position_m"]
     assert len(frame) == 200 and frame["time_s"].iloc[1] == 1e-3
     assert (out / "plot.png").stat().st_size > 10_000
-    assert "rop_m_s" in capsys.readouterr().out
-    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary files left
+    # --quiet: the one line naming the files, no summary table (SPEC §6: the same in every command)
+    assert capsys.readouterr().out.splitlines() == [f"wrote {out}/timeseries.csv, summary.json, plot.png"]
+    # no temporary files left; the set's label (drilljax.outputs.SET_MARKER) is the one hidden file
+    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == [".drilljax-set"]
 
 
 def test_set_overrides_the_file(tmp_path):
@@ -79,7 +81,7 @@ def test_fault_at_run_time_writes_nothing(tmp_path, capsys):
 
 
 def test_quick_demo_runs_the_whole_pipeline(tmp_path, capsys):
-    assert main(["demo", "--quick", "--out", str(tmp_path / "demo"), "--quiet"]) == 0
+    assert main(["demo", "--quick", "--out", str(tmp_path / "demo")]) == 0  # --quiet would hide the tables
     out = capsys.readouterr().out
     assert "epsilon_pa" in out and "rack_pinion_ns_m" in out and "demo finished" in out
     assert "stick-slip" in out and "regime" in out
@@ -286,7 +288,8 @@ def test_a_killed_writers_debris_is_removed_and_simulate_writes_a_set(tmp_path, 
     mine.write_text("mine")
     assert main(["simulate", str(path), "--out", str(out), "--quiet"]) == 0
     assert not stale_file.exists() and not stale_set.exists() and mine.exists()
-    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "plot.png", "summary.json", "timeseries.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [".drilljax-set", "notes.txt", "plot.png", "summary.json",
+                                                     "timeseries.csv"]
     assert not list(tmp_path.glob(f".*{TEMP_MARK}*"))
 
 

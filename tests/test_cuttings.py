@@ -282,12 +282,43 @@ def test_example_recovers_its_truth():
     assert 65e3 < peak < 80e3 and table.wob_n[table.rr_dprime_um.idxmax()] == peak
 
 
+def test_regrinding_threshold_is_found_where_the_sizes_turn_and_marked_on_the_trends_against_wob():
+    # The trends were plotted against depth only, so the WOB threshold they show was not marked.
+    import matplotlib.pyplot as plt
+
+    from identification.cuttings import regrinding_threshold
+    from identification.cuttings_plots import plot_trends
+
+    result = analyse(EXAMPLE / "sieves.csv", EXAMPLE / "samples.csv")
+    table = result.table()
+    for column in ("rr_dprime_um", "coarseness_index"):
+        th = regrinding_threshold(table.wob_n, table[column])
+        assert th.detected and th.reason == ""
+        assert abs(th.wob_n - 72e3) < 2e3  # made with a break at 72 kN
+        assert th.slope_below > 0 > th.slope_above and th.ssr_ratio < 0.05
+        np.testing.assert_allclose(th.line(table.wob_n), table[column], rtol=0.05)
+    # ROP rises throughout, so it has no threshold; 4 WOBs are too few to place one
+    rising = regrinding_threshold(table.wob_n, table.rop_m_h)
+    assert not rising.detected and "rise and then fall" in rising.reason
+    assert "4 distinct WOBs" in regrinding_threshold(table.wob_n[:4], table.rr_dprime_um[:4]).reason
+    fig = plot_trends(result)
+    by_wob = [ax for ax in fig.axes if ax.get_xlabel().startswith("WOB (kN)")]
+    assert by_wob, [ax.get_xlabel() for ax in fig.axes]
+    d_axis = next(ax for ax in fig.axes if ax.get_ylabel().startswith("RR mean size") and
+                  ax.get_shared_x_axes().joined(ax, by_wob[0]))
+    expected = regrinding_threshold(table.wob_n, table.rr_dprime_um).wob_n / 1e3
+    vertical = [line.get_xdata()[0] for line in d_axis.get_lines() if len(set(line.get_xdata())) == 1]
+    assert any(abs(x - expected) < 1e-9 for x in vertical)
+    assert any(t.get_text().startswith("regrinding threshold") and "kN (d′)" in t.get_text() for t in d_axis.texts)
+    plt.close(fig)
+
+
 def test_cli_end_to_end(tmp_path, capsys):
     out = tmp_path / "out"
     code = cli_main(["cuttings", str(EXAMPLE / "sieves.csv"), "--samples", str(EXAMPLE / "samples.csv"),
                      "--out", str(out)])
     assert code == 0
-    assert sorted(p.name for p in out.iterdir()) == sorted(OUTPUTS)
+    assert sorted(p.name for p in out.iterdir()) == sorted((".drilljax-set", *OUTPUTS))
     for name in OUTPUTS:
         if name.endswith(".png"):
             assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -325,7 +356,7 @@ def test_cli_quiet_no_samples_warning_is_one_line(tmp_path, capsys):
     sieves = write(tmp_path / "sieves.csv", sieve_text(samples))
     assert cli_main(["cuttings", str(sieves), "--out", str(tmp_path / "o"), "--quiet"]) == 0
     captured = capsys.readouterr()
-    assert captured.out == ""
+    assert captured.out.splitlines() == [f"wrote {tmp_path / 'o'}/" + ", ".join(OUTPUTS)]  # --quiet: one line
     lines = captured.err.strip().splitlines()
     assert lines and all(line.startswith("drilljax cuttings: warning: ") for line in lines)
     assert any("'flat'" in line for line in lines)  # and the two sieve sets differ

@@ -331,7 +331,7 @@ def test_simulate_takes_over_an_empty_lock(tmp_path, capsys):
     (out / outputs.LOCK_NAME).write_bytes(b"")
     code, err = _run(["simulate", str(config), "--out", str(out), "--quiet"], capsys)
     assert code == 0, err
-    assert sorted(p.name for p in out.iterdir()) == ["plot.png", "summary.json", "timeseries.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [".drilljax-set", "plot.png", "summary.json", "timeseries.csv"]
 
 
 # --------------------------------------------------------------------------- signals

@@ -373,6 +373,36 @@ def test_frame_layout_and_plot(reference_csv, table41_map):
         assert boxes and all(frame_box.x0 <= b.x0 and b.x1 <= frame_box.x1 for b in boxes), ax.get_title()
 
 
+def test_map_cells_stop_at_the_simulated_range_and_every_regime_has_its_own_colour():
+    # Coarse cells painted regimes half a step beyond the simulated values, "steady" and
+    # "axial-oscillation" were two greens, and a lab rig's 1.3-2.3 kN weights read in kN.
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgb
+
+    from drilljax import REGIMES
+    from drilljax.maps import axis_unit
+
+    xs, ys = [8.0, 13.0, 24.0], [30e3, 60e3, 90e3]
+    rows = [{OMEGA: x, WOB: y, "regime": REGIMES[(i + 3 * j) % len(REGIMES)], "fault": "",
+             "stick_slip_severity": 0.1 * i, "variant": 1}
+            for j, y in enumerate(ys) for i, x in enumerate(xs)]
+    fig = plot_map(pd.DataFrame(rows), OMEGA, WOB)
+    regime_ax = fig.axes[0]
+    assert regime_ax.get_xlim() == (8.0, 24.0) and regime_ax.get_ylim() == (30.0, 90.0)
+    mesh = regime_ax.collections[0]
+    corners = mesh.get_coordinates()  # (ny + 1, nx + 1, 2): the cell edges
+    assert corners[..., 0].min() == 8.0 and corners[..., 0].max() == 24.0
+    assert corners[0, :, 0].tolist() == [8.0, 10.5, 18.5, 24.0]  # midpoints inside, the range's ends outside
+    assert corners[..., 1].min() == 30.0 and corners[..., 1].max() == 90.0
+    colours = {h.get_label().removesuffix(" (none)"): to_rgb(h.get_facecolor())
+               for h in regime_ax.get_legend().legend_handles}
+    assert set(REGIMES) <= set(colours) and len(set(colours.values())) == len(colours)
+    plt.close(fig)
+    assert axis_unit("operation.applied_weight_n", [1300.0, 2300.0]) == ("applied weight [N]", 1.0)
+    assert axis_unit("operation.wob_n", [30e3, 90e3]) == ("WOB_o [kN]", 1e-3)
+    assert axis_unit("operation.applied_weight_n") == ("applied weight [kN]", 1e-3)  # no values: by the suffix
+
+
 # --------------------------------------------------------------------------- validation
 
 @pytest.mark.parametrize("x, message", [
@@ -547,6 +577,7 @@ def test_a_lab_map_sees_the_axial_instability_and_plots_any_metric(tmp_path, cap
     fig = plot_map(frame, "operation.omega_rad_s", "operation.applied_weight_n", metric="wob_std_n")
     labels = [ax.get_ylabel() for ax in fig.axes]
     assert "wob_std_n [N]" in labels
+    assert labels[0] == "applied weight [N]"  # the lab rig's 1.3-2.3 kN weights in N
 
 
 def test_map_grid_pivots_a_metric_onto_the_swept_axes(table41_map):
@@ -611,7 +642,7 @@ def test_a_second_map_into_a_folder_being_written_is_refused_and_a_dead_writers_
         holder.wait()
     # the writer is gone (killed): its lock is stale and taken over
     assert main(args) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["map.csv", "map.meta.json", "map.png"]
+    assert sorted(p.name for p in out.iterdir()) == [".drilljax-set", "map.csv", "map.meta.json", "map.png"]
     assert len(pd.read_csv(out / "map.csv")) == 6
 
 

@@ -301,7 +301,8 @@ def test_regress_command_on_a_summary(tmp_path, rig_toml, capsys):
     direct = regress(noisy_frame(), A, L)
     assert data["parameters"]["zeta"]["value"] == pytest.approx(direct.value("zeta"), rel=1e-12)
     assert (out / "regression.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert sorted(p.name for p in out.iterdir()) == ["regression.json", "regression.png", "tests.csv"]  # no temporaries
+    # no temporaries; the set's label (drilljax.outputs.SET_MARKER) beside it
+    assert sorted(p.name for p in out.iterdir()) == [".drilljax-set", "regression.json", "regression.png", "tests.csv"]
     tests = json.loads((out / "regression.json").read_text())["tests"]
     assert [t["test_id"] for t in tests] == list(pd.read_csv(out / "tests.csv")["test_id"].astype(str))
 

@@ -273,7 +273,7 @@ def test_cli_end_to_end(tmp_path, capsys):
     names = {p.name for p in out.iterdir()}
     assert {"timeseries.csv", "summary.json", "axial_stress.png", "lateral_displacement.png", "shape.png",
             "stress_at_depth.png", "stress_fft.png", "free_response.png"} <= names
-    assert not any(n.startswith(".") for n in names)  # no lock or temporary left
+    assert {n for n in names if n.startswith(".")} == {".drilljax-set"}  # no lock or temporary left, the set's label
     for name in names:
         if name.endswith(".png"):
             assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -291,3 +291,35 @@ def test_cli_end_to_end(tmp_path, capsys):
     assert main(["riser", str(config), "--out", str(bad_out), "--quiet", "--set", "riser.segments=0"]) == 2
     assert "riser.segments" in capsys.readouterr().err
     assert not bad_out.exists()
+
+
+def test_axial_stress_figure_reads_the_wave_part_about_each_mean_without_an_offset():
+    # "0.0085 MPa" ticks under a "+1.312e2" offset that collided with the panel titles: the
+    # waves move sigma_axial by kPa on a mean of 20-130 MPa.
+    import matplotlib.pyplot as plt
+
+    from drilljax.riser._plots import figures
+
+    t = np.linspace(0.0, 40.0, 401)
+    centres = np.array([46.0, 230.1, 414.2, 690.4, 874.5])
+    axial = (131.2e6 - 0.12e6 * centres)[None, :] + 5e3 * np.sin(t)[:, None]
+    joints = np.linspace(0.0, 920.5, centres.size + 1)
+    result = {"t": t, "centres_m": centres, "summary": {"depth_m": 414.0, "omega_n1_rad_s": 0.2},
+              "axial_centres": axial, "y_centres": 0.1 * np.sin(t)[:, None] * np.ones(centres.size),
+              "joints_m": joints, "y_joints": 0.1 * np.sin(t)[:, None] * np.ones(joints.size),
+              "smax_depth": 81.3e6 + 1e5 * np.sin(t), "smin_depth": 81.2e6 - 1e5 * np.sin(t),
+              "shear_depth": 1e4 * np.sin(t), "stress_spectrum": (np.linspace(0, 3, 50), np.ones(50))}
+    figs = figures(result)
+    fig = figs["axial_stress.png"]
+    fig.canvas.draw()
+    for ax, mean in zip(fig.axes, axial.mean(axis=0), strict=True):
+        assert ax.yaxis.get_offset_text().get_text() == ""
+        assert f"mean σ_axial = {mean / 1e6:.2f} MPa" in ax.get_title(loc="left")
+        assert "[kPa]" in ax.get_ylabel()
+        np.testing.assert_allclose(np.ptp(ax.get_lines()[0].get_ydata()), 10.0, rtol=1e-3)  # ±5 kPa
+    # constrained layout: each panel, its title included, stays below the panel above
+    renderer = fig.canvas.get_renderer()
+    for upper, lower in zip(fig.axes[:-1], fig.axes[1:]):
+        assert lower.get_tightbbox(renderer).y1 <= upper.get_window_extent(renderer).y0 + 1.0
+    for f in figs.values():
+        plt.close(f)

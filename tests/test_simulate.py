@@ -356,21 +356,51 @@ def test_batch_params_varies_the_named_fields_and_keeps_the_rest():
 
 def test_the_lab_plot_shows_the_axial_motion_in_lab_units_and_the_field_plot_omega(lab, sim2):
     # The lab plot showed Omega (imposed, a flat line) on a 0-25 scale behind the legend, WOB in kN
-    # with ticks like 1.5418, and neither the tool deflection nor the head's velocity.
+    # with ticks like 1.5418, and neither the tool deflection nor the head's velocity. Then it had
+    # no Omega at all (the README says plot.png shows it) and the deflection read 6450-6550 um.
     import matplotlib.pyplot as plt
 
-    for cfg, expected in ((lab, ["velocity [mm/s]", "d [mm/rev]", "tool deflection x [µm]", "WOB [N]", "TOB [N·m]"]),
+    for cfg, expected in ((lab, ["Ω [rad/s]", "velocity [mm/s]", "d [mm/rev]", "tool deflection x − x̄ [µm]",
+                                 "WOB [N]", "TOB [N·m]"]),
                           (sim2, ["Ω [rad/s]", "V [mm/s]", "d [mm/rev]", "WOB [kN]", "TOB [N·m]"])):
         short = cfg.replace({"numerics.duration_s": 0.2})
         tr = simulate(short.params, short.settings)
         fig = drilljax.plot_trajectory(tr, omega0_rad_s=float(short.params.omega_rad_s), window_start_s=0.1)
-        assert [ax.get_ylabel() for ax in fig.axes] == expected
+        assert [ax.get_ylabel().split("\n")[0] for ax in fig.axes] == expected
         if cfg is lab:
-            assert [line.get_label() for line in fig.axes[0].get_lines()][:2] == ["bit V", "head V_top"]
+            assert [line.get_label() for line in fig.axes[1].get_lines()][:2] == ["bit V", "head V_top"]
+            x = np.asarray(tr.tool_compression)[np.asarray(tr.t) >= 0.1]
+            assert f"x̄ = {x.mean() * 1e6:.0f} µm" in fig.axes[3].get_ylabel()  # the mean, in the label
+            deflection = fig.axes[3].get_lines()[0].get_ydata()
+            assert abs(np.mean(deflection[np.asarray(tr.t) >= 0.1])) < 1e-6  # about the window mean
         for ax in fig.axes:
             fig.canvas.draw()
             assert ax.yaxis.get_offset_text().get_text() == ""  # plain tick labels, no offset
+        # the title's last line is the run's own regime, from its summary (SPEC §6)
+        assert f": {drilljax.summary_dict(tr.summary)['regime']} (" in fig.axes[0].get_title().splitlines()[-1]
         plt.close(fig)
+
+
+def test_the_stick_slip_plot_shows_its_spikes_whole_on_a_symlog_axis_and_titles_its_own_regime(sim2):
+    # Stick-slip with bit-bounce: WOB peaks of 1.4 MN against 77 kN nominal swamped a linear
+    # axis; the demo's titles promised regimes the runs did not reach.
+    import matplotlib.pyplot as plt
+
+    short = sim2.replace({"operation.omega_rad_s": 10.0, "numerics.duration_s": 3.0})
+    tr = simulate(short.params, short.settings)
+    fig = drilljax.plot_trajectory(tr, omega0_rad_s=10.0, window_start_s=1.5, title="a promise: steady")
+    regime = drilljax.summary_dict(tr.summary)["regime"]
+    assert "bit-bounce" in regime
+    first, last = fig.axes[0].get_title().splitlines()
+    assert first == "a promise: steady" and f": {regime} (" in last
+    wob_ax = fig.axes[3]
+    assert wob_ax.get_yscale() == "symlog"
+    peak = float(np.max(np.asarray(tr.wob))) / 1e3
+    low, high = wob_ax.get_ylim()
+    assert high >= peak and low <= 0.0  # nothing clipped: the peak and the off-bottom zeros both on the axis
+    assert any(t.get_text().startswith("peak ") for t in wob_ax.texts)
+    assert fig.axes[0].get_yscale() == "linear" and fig.axes[1].get_yscale() == "linear"
+    plt.close(fig)
 
 
 def test_imex_under_vmap_equals_a_loop_and_does_not_recompile():

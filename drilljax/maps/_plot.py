@@ -8,16 +8,17 @@ import pandas as pd
 from drilljax import _presets
 from drilljax.maps._grid import map_metrics
 
-# Regime colours: fixed, so maps compare at a glance; grey for a faulted cell.
+# Regime colours: fixed per SPEC §6 name, so maps compare at a glance, and all distinct
+# (tab10: the former "steady" and "axial-oscillation" were two greens); grey for a faulted cell.
 REGIME_COLOURS = {
-    "steady": "#4daf4a",
-    "torsional-oscillation": "#ffd92f",
-    "stick-slip": "#e41a1c",
-    "bit-bounce": "#377eb8",
-    "stick-slip+bit-bounce": "#984ea3",
-    "axial-stick-slip": "#ff7f00",
-    "axial-oscillation": "#a6d854",
-    "fault": "#999999",
+    "steady": "#2ca02c",  # tab:green
+    "torsional-oscillation": "#ff7f0e",  # tab:orange
+    "stick-slip": "#d62728",  # tab:red
+    "bit-bounce": "#1f77b4",  # tab:blue
+    "stick-slip+bit-bounce": "#9467bd",  # tab:purple
+    "axial-stick-slip": "#8c564b",  # tab:brown
+    "axial-oscillation": "#17becf",  # tab:cyan
+    "fault": "#7f7f7f",  # tab:gray
 }
 
 _LABELS = {
@@ -39,14 +40,22 @@ _UNITS = (
     ("_pa", "MPa", 1e-6), ("_psi", "psi", 1.0), ("_gpm", "gpm", 1.0), ("_n", "kN", 1e-3),
     ("_m", "mm", 1e3),
 )
+_FORCE_IN_KN_FROM_N = 1e4  # a force axis is in kN from 10 kN up, in N below (axis_unit)
 
 
-def axis_unit(key: str) -> tuple:
-    """``(label with unit, factor from SI)`` of an axis from its key suffix (``_n``: kN, ``_pa``: MPa)."""
+def axis_unit(key: str, values=None) -> tuple:
+    """``(label with unit, factor from SI)`` of an axis from its key suffix (``_n``: kN, ``_pa``: MPa).
+
+    With ``values`` (SI), a force axis whose values all lie below 10 kN is in N (the lab rig's
+    weights of 1-2 kN), not in kN.
+    """
     name = key.rpartition(".")[2]
     label = _LABELS.get(key, key)
     for suffix, unit, factor in _UNITS:
         if name.endswith(suffix):
+            if suffix == "_n" and values is not None and np.size(values) \
+                    and float(np.nanmax(np.abs(values))) < _FORCE_IN_KN_FROM_N:
+                unit, factor = "N", 1.0
             return f"{label} [{unit}]", factor
     return f"{label} [-]", 1.0
 
@@ -61,13 +70,16 @@ def table41_points() -> dict:
 
 
 def _edges(values: np.ndarray) -> np.ndarray:
-    """Cell edges around sorted centres (midpoints; half a step beyond the ends)."""
+    """Cell edges around sorted centres: the midpoints, and the simulated range's ends.
+
+    The first and last cells are half cells, so no colour is painted beyond the simulated
+    values. A single value gets a cell of ±5 % (±0.5 at zero) around it.
+    """
     if values.size == 1:
         half = 0.05 * abs(values[0]) or 0.5
         return np.array([values[0] - half, values[0] + half])
     mid = 0.5 * (values[1:] + values[:-1])
-    return np.concatenate([[2 * values[0] - mid[0]], mid, [2 * values[-1] - mid[-1]]])
-
+    return np.concatenate([[values[0]], mid, [values[-1]]])
 
 
 METRIC_LABELS = {
@@ -96,9 +108,12 @@ def plot_map(frame: pd.DataFrame, x_key: str, y_key: str, *, title: str = "", ma
     """Regime map (categorical colours, legend) beside a heatmap of ``metric`` (default the
     stick-slip severity, with contours; any ``map_metrics()`` column).
 
-    Axes are labelled with units from the key suffix (WOB in kN, stresses in MPa,
-    lengths in mm). When the map is WOB_o x Omega_o of variant 1 (either way
-    round), Table 4.1's operating points (sims 1-6) that fall inside are marked.
+    Axes are labelled with units from the key suffix (WOB in kN, a lab rig's weights below
+    10 kN in N, stresses in MPa, lengths in mm). Each cell spans the midpoints to its
+    neighbours, clipped to the simulated range (the edge cells are half cells), and on a grid of
+    up to 400 cells the simulated points are marked +. When the map is WOB_o x Omega_o of
+    variant 1 (either way round), Table 4.1's operating points (sims 1-6) that fall inside are
+    marked.
     Cells not (yet) in ``frame`` are left blank. Returns the Figure.
     """
     import matplotlib.pyplot as plt
@@ -125,8 +140,8 @@ def plot_map(frame: pd.DataFrame, x_key: str, y_key: str, *, title: str = "", ma
     severity = np.full((ys.size, xs.size), np.nan)
     severity[yi, xi] = frame[metric].to_numpy(float)
 
-    xlabel, xf = axis_unit(x_key)
-    ylabel, yf = axis_unit(y_key)
+    xlabel, xf = axis_unit(x_key, xs)
+    ylabel, yf = axis_unit(y_key, ys)
     xe, ye = _edges(xs) * xf, _edges(ys) * yf
 
     fig, (ax_r, ax_s) = plt.subplots(1, 2, figsize=(13, 5.2), constrained_layout=True)
@@ -139,7 +154,13 @@ def plot_map(frame: pd.DataFrame, x_key: str, y_key: str, *, title: str = "", ma
                                label=n + ("" if n in present else " (none)")) for n in shown],
                 loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, title="regime (SPEC §6)",
                 title_fontsize=8, frameon=False)
-    ax_r.set_title("regime")
+    if xs.size * ys.size <= 400:
+        gx, gy = np.meshgrid(xs * xf, ys * yf)
+        ax_r.plot(gx.ravel(), gy.ravel(), "+", ms=5, mew=0.8, color="k", alpha=0.7, clip_on=False,
+                  label="simulated point")
+    ax_r.set_xlim(xe[0], xe[-1])
+    ax_r.set_ylim(ye[0], ye[-1])
+    ax_r.set_title("regime (+: the simulated points)" if xs.size * ys.size <= 400 else "regime")
 
     sev = np.ma.masked_invalid(severity)
     if metric in ("stick_slip_severity", "axial_severity"):
@@ -184,10 +205,14 @@ def plot_map(frame: pd.DataFrame, x_key: str, y_key: str, *, title: str = "", ma
                 0 < qx - px < 0.1 * span_x and abs(qy - py) < 0.04 * span_y
                 for other, (qx, qy) in points.items() if other != label)
             offset, align = ((-4, 4), "right") if crowded else ((4, 4), "left")
+            # on the top edge (the grid ends at a Table 4.1 weight): below the point, inside the axes
+            top = max(ye) - py < 0.06 * span_y
+            offset, vertical = ((offset[0], -4), "top") if top else (offset, "baseline")
             for ax in (ax_r, ax_s):
-                ax.plot(px, py, "o", ms=6, mfc="w", mec="k", mew=1.0)
+                ax.plot(px, py, "o", ms=6, mfc="w", mec="k", mew=1.0, clip_on=False)
                 ax.annotate(label, (px, py), xytext=offset, textcoords="offset points", fontsize=7, ha=align,
-                            color="k", bbox=dict(boxstyle="round,pad=0.1", fc="w", ec="none", alpha=0.7))
+                            va=vertical, color="k",
+                            bbox=dict(boxstyle="round,pad=0.1", fc="w", ec="none", alpha=0.7))
     for ax in (ax_r, ax_s):
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)

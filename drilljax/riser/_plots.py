@@ -17,17 +17,21 @@ def figures(result: dict, title: str = "") -> dict:
     d = s["depth_m"]
     figs = {}
 
-    # Fig. 8: axial normal stress at depths.
-    fig, axes = plt.subplots(len(chosen), 1, figsize=(8, 1.7 * len(chosen) + 0.6), sharex=True)
+    # Fig. 8: axial normal stress at depths, about each depth's mean: the waves move it by ~10 kPa
+    # on a mean of 20-130 MPa, which on an absolute axis read "0.0085" under a "+1.312e2" offset.
+    fig, axes = plt.subplots(len(chosen), 1, figsize=(8, 1.7 * len(chosen) + 0.8), sharex=True,
+                             constrained_layout=True)
     for ax, i in zip(np.atleast_1d(axes), chosen):
-        ax.plot(t, result["axial_centres"][:, i] / 1e6, lw=0.8)
-        ax.set_ylabel("σ_axial [MPa]")
-        ax.set_title(f"x = {centres[i]:.1f} m", fontsize=9, loc="left")
+        sigma = result["axial_centres"][:, i]
+        mean = float(np.mean(sigma))
+        ax.plot(t, (sigma - mean) / 1e3, lw=0.8)
+        ax.set_ylabel("σ_axial − mean [kPa]", fontsize=9)
+        ax.set_title(f"x = {centres[i]:.1f} m: mean σ_axial = {mean / 1e6:.2f} MPa", fontsize=9, loc="left")
+        ax.ticklabel_format(axis="y", style="plain", useOffset=False)
         ax.grid(alpha=0.3)
     np.atleast_1d(axes)[-1].set_xlabel("time [s]")
-    fig.suptitle(f"Axial normal stress N/A_p at depths (tension positive){' — ' + title if title else ''}",
-                 fontsize=10)
-    fig.tight_layout()
+    fig.suptitle("Axial normal stress N/A_p at depths, about its mean over the run (tension positive)"
+                 f"{chr(10) + title if title else ''}", fontsize=10)
     figs["axial_stress.png"] = fig
 
     # Fig. 9: lateral displacement at the same depths.

@@ -25,9 +25,11 @@ thresholds behind the "evidently wrong unit" ones (module constants, SI):
   known column (a misspelt ``tool_deflection_mm`` is therefore not silent); a known
   column in other letter case (``weight_N``) is refused, as ignoring it would
   change the result;
-* header: no empty, duplicate or missing column (a missing column's message names
-  a look-alike the file has); at least one data row (:data:`MIN_SAMPLES` rows in a
-  time series); every row with as many fields as the header;
+* header: no empty, duplicate or missing column (every missing column in one message, with
+  the aliases accepted and each one's likely match among the file's columns, ``'Time (s)' →
+  time_s?``, by :func:`normalise_column_name`); no units row under it (``s,N,rad/s,m``: a
+  ``#`` prefix makes it a comment; units come from the column names); at least one data row
+  (:data:`MIN_SAMPLES` rows in a time series); every row with as many fields as the header;
 * cells: numeric where a number is expected, and finite (no NaN/inf), of magnitude at most
   :data:`MAGNITUDE_MAX` (1e15) and, for the columns of :data:`COLUMN_MAX` (WOB and weights
   10 MN, TOB 1 MN m, sieve sizes 1 m, sieved masses 1 t), their bound; text cells without control
@@ -36,7 +38,12 @@ thresholds behind the "evidently wrong unit" ones (module constants, SI):
   referenced files exist;
 * time: strictly increasing and uniform to within DAQ jitter: every step within
   :data:`TIME_STEP_REL_TOL` (10 %) of the median step; jittered time stamps are
-  used as recorded;
+  used as recorded; isolated gaps, a step of 2 to :data:`GAP_MAX_SAMPLES` + 1 median steps
+  (dropped samples), are accepted in at most :data:`GAP_MAX_FRACTION` (1 %) of the steps,
+  named in a :class:`DataWarning`: a drill-off record's filled on its uniform grid by linear
+  interpolation (the fit takes sample k at k dt), a drop record's used as recorded;
+* a drop record's pre-trigger (samples before t = 0, the rig at rest in them) is accepted and
+  not used, named in a warning;
 * signs: weights, speeds, ROP, depth of cut, pressure and flow are >= 0 (imposed
   and mean speeds > 0); in a time series a sample may dip below zero by sensor
   noise, up to :data:`NEGATIVE_NOISE_FRACTION` (5 %) of the column's largest value;
@@ -71,6 +78,8 @@ from identification.data._dataset import (
     DROP_MANIFEST_COLUMNS,
     DROP_RELEASE_POSITION_TOL_M,
     DROP_SERIES_COLUMNS,
+    GAP_MAX_FRACTION,
+    GAP_MAX_SAMPLES,
     MANIFEST_COLUMNS,
     NEGATIVE_NOISE_FRACTION,
     OMEGA_MAX_RAD_S,
@@ -102,6 +111,7 @@ from identification.data._files import (
     DataWarning,
     Table,
     is_series_manifest,
+    normalise_column_name,
     read_header,
     read_table,
 )
@@ -135,6 +145,9 @@ __all__ = [
     "DROP_KINDS",
     "MIN_SAMPLES",
     "TIME_STEP_REL_TOL",
+    "GAP_MAX_SAMPLES",
+    "GAP_MAX_FRACTION",
+    "normalise_column_name",
     "NEGATIVE_NOISE_FRACTION",
     "OMEGA_MAX_RAD_S",
     "POSITION_SPAN_MAX_M",

@@ -21,6 +21,13 @@ from identification.data._steady import MIN_SAMPLES, SteadyDetection, steady_sta
 
 # ---------------------------------------------------------------- thresholds (SI)
 TIME_STEP_REL_TOL = 0.10
+# Dropped samples (a DAQ buffer overrun): a step of k median steps, k = 2..GAP_MAX_SAMPLES + 1, each
+# within TIME_STEP_REL_TOL of the step, is a gap of k - 1 samples. A record is used while at most
+# GAP_MAX_FRACTION of its steps are gaps (a 2 ms gap in 10 000 samples at 1 kHz is 0.01 %); a drill-off
+# record's gaps are filled on the uniform grid by linear interpolation (the fit takes sample k at k dt),
+# a drop record's used as recorded (the fit reads its simulated drop at the recorded times).
+GAP_MAX_SAMPLES = 3
+GAP_MAX_FRACTION = 0.01
 NEGATIVE_NOISE_FRACTION = 0.05
 OMEGA_MAX_RAD_S = 100.0
 POSITION_SPAN_MAX_M = 1.0
@@ -95,8 +102,30 @@ def _span_check(table: Table, column: str, values: np.ndarray, limit: float) -> 
             f"this looks like mm; positions are in m", i, column)
 
 
+@dataclasses.dataclass(frozen=True)
+class TimeGaps:
+    """The gaps of a record's ``time_s`` (:data:`GAP_MAX_SAMPLES`): ``after[j]`` is the index of the sample
+    before gap j, ``missing[j]`` how many samples it lacks."""
+
+    after: np.ndarray
+    missing: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.after)
+
+    def describe(self, table: Table, t: np.ndarray, limit: int = 5) -> str:
+        """"2 gaps in time_s where 3 samples were dropped, after 4.123 s (line 4125, 2 missing), ...": the
+        first ``limit`` named."""
+        where = [f"after {t[i]:.6g} s (line {table.lines[i]}" + (f", {k} missing)" if k > 1 else ")")
+                 for i, k in zip(self.after[:limit], self.missing[:limit], strict=True)]
+        more = f" and {len(self) - limit} more" if len(self) > limit else ""
+        total = int(self.missing.sum())
+        return (f"{len(self)} gap{'s' if len(self) > 1 else ''} in time_s where {total} sample"
+                f"{'s were' if total > 1 else ' was'} dropped, {', '.join(where)}{more}")
+
+
 def _time_axis(table: Table) -> tuple:
-    """Check time_s strictly increasing and uniform; return (t, dt)."""
+    """Check time_s strictly increasing and uniform but for isolated gaps; return (t, dt, TimeGaps)."""
     t = table.numbers("time_s")
     if len(t) < MIN_SAMPLES:
         raise table.error(f"only {len(t)} samples; a time series needs at least {MIN_SAMPLES}",
@@ -108,12 +137,36 @@ def _time_axis(table: Table) -> tuple:
         raise table.error(f"time {t[i]:.10g} s is not after the previous sample's {t[i - 1]:.10g} s "
                           f"(time must be strictly increasing)", i, "time_s")
     dt = float(np.median(steps))
-    off = np.flatnonzero(np.abs(steps - dt) > TIME_STEP_REL_TOL * dt)
+    whole = np.rint(steps / dt)
+    on_grid = np.abs(steps - whole * dt) <= TIME_STEP_REL_TOL * dt
+    gap = on_grid & (whole >= 2) & (whole <= GAP_MAX_SAMPLES + 1)
+    off = np.flatnonzero((np.abs(steps - dt) > TIME_STEP_REL_TOL * dt) & ~gap)
     if off.size:
         i = int(off[0]) + 1
-        raise table.error(f"non-uniform sampling: step {steps[i - 1]:.6g} s differs from the median step "
-                          f"{dt:.6g} s by more than {TIME_STEP_REL_TOL:.0%}", i, "time_s")
-    return t, dt
+        step = steps[i - 1]
+        hint = (f" (a gap of {int(whole[i - 1]) - 1} dropped samples: a gap may miss at most {GAP_MAX_SAMPLES})"
+                if on_grid[i - 1] and whole[i - 1] > GAP_MAX_SAMPLES + 1 else "")
+        raise table.error(f"non-uniform sampling: step {step:.6g} s differs from the median step "
+                          f"{dt:.6g} s by more than {TIME_STEP_REL_TOL:.0%}{hint}", i, "time_s")
+    after = np.flatnonzero(gap)
+    gaps = TimeGaps(after, (whole[after] - 1).astype(np.int64))
+    if len(gaps) > GAP_MAX_FRACTION * len(steps):
+        i = int(after[0]) + 1
+        raise table.error(f"non-uniform sampling: {gaps.describe(table, t)}; gaps in {len(gaps) / len(steps):.2%} of "
+                          f"the steps, more than the {GAP_MAX_FRACTION:.0%} a record may have (isolated dropped "
+                          "samples are filled, a record this broken is refused)", i, "time_s")
+    return t, dt, gaps
+
+
+def _fill_gaps(t: np.ndarray, gaps: TimeGaps, series: dict, lines: np.ndarray) -> tuple:
+    """The record on its uniform grid: each gap's missing samples inserted evenly across it, every column
+    interpolated linearly between the gap's two neighbours (the recorded samples are kept as they are).
+    Returns (t, series, lines), an inserted sample on the line of the sample after its gap."""
+    positions = np.repeat(gaps.after + 1, gaps.missing)
+    fraction = np.concatenate([np.arange(1, k + 1) / (k + 1) for k in gaps.missing])
+    inserted = t[positions - 1] + fraction * (t[positions] - t[positions - 1])
+    filled = {name: np.insert(values, positions, np.interp(inserted, t, values)) for name, values in series.items()}
+    return np.insert(t, positions, inserted), filled, np.insert(lines, positions, lines[positions])
 
 
 # ---------------------------------------------------------------- summary
@@ -141,7 +194,8 @@ def load_drilloff_summary(path, *, for_fit: bool = False) -> pd.DataFrame:
     """
     path = Path(path)
     table = read_table(path, SUMMARY_COLUMNS, what="drill-off summary",
-                       optional_required=("wob_n", "tob_nm") if for_fit else ())
+                       optional_required=("wob_n", "tob_nm") if for_fit else (),
+                       either=() if for_fit else ((("depth_of_cut_mm",), ("rop_mm_s", "omega_rad_s")),))
     has_depth = table.has("depth_of_cut_mm")
     has_rop = table.has("rop_mm_s") or (table.has("omega_rad_s") and not for_fit)
     if for_fit:
@@ -442,10 +496,8 @@ def _steady_overrides(table: Table, ids: list, steady_start_s) -> list:
 
 def _load_series(manifest: Table, row: int, path: Path) -> dict:
     table = read_table(path, SERIES_COLUMNS, what="drill-off time series",
-                        referenced_from=(manifest, row, "file"))
-    if not (table.has("tob_nm") or table.has("motor_current_a")):
-        raise table.error("missing column: a time series needs tob_nm or motor_current_a", column="tob_nm")
-    t, _ = _time_axis(table)
+                        referenced_from=(manifest, row, "file"), either=(("tob_nm", "motor_current_a"),))
+    t, dt, gaps = _time_axis(table)
     series = {"time_s": t}
     wob = table.numbers("wob_n")
     _nonnegative(table, "wob_n", wob, noise=NEGATIVE_NOISE_FRACTION * max(np.abs(wob).max(), 1.0))
@@ -477,6 +529,17 @@ def _load_series(manifest: Table, row: int, path: Path) -> dict:
             raise table.error(f"median |current| {np.median(np.abs(current)):.6g} A exceeds "
                               f"{CURRENT_MAX_A:g} A: this looks like mA", i, "motor_current_a")
         series["motor_current_a"] = current
+    if len(gaps):
+        # The fit takes sample k at k * dt (its simulated series sampled like the data): a dropped
+        # sample would shift every later one, so the record is put on its uniform grid.
+        found = gaps.describe(table, t)
+        columns = {k: v for k, v in series.items() if k != "time_s"}
+        t, columns, lines = _fill_gaps(t, gaps, columns, table.lines)
+        series = {"time_s": t, **columns}
+        table = dataclasses.replace(table, lines=lines)  # the inserted samples' errors name the line after the gap
+        series["_gaps"] = (f"{path}: {found}; filled on the uniform {dt:.6g} s grid by linear interpolation "
+                           "between each gap's neighbours, so that the fit's sample k lies at k·dt (at most "
+                           f"{GAP_MAX_FRACTION:.0%} of the steps may be gaps of up to {GAP_MAX_SAMPLES} samples)")
     series["_table"] = table
     return series
 
@@ -490,7 +553,9 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
     Manifest columns: ``test_id, file, applied_weight_n, omega_rad_s, bhp_psi,
     flow_gpm, tool`` (``file`` relative to the manifest's folder), optional
     ``steady_start_s`` (empty cell: detect). Each file: uniformly sampled ``time_s,
-    wob_n, omega_rad_s, bit_position_m`` (down positive, any constant offset) and
+    wob_n, omega_rad_s, bit_position_m`` (down positive, any constant offset; isolated
+    gaps of dropped samples, :data:`GAP_MAX_SAMPLES` and :data:`GAP_MAX_FRACTION`, are
+    filled on the uniform grid by linear interpolation and named in a DataWarning) and
     ``tob_nm`` or ``motor_current_a`` (tob_nm wins if both, named in a DataWarning); optional
     ``head_position_m``, ``tool_deflection_m``. ``omega_rpm`` may stand for
     ``omega_rad_s`` in the manifest and the files.
@@ -537,11 +602,13 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
     _distinct_files(table, manifest_path, files)
     starts = _steady_overrides(table, ids, steady_start_s)
 
-    tests, notes, torque_notes, first_step_lines = [], [], [], []
+    tests, notes, torque_notes, gap_notes, first_step_lines = [], [], [], [], []
     for i, test_id in enumerate(ids):
         path = manifest_path.parent / files[i]
         series = _load_series(table, i, path)
         series_table = series.pop("_table")
+        if "_gaps" in series:
+            gap_notes.append(series.pop("_gaps").replace(f"{path}: ", f"{path}: test {test_id!r}: ", 1))
         t = series["time_s"]
         start, source, label = starts[i]
         detected, spread = steady_state_check(t, series["bit_position_m"], series["wob_n"],
@@ -592,7 +659,7 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
     # Warn only once everything has been validated.
     for note in notes:
         warnings.warn(note, SteadyStateWarning, stacklevel=2)
-    for note in torque_notes:
+    for note in torque_notes + gap_notes:
         warnings.warn(note, DataWarning, stacklevel=2)
     return DrilloffDataset(manifest_path, tuple(tests), calibration)
 
@@ -736,6 +803,11 @@ def load_drop_tests(manifest_path) -> list:
     Besides the common checks, the record must start at the release: its first
     sample no later than 1.5 steps after t = 0, and the position of the sample
     nearest t = 0 within :data:`DROP_RELEASE_POSITION_TOL_M` (1 mm) of zero.
+    A pre-trigger (samples before t = 0, which DAQs record ahead of their trigger) is
+    accepted if the rig is at rest in it (every position within 1 mm of zero) and is
+    not used: the record starts at the sample nearest t = 0, and a :class:`DataWarning`
+    names the samples left out. Isolated gaps (:data:`GAP_MAX_SAMPLES`,
+    :data:`GAP_MAX_FRACTION`) are used as recorded, named in a warning.
 
     Returns:
       list of :class:`DropTest`, in manifest order.
@@ -750,14 +822,14 @@ def load_drop_tests(manifest_path) -> list:
         weights = table.numbers("weight_n")
         _nonnegative(table, "weight_n", weights, strict=True)
     _distinct_files(table, manifest_path, files)
-    drops = []
+    drops, notes = [], []
     for i, test_id in enumerate(ids):
         if files[i] == "":
             raise table.error("an empty file name", i, "file")
         path = manifest_path.parent / files[i]
         series = read_table(path, DROP_SERIES_COLUMNS, what="drop-test series",
                              referenced_from=(table, i, "file"))
-        t, dt = _time_axis(series)
+        t, dt, gaps = _time_axis(series)
         position = series.numbers("position_m")
         if t[0] > 1.5 * dt:
             raise series.error(f"the record starts at {t[0]:.6g} s; a drop record starts at the release, "
@@ -767,10 +839,32 @@ def load_drop_tests(manifest_path) -> list:
         if abs(position[k]) > DROP_RELEASE_POSITION_TOL_M:
             raise series.error(f"position {position[k]:.6g} m at t = {t[k]:.6g} s: the position must be 0 at "
                                f"release (subtract the release position)", k, "position_m")
+        if k > 0:  # a pre-trigger: the rig must be at rest in it, and the drop starts at the release
+            moving = np.flatnonzero(np.abs(position[:k]) > DROP_RELEASE_POSITION_TOL_M)
+            if moving.size:
+                j = int(moving[0])
+                raise series.error(f"position {position[j]:.6g} m at t = {t[j]:.6g} s, before the release: in a "
+                                   "pre-trigger the rig is at rest at position 0; time_s must be 0 at the release "
+                                   "(shift time_s, or remove the samples before it)", j, "position_m")
+            if len(t) - k < MIN_SAMPLES:
+                raise series.error(f"only {len(t) - k} samples from the release at t = 0; a drop record needs at "
+                                   f"least {MIN_SAMPLES}", len(t) - 1, "time_s")
+            notes.append(f"{path}: drop {test_id!r}: the {k} sample{'s' if k > 1 else ''} before the release (t "
+                         f"from {t[0]:.6g} to {t[k - 1]:.6g} s, lines {series.lines[0]}-{series.lines[k - 1]}, at "
+                         "rest) are not used: a drop is simulated from rest at its release, t = 0")
+            kept = gaps.after >= k
+            gaps = TimeGaps(gaps.after[kept], gaps.missing[kept])
+        if len(gaps):
+            notes.append(f"{path}: drop {test_id!r}: {gaps.describe(series, t)}; used as recorded: the fit reads "
+                         f"the simulated drop at the recorded times (at most {GAP_MAX_FRACTION:.0%} of the steps may "
+                         f"be gaps of up to {GAP_MAX_SAMPLES} samples)")
         tail = position[len(position) * 9 // 10:]
         if np.median(tail) < -DROP_RELEASE_POSITION_TOL_M:
             raise series.error(f"the record ends {np.median(tail):.6g} m from the release, upward: position_m is "
                                "down positive (a drop falls)", len(position) - 1, "position_m")
+        t, position = t[k:], position[k:]
         weight = None if weights is None else float(weights[i])
         drops.append(DropTest(test_id, kinds[i], path, int(table.lines[i]), t, position, weight))
+    for note in notes:  # once every drop has been validated
+        warnings.warn(note, DataWarning, stacklevel=2)
     return drops

@@ -11,6 +11,7 @@ import csv
 import dataclasses
 import difflib
 import math
+import re
 import unicodedata
 import warnings
 from pathlib import Path
@@ -37,6 +38,23 @@ COLUMN_MAX = {
     "mesh_um": (1e6, "µm", "any test sieve (the coarsest standard sieve is 125 mm = 125000 µm)"),
     "retained_g": (1e6, "g", "any sieved portion (1 t)"),
 }
+# What a DAQ writes in a header or a units row, normalised (:func:`normalise_column_name`): a unit as
+# it is spelt in a column name's suffix. Keys are units written with '/' as '_' and without spaces,
+# dots and middle dots ("N m" -> "nm", "rad/s" -> "rad_s"); "" is a unitless column ("-").
+UNIT_SPELLINGS = {
+    "s": "s", "sec": "s", "secs": "s", "ms": "ms", "min": "min", "h": "h", "hz": "hz", "khz": "khz",
+    "n": "n", "kn": "kn", "lbf": "lbf", "klbf": "klbf", "nm": "nm", "knm": "knm", "ftlbf": "ftlbf",
+    "rad_s": "rad_s", "rpm": "rpm", "rev_min": "rpm", "1_min": "rpm", "m": "m", "mm": "mm", "um": "um",
+    "cm": "cm", "in": "in", "ft": "ft", "m_s": "m_s", "mm_s": "mm_s", "m_h": "m_h", "ft_h": "ft_h",
+    "mm_rev": "mm", "a": "a", "ma": "ma", "v": "v", "psi": "psi", "bar": "bar", "pa": "pa", "kpa": "kpa",
+    "mpa": "mpa", "gpm": "gpm", "l_min": "l_min", "g": "g", "kg": "kg", "deg": "deg", "rad": "rad",
+    "%": "pct", "pct": "pct", "-": "", "1": "",
+}
+# Names a DAQ commonly gives a known column, after normalisation and without their unit (``RPM``
+# alone is the speed in rpm).
+_SYNONYMS = {"rpm": "omega_rpm", "speed_rpm": "omega_rpm", "rotary_speed_rpm": "omega_rpm",
+             "weight_on_bit_n": "wob_n", "torque_on_bit_nm": "tob_nm", "torque_nm": "tob_nm",
+             "current_a": "motor_current_a", "t_s": "time_s", "time": "time_s", "t": "time_s"}
 # Unicode categories refused in text cells: controls (NUL, ESC, DEL...), invisible format
 # characters (zero-width space, BOM), surrogates, line and paragraph separators. They would be
 # carried into regression.json and fit.json, and make ids that look alike yet differ.
@@ -154,6 +172,101 @@ def _is_comment(row) -> bool:
     return bool(row) and row[0].lstrip().startswith("#")
 
 
+def _unit_key(text: str) -> str:
+    """A unit as :data:`UNIT_SPELLINGS` keys it: lower case, micro as u, '/' as '_', no spaces or dots."""
+    text = unicodedata.normalize("NFKC", text).strip().lower().replace("μ", "u").replace("µ", "u")
+    text = re.sub(r"[\s.·*]+", "", text.replace("-", "") if text != "-" else text)
+    return text.replace("/", "_")
+
+
+def normalise_column_name(name: str) -> str:
+    """A header name as drilljax would spell it: ``Time (s)`` -> ``time_s``, ``WOB [N]`` -> ``wob_n``,
+    ``Omega (rad/s)`` -> ``omega_rad_s``, ``RPM`` -> ``omega_rpm``.
+
+    Lower case; a unit in parentheses or brackets becomes the suffix (``N m`` as ``nm``, ``rad/s``
+    as ``rad_s``); spaces, dashes, dots and slashes become underscores; a few common DAQ names map
+    to drilljax's (:data:`_SYNONYMS`). Only used to suggest a rename: a file's columns are never
+    renamed silently.
+    """
+    text = unicodedata.normalize("NFKC", str(name)).strip().lower()
+
+    def unit(match) -> str:
+        key = _unit_key(match.group(1))
+        return "_" + UNIT_SPELLINGS.get(key, key)
+
+    text = re.sub(r"[(\[{]([^)\]}]*)[)\]}]", unit, text)
+    text = re.sub(r"[\s\-/.]+", "_", text)
+    text = re.sub(r"[^0-9a-z_]", "", text)
+    text = re.sub(r"_+", "_", text).strip("_")
+    return _SYNONYMS.get(text, text)
+
+
+def _match_score(normalised: str, target: str) -> float:
+    """How well a normalised file column matches a drilljax column: 1 equal, 0.95 a bare unit word of
+    it (``rpm`` for ``omega_rpm``), else difflib's ratio."""
+    if normalised == target:
+        return 1.0
+    if normalised and target.endswith("_" + normalised) and normalised in UNIT_SPELLINGS.values():
+        return 0.95
+    return difflib.SequenceMatcher(None, normalised, target).ratio()
+
+
+def _cell_unit(cell: str) -> Optional[str]:
+    """The unit a cell spells (``N``, ``[rad/s]``, ``(N m)``), as :data:`UNIT_SPELLINGS` values, or None."""
+    text = cell.strip()
+    if len(text) >= 2 and text[0] + text[-1] in ("()", "[]", "{}"):
+        text = text[1:-1]
+    return UNIT_SPELLINGS.get(_unit_key(text)) if text else None
+
+
+def _column_unit(column: str):
+    """The unit a known column's name gives (``time_s`` -> ``s``), as :data:`UNIT_SPELLINGS` values; None
+    when the name carries none (``test_id``)."""
+    for size in (2, 1):
+        parts = column.split("_")
+        if len(parts) > size:
+            key = "_".join(parts[-size:])
+            if key in UNIT_SPELLINGS and UNIT_SPELLINGS[key]:
+                return UNIT_SPELLINGS[key]
+    return None
+
+
+def _units_row_note(row, line: int, header, names) -> Optional[tuple]:
+    """``(line, why)``: the refusal of a units row (``s,N,rad/s,m``) under the header; None if ``row`` is data.
+
+    A units row has no numeric cell and at least half of its non-empty cells are units
+    (:data:`UNIT_SPELLINGS`, bare or in brackets). drilljax reads each column's unit from its name
+    (``time_s`` is in s), so the row is named, not read: a ``#`` prefix makes it a comment. A unit in it
+    that differs from its column's name is named too, as the values would need converting.
+    """
+    cells = [c.strip() for c in row]
+    filled = [c for c in cells if c]
+    if not filled:
+        return None
+    for text in filled:
+        try:
+            float(text)
+            return None
+        except ValueError:
+            pass
+    units = [c for c in filled if _cell_unit(c) is not None]
+    if not units or 2 * len(units) < len(filled):
+        return None
+    note = (f"looks like a units row ({', '.join(filled)}): prefix it with # to make it a comment; drilljax "
+            "reads each column's unit from its name (time_s is in s, wob_n in N)")
+    clashes = []
+    for cell, name, known in zip(cells, header, names):
+        stated = _cell_unit(cell)
+        if known is None or not stated:
+            continue
+        expected = _column_unit(name if name in ALIASES else known)  # omega_rpm is in rpm
+        if expected is not None and stated != expected:
+            clashes.append(f"{cell!r} under {name!r}")
+    if clashes:
+        note += f"; convert the values where the row's unit is not the name's: {', '.join(clashes)}"
+    return line, note
+
+
 def _sniff(path: Path) -> str:
     """The delimiter of ``path``: the most frequent of , ; and tab on its first content line."""
     try:
@@ -196,7 +309,7 @@ def _check_file(path: Path, referenced_from) -> None:
     raise table.error(f"{what}: {path}", row, column)
 
 
-def read_table(path, columns, *, what: str, referenced_from=None, optional_required=()) -> Table:
+def read_table(path, columns, *, what: str, referenced_from=None, optional_required=(), either=()) -> Table:
     """Read and check a CSV whose header must hold all ``columns[0]`` (less ``optional_required``).
 
     Known columns are ``columns[0] + columns[1]``; others are ignored with one
@@ -211,13 +324,21 @@ def read_table(path, columns, *, what: str, referenced_from=None, optional_requi
       referenced_from: ``(table, row, column)`` of the cell that named this file, where
         a missing file is reported; None: the file itself.
       optional_required: names of ``required`` that may be absent after all.
+      either: requirements of the form "one of these": each a tuple of alternatives, each
+        alternative a column name or a tuple of names all needed (``(("depth_of_cut_mm",),
+        ("rop_mm_s", "omega_rad_s"))``).
+
+    Every missing column and unmet ``either`` is named in one error, with the aliases accepted and,
+    for each, the file's column it most likely is (``'Time (s)' -> time_s?``, by
+    :func:`normalise_column_name`). A units row under the header (``s,N,rad/s,m``) is refused by its
+    line, with the ``#`` prefix that makes it a comment (:func:`_units_row_note`).
 
     Returns:
       :class:`Table` of the known columns present; cells are checked when read from it.
 
     Raises:
       DataError: unreadable or empty file, empty, duplicate or missing columns, a known
-        column in other letter case, no data rows, a row of another width.
+        column in other letter case, a units row, no data rows, a row of another width.
     """
     path = Path(path)
     required, optional = columns
@@ -275,14 +396,12 @@ def read_table(path, columns, *, what: str, referenced_from=None, optional_requi
             continue
         names.append(known)
     present = {n for n in names if n is not None}
-    for name in required:
-        if name not in present:
-            hit = difflib.get_close_matches(name, ignored, n=1)
-            hint = f"; the file has {hit[0]!r}: a misspelling?" if hit else ""
-            raise DataError(f"missing column (a {what} needs {', '.join(required)}){hint}",
-                            file=path, line=header_line, column=name)
+    units_note = _units_row_note(rows[0], lines[0], header, names) if rows else None
+    _missing_columns(path, what, header_line, header, names, required, either, allowed, present, units_note)
     if not rows:
         raise DataError("empty file: a header but no data rows", file=path, line=header_line)
+    if units_note is not None:
+        raise DataError(units_note[1], file=path, line=units_note[0])
     width = len(header)
     for row, line in zip(rows, lines, strict=True):
         if len(row) != width:
@@ -303,6 +422,75 @@ def read_table(path, columns, *, what: str, referenced_from=None, optional_requi
     cells = {name: [row[j].strip() for row in rows] for j, name in enumerate(names) if name is not None}
     return Table(path, tuple(n for n in names if n is not None), header_line, cells,
                   np.asarray(lines, dtype=np.int64), file_names, factors)
+
+
+def _alternative(option) -> tuple:
+    return (option,) if isinstance(option, str) else tuple(option)
+
+
+def _requirement_text(required, either, allowed) -> str:
+    """What a file needs, as the missing-column message lists it, with the aliases and the "one of"s:
+    ``time_s, omega_rad_s (or omega_rpm), tob_nm or motor_current_a``."""
+    aliases = {}
+    for alias, (known, _) in ALIASES.items():
+        if known in allowed:
+            aliases.setdefault(known, []).append(alias)
+
+    def shown(name):
+        return f"{name} (or {' or '.join(aliases[name])})" if name in aliases else name
+
+    def option(o):
+        names = _alternative(o)
+        return shown(names[0]) if len(names) == 1 else "both " + " and ".join(shown(n) for n in names)
+
+    return ", ".join([shown(n) for n in required] + [" or ".join(option(o) for o in group) for group in either])
+
+
+def _missing_columns(path, what, header_line, header, names, required, either, allowed, present, units_note):
+    """Refuse, in one error, every required column and every ``either`` requirement the header lacks, each
+    with the file's column it most likely is."""
+    missing = [n for n in required if n not in present]
+    unmet = [g for g in either if not any(all(c in present for c in _alternative(o)) for o in g)]
+    if not missing and not unmet:
+        return
+    # What each requirement could be matched with: the column, or its alternatives, and their aliases.
+    wanted = [[name] for name in missing]
+    wanted += [[c for o in g for c in _alternative(o) if c not in present] for g in unmet]
+    for targets in wanted:
+        targets += [alias for alias, (known, _) in ALIASES.items() if known in targets and known in allowed]
+    needed = {c for targets in wanted for c in targets}
+    candidates = [(file_name, normalise_column_name(file_name)) for file_name, known in zip(header, names)
+                  if known is None or known not in needed and known not in required]
+    scored = sorted(((_match_score(norm, target), -i, k, file_name, target)
+                     for k, targets in enumerate(wanted) for target in targets
+                     for i, (file_name, norm) in enumerate(candidates)), reverse=True)
+    hints, used_files, met = {}, set(), set()
+    for score, _, k, file_name, target in scored:
+        if score < 0.6:
+            break
+        if k in met or file_name in used_files:
+            continue
+        hints[k] = f"{file_name!r} → {target}?"
+        met.add(k)
+        used_files.add(file_name)
+    labels, firsts = list(missing), list(missing)
+    for group in unmet:
+        # the alternative closest to complete (rop_mm_s given, omega_rad_s not) is the one meant
+        best = max(group, key=lambda o: sum(c in present for c in _alternative(o)))
+        absent = [c for c in _alternative(best) if c not in present]
+        firsts.append(absent[0])
+        given = [c for c in _alternative(best) if c in present]
+        labels.append(f"{', '.join(absent)} (beside {', '.join(given)})" if given else
+                      " or ".join(" and ".join(_alternative(o)) for o in group))
+    first = firsts[0]
+    noun = "column" if len(labels) == 1 else "columns"
+    message = f"missing {noun} {', '.join(labels)} (a {what} needs {_requirement_text(required, either, allowed)})"
+    if hints:
+        message += ("; the file has " + ", ".join(hints[k] for k in sorted(hints)) + ": rename "
+                    + ("it" if len(hints) == 1 else "them") + " (a column's unit is its name's suffix: time_s is in s)")
+    if units_note is not None:
+        message += f"; and line {units_note[0]} {units_note[1]}"
+    raise DataError(message, file=path, line=header_line, column=first)
 
 
 # ---------------------------------------------------------------- cell checks
