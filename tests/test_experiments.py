@@ -188,3 +188,18 @@ def test_lab_datasets_study_and_holdout_are_drawn_apart(tmp_path):
     truth = json.loads((folder / "truth.json").read_text())
     rig = load_config(folder / "rig.toml")
     assert rig.params.tool_stiffness_n_m != truth["parameters"]["tool_stiffness_n_m"]  # nominal, not the truth
+
+
+def test_summary_fit_thesis_runs_quick(tmp_path):
+    # experiments/summary_fit_thesis.py at CI size (numbers not meaningful): Table 5.7's tests carried
+    # through, the thesis's own misses beside drilljax's, a leave-one-out prediction per fitted test.
+    from experiments import summary_fit_thesis
+
+    assert summary_fit_thesis.main(["--quick", "--out", str(tmp_path)]) == 0
+    rows = pd.read_csv(tmp_path / "summary_fit_thesis.csv")
+    thesis = pd.read_csv(ROOT / "data" / "thesis" / "table_5_7.csv", comment="#")
+    assert list(rows.measured_rop_mm_s) == list(thesis.measured_rop_mm_s)
+    assert rows.fit_rop_mm_s.notna().all() and rows.leave_one_out_rop_mm_s.notna().sum() == 2
+    text = (tmp_path / "summary_fit_thesis.md").read_text()
+    assert "10.24" in text and "46.72" in text and "leave-one-test-out" in text
+    assert (tmp_path / "summary_fit_thesis.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

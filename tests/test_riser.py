@@ -323,3 +323,46 @@ def test_axial_stress_figure_reads_the_wave_part_about_each_mean_without_an_offs
         assert lower.get_tightbbox(renderer).y1 <= upper.get_window_extent(renderer).y0 + 1.0
     for f in figs.values():
         plt.close(f)
+
+
+def test_solving_in_chunks_matches_one_solve():
+    # The riser runs in chunks of simulated time (signals stop it between chunks): the fixed-step solver
+    # then gives the very samples of one call, the chunk boundaries being sample times.
+    from drilljax.riser import load_riser_config, solve, solve_in_chunks
+
+    cfg = load_riser_config({"kind": "riser", "preset": "appendix-c-table1", "riser": {"segments": 4},
+                             "numerics": {"duration_s": 6.0, "solver": "sdirk3"}})
+    p, n, settings = cfg.params, cfg.segments, cfg.settings
+    one = solve(p, n, settings)
+    seen = []
+    chunked = solve_in_chunks(p, n, settings, chunk_s=2.5, on_chunk=seen.append)
+    assert bool(chunked.ok) and chunked.q.shape == one.q.shape
+    np.testing.assert_allclose(np.asarray(chunked.t), np.asarray(one.t), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(chunked.q), np.asarray(one.q), rtol=1e-9, atol=1e-9)
+    assert seen[-1] == pytest.approx(6.0) and len(seen) == 3  # 2.5 s chunks, the last cut at 6 s
+
+
+def test_sigterm_stops_a_riser_run_between_chunks(tmp_path):
+    # One compiled call of the whole run held SIGTERM off for its length and could die of SIGSEGV after
+    # "interrupted"; in chunks of simulated time it stops within a chunk: exit 143, nothing written.
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    (tmp_path / "r.toml").write_text('kind = "riser"\npreset = "appendix-c-table1"\n[numerics]\n'
+                                     'duration_s = 3000.0\nsolver = "sdirk3"\n')
+    log = tmp_path / "log"
+    with log.open("w") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "drilljax", "riser", str(tmp_path / "r.toml"), "--out",
+                                 str(tmp_path / "o")], stdout=subprocess.DEVNULL, stderr=err)
+        deadline = time.monotonic() + 240
+        while "s simulated" not in log.read_text() and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)  # until the integration runs (after the compile)
+        assert proc.poll() is None, log.read_text()
+        proc.send_signal(signal.SIGTERM)
+        sent = time.monotonic()
+        rc = proc.wait(timeout=60)
+    assert rc == 143, log.read_text()
+    assert time.monotonic() - sent < 10  # ~2 s on two loaded cores
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())

@@ -12,7 +12,7 @@ are in ``drilljax.riser._model``'s docstring.
 from drilljax.riser._config import PRESETS, RiserConfig, load_riser_config
 from drilljax.riser._model import RiserParams, derive, lateral_at, linear_modes, static_state, stresses_at
 from drilljax.riser._run import RiserError, run_riser, simulate_riser
-from drilljax.riser._solve import SolverSettings, solve, total_energy
+from drilljax.riser._solve import SolverSettings, solve, solve_in_chunks, total_energy
 
 __all__ = [
     "PRESETS",
@@ -27,6 +27,7 @@ __all__ = [
     "run_riser",
     "simulate_riser",
     "solve",
+    "solve_in_chunks",
     "static_state",
     "stresses_at",
     "total_energy",

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from drilljax.riser._model import RiserParams, derive, lateral_at, linear_modes, static_state, stresses_at
-from drilljax.riser._solve import solve
+from drilljax.riser._solve import solve_in_chunks
 
 FREE_AMPLITUDE_M = 0.5
 
@@ -85,8 +85,24 @@ def simulate_riser(config, *, progress: bool = False) -> dict:
     modes = linear_modes(p, n)
     omega_n1 = float(modes.omega_lateral_rad_s[0])
     started = time.perf_counter()
-    sol = solve(p, n, settings, jnp.zeros(6 * n), progress=progress)
-    jax.block_until_ready(sol.q)
+    # In chunks of simulated time: a signal then stops the run between two compiled calls, cleanly
+    # (one call of the whole run held SIGTERM off for its length and could crash on exit).
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=settings.duration_s, desc="riser", unit=" s simulated", unit_scale=False,
+                   bar_format="{desc}: {n:.0f}/{total:.0f} s simulated [{elapsed}<{remaining}]")
+
+    def advance(t_end):
+        if bar is not None:
+            bar.update(t_end - bar.n)
+
+    try:
+        sol = solve_in_chunks(p, n, settings, jnp.zeros(6 * n), on_chunk=advance)
+    finally:
+        if bar is not None:
+            bar.close()
     wall = time.perf_counter() - started
     q, t = np.asarray(sol.q), np.asarray(sol.t)
     if not bool(sol.ok) or not np.all(np.isfinite(q)):
@@ -108,7 +124,7 @@ def simulate_riser(config, *, progress: bool = False) -> dict:
 
     omega_fft = None
     if config.free_response:
-        free = solve(free_params(p), n, settings, half_sine_initial(p, n))
+        free = solve_in_chunks(free_params(p), n, settings, half_sine_initial(p, n))
         y_mid = np.asarray(jax.vmap(lambda qk: lateral_at(qk, p.water_depth_m / 2, p, n))(free.q))
         if bool(free.ok) and np.all(np.isfinite(y_mid)):
             omega_fft = peak_frequency(t, y_mid)

@@ -99,20 +99,23 @@ def make_vector_field(p: RiserParams, n: int):
 
 
 @functools.partial(jax.jit, static_argnames=("n", "settings", "progress"))
-def solve(p: RiserParams, n: int, settings: SolverSettings, initial=None, progress: bool = False) -> Solution:
+def solve(p: RiserParams, n: int, settings: SolverSettings, initial=None, progress: bool = False,
+          t0=0.0) -> Solution:
     """Integrate the riser for settings.duration_s from the static state (plus ``initial``,
-    a deviation (dq, q') of length 6n, if given). Never raises inside: check ``ok``."""
+    a deviation (dq, q') of length 6n, if given), from time ``t0`` [s] (the waves' phase).
+    Never raises inside: check ``ok``."""
     field, q_s = make_vector_field(p, n)
     z0 = jnp.zeros(6 * n) if initial is None else jnp.asarray(initial, float)
-    ts = jnp.linspace(0.0, settings.duration_s, settings.n_samples)
+    t0 = jnp.asarray(t0, float)
+    ts = t0 + jnp.linspace(0.0, settings.duration_s, settings.n_samples)
     if settings.solver == "sdirk3":
-        z, ok, steps = _sdirk3(field, z0, settings)
+        z, ok, steps = _sdirk3(field, z0, settings, t0)
         zero = jnp.zeros((), int)
         return Solution(ts, q_s[None, :] + z[:, : 3 * n], z[:, 3 * n:], steps, steps, zero, ok)
     controller = diffrax.PIDController(rtol=settings.rtol, atol=settings.atol, pcoeff=0.3, icoeff=0.4)
     meter = diffrax.TqdmProgressMeter(refresh_steps=200) if progress else diffrax.NoProgressMeter()
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field), DIFFRAX_SOLVERS[settings.solver](), 0.0, settings.duration_s,
+        diffrax.ODETerm(field), DIFFRAX_SOLVERS[settings.solver](), t0, t0 + settings.duration_s,
         settings.first_step_s, z0, saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
         max_steps=settings.max_steps, throw=False, progress_meter=meter,
     )
@@ -130,8 +133,55 @@ _A = ((_G, 0.0, 0.0), ((1 - _G) / 2, _G, 0.0), (_B1, _B2, _G))
 _C = (_G, (1 + _G) / 2, 1.0)
 
 
-def _sdirk3(field, z0, settings: SolverSettings):
-    """Fixed-step SDIRK3 from 0 to duration_s, sampled every save_dt_s (a multiple of step_s)."""
+def solve_in_chunks(p: RiserParams, n: int, settings: SolverSettings, initial=None, chunk_s: float = 10.0,
+                    on_chunk=None) -> Solution:
+    """:func:`solve` over [0, duration_s] in chunks of ``chunk_s`` simulated seconds (each the same compiled
+    solve from the last chunk's end state), so that Python regains control between chunks: Ctrl-C and
+    SIGTERM then stop a run within one chunk's compute, cleanly, instead of waiting for (or tearing down)
+    one long XLA call. The samples are those of one solve; the adaptive steps restart at each chunk
+    boundary, a difference within the tolerances. ``on_chunk(t_end)`` is called after each chunk (a
+    progress bar). The last chunk runs whole and is cut at duration_s.
+    """
+    import numpy as np
+
+    per_chunk = max(1, int(round(min(chunk_s, settings.duration_s) / settings.save_dt_s)))
+    span = per_chunk * settings.save_dt_s
+    chunk = settings._replace(duration_s=span)
+    z = jnp.zeros(6 * n) if initial is None else jnp.asarray(initial, float)
+    ts, qs, vs, steps, accepted, rejected, ok = [], [], [], 0, 0, 0, True
+    t0 = 0.0
+    total = settings.n_samples - 1  # intervals
+    done = 0
+    while done < total:
+        sol = solve(p, n, chunk, z, t0=t0)
+        jax.block_until_ready(sol.q)
+        keep = slice(0 if done == 0 else 1, None)
+        ts.append(np.asarray(sol.t)[keep])
+        qs.append(np.asarray(sol.q)[keep])
+        vs.append(np.asarray(sol.v)[keep])
+        steps, accepted, rejected = steps + int(sol.steps), accepted + int(sol.accepted), rejected + int(sol.rejected)
+        ok = ok and bool(sol.ok)
+        q_s = np.asarray(sol.q)[0] - np.asarray(z[: 3 * n])  # the static state, recovered from the first sample
+        z = jnp.concatenate([jnp.asarray(np.asarray(sol.q)[-1] - q_s), sol.v[-1]])
+        done += per_chunk
+        t0 = done * settings.save_dt_s
+        if on_chunk is not None:
+            on_chunk(min(t0, settings.duration_s))
+        if not ok:
+            break
+    t, q, v = (np.concatenate(x) for x in (ts, qs, vs))
+    k = settings.n_samples
+    if len(t) < k:  # stopped early (not ok): pad with NaN so shapes stay those of one solve
+        pad = k - len(t)
+        t = np.concatenate([t, t[-1] + settings.save_dt_s * np.arange(1, pad + 1)])
+        q = np.concatenate([q, np.full((pad, q.shape[1]), np.nan)])
+        v = np.concatenate([v, np.full((pad, v.shape[1]), np.nan)])
+    return Solution(jnp.asarray(t[:k]), jnp.asarray(q[:k]), jnp.asarray(v[:k]), jnp.asarray(steps),
+                    jnp.asarray(accepted), jnp.asarray(rejected), jnp.asarray(ok))
+
+
+def _sdirk3(field, z0, settings: SolverSettings, t0=0.0):
+    """Fixed-step SDIRK3 from t0 over duration_s, sampled every save_dt_s (a multiple of step_s)."""
     per_sample = max(1, int(round(settings.save_dt_s / settings.step_s)))
     h = settings.save_dt_s / per_sample
     n_dim = z0.shape[0]
@@ -143,7 +193,7 @@ def _sdirk3(field, z0, settings: SolverSettings):
     @jax.checkpoint
     def step(carry, i):
         z, worst = carry
-        t = i * h
+        t = t0 + i * h
         # The Newton matrix only steers the iteration: its converged answer does not depend on
         # it, nor (to the same tolerance) does the answer's derivative. Stopping its gradient
         # spares reverse and forward mode the third derivatives of V.
