@@ -59,9 +59,11 @@ class SummaryOptions:
     """Knobs of the fit from averages.
 
     settle_s, window_s: each test is simulated for settle_s + window_s [s] from the steady start
-      plus the config's kick, and its means taken over the last window_s. (From the steady start
-      the Table 5.7 rigid stack's axial vibration settles within 2-4 s at 1-3 MN/m; its window
-      means then change by < 1 % with a longer window.)
+      plus the config's kick, and its means taken over the last window_s. Measured at the Table
+      5.7 fit (results/summary_fit_thesis.md): against 6 s + 4 s, settling 2 s changes a test's
+      mean ROP by up to 12.9 %, 4 s by 9.1 %, 10 s by 3.5 %; a window of 2 s by 5.9 %, of 8 s by
+      2.5 %: the axial stick-slip's slow modulation, below the 16 % scatter of those data about the
+      model, but the floor of what one window can resolve.
     grid_points, grid_span, grid_max_free: the global stage, used where at most grid_max_free
       parameters are free: grid_points values of each over p_start x/÷ grid_span (log-spaced).
     max_iterations, tolerance, loss_resolution, initial_damping, max_step, consistency: of each
