@@ -108,7 +108,8 @@ def main(argv=None) -> int:
         return 0
     if args.side_by_side:
         frames = {}
-        for name in SETS:
+        # "study_rerun": the study's draws refitted with the final code (as many as time allowed)
+        for name in ("study", "study_rerun", *[n for n in SETS if n != "study"]):
             path = Path(args.out) / f"operating_space_{name}.csv"
             if path.exists():
                 frames[name] = pd.read_csv(path, keep_default_na=False, na_values=[""])
