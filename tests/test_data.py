@@ -372,7 +372,9 @@ def series_sets(draw):
             "time_s": t,
             "wob_n": draw(st.floats(100.0, 3000.0)) * (1 + 0.05 * rng.standard_normal(n)),
             "omega_rad_s": omega,
-            "bit_position_m": draw(st.floats(-0.4, 0.4)) + rop * (t - t0) + 1e-6 * rng.standard_normal(n),
+            # noise well below one step's travel: a 4 ms record's 1 um noise made its depth of cut look like
+            # ms time stamps (the loader's unit check)
+            "bit_position_m": draw(st.floats(-0.4, 0.4)) + rop * (t - t0) + 1e-2 * rop * dt * rng.standard_normal(n),
         }
         torque = draw(st.sampled_from(["tob_nm", "motor_current_a", "both"]))
         if torque in ("tob_nm", "both"):

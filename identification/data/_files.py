@@ -419,7 +419,9 @@ def read_table(path, columns, *, what: str, referenced_from=None, optional_requi
         plural = "s" if len(ignored) > 1 else ""
         warnings.warn(f"{path}: ignoring column{plural} {', '.join(notes)}, unknown to a {what} "
                       f"(known: {', '.join(allowed)})", DataWarning, stacklevel=3)
-    cells = {name: [row[j].strip() for row in rows] for j, name in enumerate(names) if name is not None}
+    # Blanks only: str.strip() also removes the ASCII separators U+001C-U+001F, which a text cell
+    # must be refused for (Table.strings), not silently cleaned of.
+    cells = {name: [row[j].strip(" \t") for row in rows] for j, name in enumerate(names) if name is not None}
     return Table(path, tuple(n for n in names if n is not None), header_line, cells,
                   np.asarray(lines, dtype=np.int64), file_names, factors)
 
