@@ -41,7 +41,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from drilljax import REGIMES, simulate_batch
+from drilljax import REGIMES, ConfigError, simulate_batch
 from identification._estimates import Estimate
 from identification._lm import levenberg_marquardt
 from identification._operating_point import FitError
@@ -128,7 +128,7 @@ class _SummaryProblem:
         for i, row in enumerate(frame.to_dict(orient="records")):
             try:
                 bases.append(run.replace(_operation(row, config)).params)
-            except Exception as err:  # the config names the key; the summary's line is what to fix
+            except ConfigError as err:  # the config names the key; the summary's line is what to fix
                 raise FitError(f"{frame.attrs.get('source', 'summary')}, test {self.ids[i]}: its operating point "
                                f"cannot be simulated with this rig: {err}") from None
         self.base = jax.tree_util.tree_map(lambda *xs: np.asarray(xs, np.float64), *bases)

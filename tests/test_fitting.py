@@ -518,22 +518,27 @@ def test_a_time_limit_stops_the_fit_with_the_point_reached(small_dataset):
     assert all(np.isfinite(e.value) for e in result.parameters.values())
 
 
+def _interrupted_after(calls: int):
+    """FitProblem.residuals that raises KeyboardInterrupt (Ctrl-C, or SIGTERM as the CLI maps it) on call
+    ``calls + 1``: a fit interrupted after a few accepted steps."""
+    original, count = FitProblem.residuals, {"n": 0}
+
+    def residuals(self, z, *, jacobian):
+        count["n"] += 1
+        if count["n"] > calls:
+            raise KeyboardInterrupt
+        return original(self, z, jacobian=jacobian)
+
+    return residuals
+
+
 def test_an_interrupted_fit_carries_its_best_point(small_dataset, monkeypatch):
     # Ctrl-C (or SIGTERM, a KeyboardInterrupt here) in a pass: the exception carries the best point so far,
     # which the command writes; it is the last accepted point, not the start.
     out, _, _ = small_dataset
     nominal = preset_config("lab-double-strong")
     drops = load_drop_tests(out / "drops.csv")
-    calls = {"n": 0}
-    original = FitProblem.residuals
-
-    def interrupted(self, z, *, jacobian):
-        calls["n"] += 1
-        if calls["n"] > 6:
-            raise KeyboardInterrupt
-        return original(self, z, jacobian=jacobian)
-
-    monkeypatch.setattr(FitProblem, "residuals", interrupted)
+    monkeypatch.setattr(FitProblem, "residuals", _interrupted_after(6))
     with pytest.raises(KeyboardInterrupt) as err:
         fit(nominal, None, drops, progress=False)
     partial = err.value.partial_fit
@@ -549,16 +554,7 @@ def test_fit_command_writes_the_best_point_when_interrupted(small_dataset, tmp_p
     import identification.fitting as fitting
 
     out, _, _ = small_dataset
-    calls = {"n": 0}
-    original = FitProblem.residuals
-
-    def interrupted(self, z, *, jacobian):
-        calls["n"] += 1
-        if calls["n"] > 6:
-            raise KeyboardInterrupt
-        return original(self, z, jacobian=jacobian)
-
-    monkeypatch.setattr(fitting.FitProblem, "residuals", interrupted)
+    monkeypatch.setattr(fitting.FitProblem, "residuals", _interrupted_after(6))
     with pytest.raises(KeyboardInterrupt):
         identification.run_fit(preset_config("lab-double-strong"), None, out / "drops.csv", tmp_path / "o",
                                progress=False)
