@@ -13,7 +13,7 @@ with one relative sigma s_f per mean (1 % to start, then the residuals' own, dof
 
 Stages:
 1. A global stage where at most ``grid_max_free`` parameters are free: the loss on a grid over
-   p_start x/÷ ``grid_span`` in each, one batched simulation of every grid point and test. Why: a
+   p_start x/÷ ``grid_span`` in each, every grid point and test simulated. Why: a
    window mean of an axially vibrating rig is a rough, in places flat, function of the tool
    (the Table 5.7 rigid stack's ROPs do not change between 30 and 300 MN/m, and jump where the
    bit starts to bounce), so a local search from the config's value can start on a plateau
@@ -29,6 +29,10 @@ Stages:
    means do not inform (k_s from ROP where the rig drills steadily, for one) refuses the fit,
    naming the parameters, instead of returning a number.
 6. Standard errors: Gauss-Newton's and the leave-one-test-out jackknife's, the larger reported.
+
+Cost: on the CPU a batch costs its size (each device runs its share one member after another), so
+the fit is its count of simulations: each (point, test, kick) is simulated once, in batches of one
+size (one compiled program). The Table 5.7 fit: 630 simulations, once 708.
 """
 
 from __future__ import annotations
@@ -112,7 +116,7 @@ def summary_means(frame) -> tuple:
 
 
 class _SummaryProblem:
-    """Every test's simulated window means at z = log(p / start), batched (one compiled size per use)."""
+    """Every test's simulated window means at z = log(p / start), batched (one compiled batch size)."""
 
     def __init__(self, config, frame, free, options: SummaryOptions, start: dict):
         self.config, self.options, self.free = config, options, tuple(free)
@@ -134,26 +138,56 @@ class _SummaryProblem:
         self.base = jax.tree_util.tree_map(lambda *xs: np.asarray(xs, np.float64), *bases)
         self.mask = np.ones(len(self.ids), bool)
         self.sigma = np.full(len(self.names), options.initial_sigma)
-        self.simulations = 0
+        self.simulations = 0  # distinct members simulated (not the padding)
+        self.batch_sizes = set()  # the batch shapes run: one compiled program each
+        self._record = {}  # (z bytes, test, kick) -> (means, bounce, regime, fault step)
+        # On the CPU the devices run their shares one member after another, so a batch costs its size
+        # and padding is waste: batches of the test count, rounded up to whole shares of at least two
+        # members a device (drilljax._batch's rule), hold a point's tests with no padding. Elsewhere
+        # (vmap) one batch per call.
+        devices = jax.devices()
+        n = len(devices)
+        self.chunk = n * max(2, -(-len(self.ids) // n)) if devices[0].platform == "cpu" else None
 
     def run(self, zs, tests=None, kick: float = 0.0) -> tuple:
         """Means (len(zs) x len(tests) x len(names)), bit-bounce fraction, regime code and fault step of
-        every test (default: all) at every z of ``zs`` (shape (k, p)), in one batched simulation."""
+        every test (default: all) at every z of ``zs`` (shape (k, p)).
+
+        Each (z, test, kick) is simulated once per problem: a repeat (the Jacobian's centre at the step
+        just accepted, the next pass's first Jacobian, the sigmas' and the twin runs' unkicked point, the
+        grid's best point) is read from the record of the first. A member's result does not depend on
+        the batch it ran in (the lax.map of each device runs one member after another; checked
+        bitwise), so this changes no number. The new ones run in batches of one size,
+        :attr:`chunk` (the last padded with copies of its last member), so that one program is
+        compiled (jax.jit compiles once per shape) instead of one per grid, Jacobian and point."""
         tests = np.arange(len(self.ids)) if tests is None else np.asarray(tests)
         zs = np.atleast_2d(np.asarray(zs, float))
-        index = np.repeat(tests[None, :], len(zs), axis=0).ravel()
-        zz = np.repeat(zs, len(tests), axis=0)
-        params = jax.tree_util.tree_map(lambda x: jnp.asarray(x[index]), self.base)
-        params = params._replace(**{name: jnp.asarray(self.reference[k] * np.exp(zz[:, k]))
-                                    for k, name in enumerate(self.free)})
-        if kick:
-            params = params._replace(perturbation=params.perturbation * (1 + kick) + kick)
-        summary, fault = simulate_batch(params, self.settings, summary_only=True, check=False)
-        self.simulations += len(index)
-        means = np.stack([np.asarray(getattr(summary, name)) for name in self.names], axis=-1)
+        keys = [(zs[a].tobytes(), int(t), float(kick)) for a in range(len(zs)) for t in tests]
+        todo = list(dict.fromkeys(key for key in keys if key not in self._record))
+        size = self.chunk or max(len(todo), 1)
+        for first in range(0, len(todo), size):
+            part = todo[first:first + size]
+            index = np.asarray([key[1] for key in part])
+            zz = np.stack([np.frombuffer(key[0], float) for key in part])
+            pad = size - len(part)
+            index, zz = np.concatenate([index, index[-1:].repeat(pad)]), np.concatenate([zz, zz[-1:].repeat(pad, 0)])
+            params = jax.tree_util.tree_map(lambda x: jnp.asarray(x[index]), self.base)
+            params = params._replace(**{name: jnp.asarray(self.reference[k] * np.exp(zz[:, k]))
+                                        for k, name in enumerate(self.free)})
+            if kick:
+                params = params._replace(perturbation=params.perturbation * (1 + kick) + kick)
+            summary, fault = simulate_batch(params, self.settings, summary_only=True, check=False)
+            self.simulations += len(part)
+            self.batch_sizes.add(len(index))
+            means = np.stack([np.asarray(getattr(summary, name)) for name in self.names], axis=-1)
+            bounce, regime = np.asarray(summary.bit_bounce_fraction), np.asarray(summary.regime_code)
+            step = np.asarray(fault.step)
+            for j, key in enumerate(part):
+                self._record[key] = (means[j], bounce[j], regime[j], step[j])
         shape = (len(zs), len(tests))
-        return (means.reshape(*shape, len(self.names)), np.asarray(summary.bit_bounce_fraction).reshape(shape),
-                np.asarray(summary.regime_code).reshape(shape), np.asarray(fault.step).reshape(shape))
+        means, bounce, regime, step = (np.stack([self._record[key][f] for key in keys]) for f in range(4))
+        return (means.reshape(*shape, len(self.names)), bounce.reshape(shape), regime.reshape(shape),
+                step.reshape(shape))
 
     def scale(self) -> np.ndarray:
         return self.sigma[None, :] * np.abs(self.measured)

@@ -164,3 +164,15 @@ def test_fit_summary_command_refuses_before_compute(own_means, tmp_path, argv, m
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 2 and message in run.stderr, run.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_a_tests_means_do_not_depend_on_the_batch_it_ran_in(own_means):
+    # The fit simulates each (point, test) once and reads a repeat from the first run, in batches of one
+    # size: that changes no number only if a member's means are the same alone as among the others.
+    nominal, path, truth = own_means
+    frame = load_drilloff_summary(path, for_fit=True)
+    together = simulated_means(nominal.with_params(truth), frame, SHORT)
+    for i in range(len(frame)):
+        alone = simulated_means(nominal.with_params(truth), frame.iloc[[i]].reset_index(drop=True), SHORT)
+        for name in ("rop_m_s", "wob_n", "tob_nm"):
+            assert alone[name][0] == together[name][i], (i, name)
