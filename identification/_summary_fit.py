@@ -20,7 +20,11 @@ Stages:
    (results/summary_fit_thesis.md).
 2. Levenberg-Marquardt from the grid's best point (``identification._lm``), every Jacobian a robust
    secant (:func:`identification._secant.combine_slopes`).
-3. The relative sigmas from the residuals and a second pass.
+3. The relative sigmas from the residuals and a second pass. With one kind of mean (one sigma) the
+   second pass's loss is the first's times a constant; where the first converged and the new sigma is
+   no smaller, the second is skipped (its stopping rules, absolute in 1/2 chi^2, are then looser
+   than the first's: it would restart the damping, and widen the jump check's 2-sigma allowance,
+   from a point the first found converged) and the first's end is rescaled.
 4. Twin runs at the optimum (the kick changed by 1e-6 and 1e-7, as the time-series fit does):
    a test whose means move by more than ``chaos_limit`` and do not shrink with the kick is
    chaotic, its mean one draw of a random variable; it is excluded with its reason and the pass
@@ -32,7 +36,7 @@ Stages:
 
 Cost: on the CPU a batch costs its size (each device runs its share one member after another), so
 the fit is its count of simulations: each (point, test, kick) is simulated once, in batches of one
-size (one compiled program). The Table 5.7 fit: 630 simulations, once 708.
+size (one compiled program). The Table 5.7 fit: 378 simulations (96 of them the grid), once 708.
 """
 
 from __future__ import annotations
@@ -69,7 +73,11 @@ class SummaryOptions:
       2.5 %: the axial stick-slip's slow modulation, below the 16 % scatter of those data about the
       model, but the floor of what one window can resolve.
     grid_points, grid_span, grid_max_free: the global stage, used where at most grid_max_free
-      parameters are free: grid_points values of each over p_start x/÷ grid_span (log-spaced).
+      parameters are free: grid_points values of each over p_start x/÷ grid_span (log-spaced). 4:
+      every other point of the 7 used at first, among which the Table 5.7 fit's best is (1 MN/m,
+      7768 N s/m), so that fit is the same in 96 grid simulations instead of 294
+      (three of its six leave-one-out fits, whose best of the 7 x 7 was at R_d 2500 N s/m, start at
+      7768: results/summary_fit_thesis.md).
     max_iterations, tolerance, loss_resolution, initial_damping, max_step, consistency: of each
       Levenberg-Marquardt pass (``identification.fitting.FitOptions`` says what each does).
     secant_step: the robust secant's step in log p.
@@ -84,7 +92,7 @@ class SummaryOptions:
 
     settle_s: float = 6.0
     window_s: float = 4.0
-    grid_points: int = 7
+    grid_points: int = 4
     grid_span: float = 30.0
     grid_max_free: int = 2
     max_iterations: int = 30
@@ -348,9 +356,19 @@ def fit_summary(config, frame, *, free: tuple, start=None, options: SummaryOptio
     history, converged, steps = list(end.losses), end.converged, end.steps
     second = len(history)
     for attempt in range(2):
-        problem.sigma = problem.sigma_from_residuals(end.z)
+        before, problem.sigma = problem.sigma, problem.sigma_from_residuals(end.z)
         label = "pass 2 (each mean's sigma from its residuals)" if attempt == 0 else "pass again without chaotic tests"
-        end = lm(end.z, label=label, first=steps + 1)
+        if attempt == 0 and end.converged and len(names) == 1 and problem.sigma[0] >= before[0]:
+            # One mean: its new sigma is one factor on every residual, so pass 2's loss is pass 1's times
+            # (before / sigma)^2 <= 1, with the same minimiser, and pass 1 converged under rules that are
+            # absolute in 1/2 chi^2 and so stricter than pass 2's. Pass 2 would only restart the damping
+            # (Table 5.7: 9 steps tried, none accepted, 54 simulations): its end is pass 1's, rescaled.
+            r, jac, info = problem.residuals(end.z, True)  # recorded simulations: none run
+            end = end._replace(r=r, jac=jac, info=info, steps=0, losses=[0.5 * float(r @ r)],
+                               reason="skipped: one mean, whose new sigma only rescales pass 1's converged loss")
+            say(f"{label}: loss {end.losses[0]:.6g} (1/2 chi^2) at pass 1's end, {end.reason}")
+        else:
+            end = lm(end.z, label=label, first=steps + 1)
         stopping.append({"pass": label.split(" (")[0], "converged": end.converged, "steps": end.steps,
                          "reason": end.reason})
         history += end.losses

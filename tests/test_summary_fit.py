@@ -176,3 +176,19 @@ def test_a_tests_means_do_not_depend_on_the_batch_it_ran_in(own_means):
         alone = simulated_means(nominal.with_params(truth), frame.iloc[[i]].reset_index(drop=True), SHORT)
         for name in ("rop_m_s", "wob_n", "tob_nm"):
             assert alone[name][0] == together[name][i], (i, name)
+
+
+def test_fit_summary_skips_a_second_pass_that_would_only_rescale_the_first(own_means):
+    # ROP alone, scattered by +-4 %: the second pass's one sigma (from the residuals, above the first
+    # pass's 1 %) multiplies every residual by one factor, so the first pass's converged end is the second's.
+    nominal, path, _ = own_means
+    frame = load_drilloff_summary(path, for_fit=True)[["test_id", "applied_weight_n", "omega_rad_s", "bhp_psi",
+                                                       "rop_m_s"]]
+    frame["rop_m_s"] *= 1 + 0.04 * np.array([1.0, -1.0, -1.0, 1.0])
+    result = fit_summary(nominal, frame, free=("epsilon_pa",), options=SHORT, progress=False)
+    assert result.converged and result.stopping[0]["converged"]
+    assert result.stopping[1]["steps"] == 0 and result.stopping[1]["reason"].startswith("skipped")
+    assert result.relative_sigma["rop_m_s"] > 0.01
+    # the loss at the residuals' own dof-corrected sigma: (n - p) / 2
+    assert result.loss_history[-1] == pytest.approx((len(frame) - 1) / 2, rel=1e-9)
+    assert result.parameters["epsilon_pa"].stderr > 0
