@@ -10,13 +10,14 @@ a guessed 30 MN/m and 2500 N s/m (Table 5.7: 10.24 %). Here, with the rock held 
 - the effective axial stiffness and damping fitted to all six ROPs (``drilljax fit --summary``'s
   ``fit_summary``), and the in-sample miss;
 - the leave-one-test-out prediction miss: each test predicted by a fit of the other five;
-- the loss over (k_s, R_d) from the fit's global stage, and its profile along k_s;
+- the loss over (k_s, R_d) on a 7 x 7 grid over x/÷30 (the fit's own grid stage is every other of
+  these points), and its profile along k_s;
 - the sensitivity of the fitted point's ROPs to the settling time and the window.
 
 Writes ``OUT/summary_fit_thesis.csv`` (per test), ``summary_fit_thesis.md``,
 ``summary_fit_thesis_grid.csv`` and ``summary_fit_thesis.png``.
 
-    python experiments/summary_fit_thesis.py [--quick] [--out results]
+    python experiments/summary_fit_thesis.py [--quick] [--fit-only] [--out results]
 """
 
 from __future__ import annotations  # noqa: I001  (drilljax before jax: it sets the XLA flags)
@@ -24,6 +25,7 @@ from __future__ import annotations  # noqa: I001  (drilljax before jax: it sets 
 import argparse
 import dataclasses
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -44,11 +46,28 @@ DATA = ROOT / "data" / "thesis" / "table5_6_5_7.csv"
 FREE = ("tool_stiffness_n_m", "tool_damping_ns_m")
 THESIS = {"Table 5.6 (no compliance), thesis": 46.72, "Table 5.7 (30 MN/m, 2500 N s/m), thesis": 10.24}
 QUICK = SummaryOptions(settle_s=1.0, window_s=1.0, grid_points=3, max_iterations=2)
+LANDSCAPE_POINTS = 7  # the loss surface's grid per parameter (the fit's stage: SummaryOptions.grid_points)
 
 
 def predict(config, frame, values: dict, options: SummaryOptions) -> np.ndarray:
     """Each test's simulated mean ROP [m/s] at ``values`` (e.g. a fit's), the fit's settle and window."""
     return simulated_means(config.with_params(values), frame, options)["rop_m_s"]
+
+
+def landscape(config, frame, options: SummaryOptions, points: int) -> pd.DataFrame:
+    """The loss ½Σr² at the first pass's sigma (``options.initial_sigma``) on ``points`` x ``points`` values
+    of (k_s, R_d) over the config's x/÷ ``options.grid_span``, as the fit's grid stage computes it (the
+    stage's own points, at ``options.grid_points``, are every other of 7 at the defaults)."""
+    axis = np.linspace(-math.log(options.grid_span), math.log(options.grid_span), points)
+    reference = np.asarray([getattr(config.params, name) for name in FREE], float)
+    measured = frame["rop_m_s"].to_numpy(float)
+    rows = []
+    for a in axis:
+        for b in axis:
+            values = dict(zip(FREE, (reference * np.exp(np.asarray([a, b]))).tolist(), strict=True))
+            r = (predict(config, frame, values, options) - measured) / (options.initial_sigma * np.abs(measured))
+            rows.append({**values, "loss": float(0.5 * np.nansum(np.where(np.isfinite(r), r, 1e6) ** 2))})
+    return pd.DataFrame(rows)
 
 
 def _none_tool(config, frame, options) -> np.ndarray:
@@ -59,6 +78,9 @@ def _none_tool(config, frame, options) -> np.ndarray:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="CI size (1 s settle, 3-point grid; numbers not meaningful)")
+    ap.add_argument("--fit-only", action="store_true",
+                    help="only the fit of all six (what `drilljax fit --summary` does): print its estimates, "
+                         "simulations and time, write nothing")
     ap.add_argument("--out", default="results")
     args = ap.parse_args(argv)
     options = QUICK if args.quick else SummaryOptions()
@@ -66,10 +88,18 @@ def main(argv=None) -> int:
     config = drilljax.load_config({"variant": 2, "preset": "lab-rigid"})
     frame = load_drilloff_summary(DATA, for_fit=True)
     measured = frame["rop_m_s"].to_numpy()
+    load = os.getloadavg()[0]
     t0 = time.perf_counter()
-    full = fit_summary(config, frame, free=FREE, options=options, progress=False)
+    full = fit_summary(config, frame, free=FREE, options=options, progress=args.fit_only)
     fit_s = time.perf_counter() - t0
+    load = (load, os.getloadavg()[0])
     fitted = {n: full.parameters[n].value for n in FREE}
+    cost = (f"{full.simulations} simulations, {fit_s:.0f} s (1-minute load average {load[0]:.1f} before, "
+            f"{load[1]:.1f} after, on {os.cpu_count()} cores)")
+    if args.fit_only:
+        print(", ".join(f"{n} {e.value:.6g} ± {e.stderr:.4g}" for n, e in full.parameters.items())
+              + f"; converged {full.converged}; {cost}")
+        return 0
     in_sample = np.asarray([row["simulated_rop_m_s"] for row in full.tests])
     loo, loo_fits = np.full(len(frame), np.nan), []
     for i in range(len(frame) if not args.quick else 2):
@@ -95,11 +125,8 @@ def main(argv=None) -> int:
     for col in ("thesis_30mn", "drilljax_none", "drilljax_30mn", "fit", "leave_one_out"):
         rows[f"{col}_abs_pct"] = 100 * np.abs(rows[f"{col}_rop_mm_s"] / rows["measured_rop_mm_s"] - 1)
     dio.write_csv(out / "summary_fit_thesis.csv", rows)
-    grid = None
-    if full.grid:
-        grid = pd.DataFrame([{"tool_stiffness_n_m": v[0], "tool_damping_ns_m": v[1], "loss": loss}
-                             for v, loss in zip(full.grid["values"], full.grid["loss"], strict=True)])
-        dio.write_csv(out / "summary_fit_thesis_grid.csv", grid)
+    grid = landscape(config, frame, options, options.grid_points if args.quick else LANDSCAPE_POINTS)
+    dio.write_csv(out / "summary_fit_thesis_grid.csv", grid)
 
     # The fitted point's ROPs against the settling time and the window (the fit's own choice: 6 s + 4 s).
     sensitivity = []
@@ -121,8 +148,9 @@ def main(argv=None) -> int:
                                                                  else ""), "",
              f"Fit of all six: k_s = {fitted[FREE[0]] / 1e3:.0f} ± {se[FREE[0]] / 1e3:.0f} kN/m, R_d = "
              f"{fitted[FREE[1]]:.0f} ± {se[FREE[1]]:.0f} N·s/m (the larger of Gauss-Newton's and the jackknife's "
-             f"standard errors), converged {full.converged}, {full.simulations} simulations, {fit_s:.0f} s; the ROP "
-             f"residuals' relative sigma {100 * full.relative_sigma.get('rop_m_s', math.nan):.1f} %."
+             f"standard errors), converged {full.converged}, {cost}, its grid stage "
+             f"{options.grid_points}x{options.grid_points} points; the ROP residuals' relative sigma "
+             f"{100 * full.relative_sigma.get('rop_m_s', math.nan):.1f} %."
              + (f" Excluded: {', '.join(full.excluded)}." if full.excluded else ""), "",
              "| model | tests | mean abs ROP miss [%] |", "|---|---|---|"]
     for name, value in THESIS.items():
@@ -138,12 +166,12 @@ def main(argv=None) -> int:
               "tests):", "", markdown_table(sens, ".3g"), ""]
     text = "\n".join(lines)
     dio.write_text(out / "summary_fit_thesis.md", text)
-    _plot(rows, grid, fitted, out / "summary_fit_thesis.png")
+    _plot(rows, grid, fitted, out / "summary_fit_thesis.png", full.grid)
     print(text)
     return 0
 
 
-def _plot(rows, grid, fitted, path):
+def _plot(rows, grid, fitted, path, stage=None):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -166,13 +194,15 @@ def _plot(rows, grid, fitted, path):
         loss = grid.pivot(index="tool_damping_ns_m", columns="tool_stiffness_n_m", values="loss").to_numpy()
         mesh = b.pcolormesh(ks, rd, np.log10(loss), shading="nearest", cmap="viridis")
         fig.colorbar(mesh, ax=b, label="log10 loss ½Σr² (ROP residuals at 1 % sigma)")
+        if stage:
+            b.plot(*np.asarray(stage["values"]).T, "w+", ms=7, label="the fit's grid stage")
         b.plot(fitted["tool_stiffness_n_m"], fitted["tool_damping_ns_m"], "r*", ms=14, label="fit")
         b.plot(3e7, 2500.0, "wo", mfc="none", ms=10, label="thesis's guess")
         b.set_xscale("log")
         b.set_yscale("log")
         b.set_xlabel("axial stiffness k_s [N/m]")
         b.set_ylabel("axial damping R_d [N·s/m]")
-        b.set_title("global stage of the fit", fontsize=10)
+        b.set_title("loss over the stack's stiffness and damping", fontsize=10)
         b.legend(fontsize=8)
     fig.tight_layout()
     dio.save_figure(path, fig)
