@@ -298,6 +298,9 @@ def build_parser() -> argparse.ArgumentParser:
         add_map_command = None
     if add_map_command is not None:
         add_map_command(sub)
+    from drilljax._cli_stability import add_stability_command
+
+    add_stability_command(sub)
 
     p = sub.add_parser("demo", help="the pipeline on presets and shipped data",
                        description="Run the whole pipeline on presets and the shipped lab-like data "
