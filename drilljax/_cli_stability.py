@@ -102,8 +102,8 @@ def _cmd_stability(args) -> int:
         print(f"  unstable (Re λ > 0) {unstable:6d} cells, stable {len(frame) - unstable:6d}")
         for mode, count in frame["mode"].value_counts().items():
             print(f"  rightmost mode {mode:<10} {count:6d} cells")
-        worst = frame.loc[frame["growth_rate_1_s"].idxmax()]
-        print(f"  largest growth rate {worst['growth_rate_1_s']:.4g} 1/s at {worst['frequency_hz']:.4g} Hz "
+        worst = frame.loc[frame["rightmost_real_1_s"].idxmax()]
+        print(f"  largest growth rate {worst['rightmost_real_1_s']:.4g} 1/s at {worst['frequency_hz']:.4g} Hz "
               f"({x[0]} = {worst[x[0]]:.6g}, {y[0]} = {worst[y[0]]:.6g})")
     return 0
 

@@ -42,11 +42,11 @@ POINTS = (
     ("lab rigid tool (Table 5.2)", "lab-rigid", {}, "v", 1.2, 1e-7),
     ("lab single strong (Table 5.2)", "lab-single-strong", {}, "v", 3.0, 1e-7),
     ("lab single strong, seal 3e4 N s/m", "lab-single-strong", {"rig.seal_ns_m": 3e4}, "v", 6.0, 2e-7),
-    ("lab single strong, seal 1e5 N s/m", "lab-single-strong", {"rig.seal_ns_m": 1e5}, "v", 1.5, 2e-7),
+    ("lab single strong, seal 1e5 N s/m", "lab-single-strong", {"rig.seal_ns_m": 1e5}, "v", 4.0, 2e-7),
 )
 KICK = 1e-7  # where the root grows: room for many e-folds before the motion leaves the linear range
 STABLE_KICK = 1e-4  # where it decays: room above the round-off floor, inside the linear range
-WINDOW_PERIODS = 3  # the averaging window, in beat periods with the nearest other root
+WINDOW_PERIODS = 2  # the averaging window, in beat periods with the nearest other root
 LINEAR_LIMIT = 1e-3  # relative amplitude above which the fit window ends
 
 

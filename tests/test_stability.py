@@ -191,7 +191,7 @@ def test_stability_grid_lines_up_with_the_map_cells():
     np.testing.assert_array_equal(frame["operation.wob_n"], np.tile(xs, 3))
     np.testing.assert_array_equal(frame["operation.omega_rad_s"], np.repeat(ys, 2))
     one = rightmost_root(linearise(cfg.params._replace(wob_n=1e5, omega_rad_s=20.0), cfg.settings))
-    assert frame["growth_rate_1_s"].iloc[3] == pytest.approx(float(one.growth_rate_1_s), rel=1e-12)
+    assert frame["rightmost_real_1_s"].iloc[3] == pytest.approx(float(one.growth_rate_1_s), rel=1e-12)
     assert set(frame["mode"]) <= set(MODES)
     assert (frame["stable"] == (frame["margin_1_s"] > 0)).all()
 

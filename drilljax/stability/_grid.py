@@ -20,8 +20,8 @@ from drilljax.stability._roots import MODES, rightmost_root
 
 # stability.csv, after the two swept keys (SI units)
 STABILITY_COLUMNS = (
-    "growth_rate_1_s",  # Re of the rightmost root [1/s]
-    "frequency_rad_s",  # |Im| of the rightmost root [rad/s]
+    "rightmost_real_1_s",  # Re of the rightmost root [1/s]
+    "rightmost_frequency_rad_s",  # |Im| of the rightmost root [rad/s]
     "frequency_hz",
     "margin_1_s",  # -Re [1/s]: > 0 stable
     "stable",  # margin > 0
@@ -98,8 +98,8 @@ def stability_grid(config: Config, x, y) -> pd.DataFrame:
     return pd.DataFrame({
         xkey: fields[xfield],
         ykey: fields[yfield],
-        "growth_rate_1_s": root.growth_rate_1_s,
-        "frequency_rad_s": root.frequency_rad_s,
+        "rightmost_real_1_s": root.growth_rate_1_s,
+        "rightmost_frequency_rad_s": root.frequency_rad_s,
         "frequency_hz": root.frequency_rad_s / (2 * np.pi),
         "margin_1_s": root.margin_1_s,
         "stable": root.margin_1_s > 0,

@@ -38,7 +38,7 @@ def plot_stability(frame: pd.DataFrame, x_key: str, y_key: str, *, overlay: Opti
     from drilljax.maps import axis_unit
     from drilljax.maps._plot import REGIME_COLOURS, _edges
 
-    xs, ys, growth = _grid(frame, x_key, y_key, "growth_rate_1_s")
+    xs, ys, growth = _grid(frame, x_key, y_key, "rightmost_real_1_s")
     modes = frame["mode"].map({m: i for i, m in enumerate(MODES)}).to_numpy(float)
     _, _, mode_grid = _grid(frame.assign(_mode=modes), x_key, y_key, "_mode")
     _, _, freq = _grid(frame, x_key, y_key, "frequency_hz")
