@@ -107,12 +107,13 @@ def main(argv=None):
         import experiments.stability_verification as sv
 
         worst = WEIGHTS[int(np.argmin([first[f"margin_at_{w:.0f}_n"] for w in WEIGHTS]))]
-        lines += ["", f"Confirmed by simulation at the worst weight, {worst:.0f} N (explicit Euler at 1e-7 s, kick 1e-7, "
-                  "growth rate of the demodulated transient):", "",
+        lines += ["", f"Confirmed by simulation at the worst weight, {worst:.0f} N (explicit Euler at 1e-7 s, "
+                  "kick 1e-7, growth rate of the demodulated transient):", "",
                   "| tool | root growth rate [1/s] | simulated [1/s] | error |", "|---|---|---|---|"]
         for label, r in (("start", first), ("optimum", last)):
             overrides = {**OPERATING_POINT, "operation.applied_weight_n": float(worst),
-                         "rig.tool_stiffness_n_m": r["tool_stiffness_n_m"], "rig.tool_damping_ns_m": r["tool_damping_ns_m"]}
+                         "rig.tool_stiffness_n_m": r["tool_stiffness_n_m"],
+                         "rig.tool_damping_ns_m": r["tool_damping_ns_m"]}
             got = sv.measure(label, "lab-single-strong", overrides, "v", 3.0, 1e-7)
             lines.append(f"| {label} | {got['root_growth_rate_1_s']:.4g} | {got['simulated_growth_rate_1_s']:.4g} | "
                          f"{100 * got['growth_error']:+.2f} % |")
