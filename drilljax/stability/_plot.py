@@ -61,7 +61,7 @@ def plot_stability(frame: pd.DataFrame, x_key: str, y_key: str, *, overlay: Opti
     if overlay is not None and len(overlay):
         ox = overlay[x_key].to_numpy(float) * xf
         oy = overlay[y_key].to_numpy(float) * yf
-        regime = overlay["regime"].fillna("fault").astype(str).to_numpy()
+        regime = overlay["regime"].fillna("").astype(str).replace("", "fault").to_numpy()  # a faulted cell: no regime
         for name in dict.fromkeys(regime):
             sel = regime == name
             colour = REGIME_COLOURS.get(name, REGIME_COLOURS["fault"])
