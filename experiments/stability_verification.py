@@ -42,11 +42,12 @@ POINTS = (
     ("lab rigid tool (Table 5.2)", "lab-rigid", {}, "v", 1.2, 1e-7),
     ("lab single strong (Table 5.2)", "lab-single-strong", {}, "v", 3.0, 1e-7),
     ("lab single strong, seal 3e4 N s/m", "lab-single-strong", {"rig.seal_ns_m": 3e4}, "v", 6.0, 2e-7),
-    ("lab single strong, seal 1e5 N s/m", "lab-single-strong", {"rig.seal_ns_m": 1e5}, "v", 4.0, 2e-7),
+    ("lab single strong, seal 1e5 N s/m", "lab-single-strong", {"rig.seal_ns_m": 1e5}, "v", 2.0, 2e-7),
 )
 KICK = 1e-7  # where the root grows: room for many e-folds before the motion leaves the linear range
-STABLE_KICK = 1e-4  # where it decays: room above the round-off floor, inside the linear range
-WINDOW_PERIODS = 2  # the averaging window, in beat periods with the nearest other root
+STABLE_KICK = 3e-3  # where it decays or grows slowly: far above the round-off floor (a 1e-4 kick on the lab
+# rig's decaying modes met it and biased the rate by 2-3 %), still in the linear range
+WINDOW_PERIODS = 3  # the averaging window, in beat periods with the nearest other root
 LINEAR_LIMIT = 1e-3  # relative amplitude above which the fit window ends
 
 
@@ -71,15 +72,21 @@ def measure(label, preset, overrides, signal, duration, dt, quick=False):
     spectrum = np.asarray(spectral_roots(lin, 300))
     spectrum = spectrum[np.isfinite(spectrum) & (spectrum.imag >= 0)]
     others = spectrum[np.abs(spectrum - lam) > 1e-6 * abs(lam)]
-    nearest = others[np.argmin(np.abs(others.imag - lam.imag))]
-    gap = max(abs(nearest.imag - lam.imag), 0.2 * lam.imag)
+    # the roots still alive beside this one in the fit window (5 1/s or less below it) set the averaging
+    alive = others[others.real > lam.real - 5.0]
+    if alive.size:
+        nearest = alive[np.argmin(np.abs(alive.imag - lam.imag))]
+        gap = max(abs(nearest.imag - lam.imag), 0.2 * lam.imag)
+    else:
+        gap = 0.5 * lam.imag
     second = others[np.argmax(others.real)]
     if quick:
         duration = min(duration, 0.5)
         dt = max(dt, 1e-6)
     save_every = max(1, int(round(min(2 * np.pi / lam.imag / 40, 1e-3) / dt)))
     run = config.replace({"numerics.dt_s": dt, "numerics.duration_s": duration, "numerics.save_every": save_every,
-                          "numerics.perturbation": KICK if lam.real > 0 else STABLE_KICK,
+                          # a kick that grows by less than e^5 in the run starts large, clear of round-off
+                          "numerics.perturbation": KICK if lam.real * duration > 5 else STABLE_KICK,
                           "numerics.method": "euler",
                           "analysis.window_start_s": 0.0})
     t0 = time.perf_counter()
@@ -89,7 +96,8 @@ def measure(label, preset, overrides, signal, duration, dt, quick=False):
     steady = float(config.params.omega_rad_s) if signal == "omega" else float(lin.rop_m_s)
     x = np.asarray(getattr(traj, signal)) - steady
     # the linear range: up to the first sample where the motion reaches LINEAR_LIMIT of the steady value
-    beyond = np.flatnonzero(np.abs(x) >= LINEAR_LIMIT * abs(steady))
+    kick = float(run.params.perturbation)
+    beyond = np.flatnonzero(np.abs(x) >= max(LINEAR_LIMIT, 3 * kick) * abs(steady))
     n = int(beyond[0]) if beyond.size else t.size
     z, edge = _demodulate(x[:n], t[1] - t[0], lam.imag, WINDOW_PERIODS * 2 * np.pi / gap)
     amp = np.abs(z)
@@ -134,7 +142,7 @@ def convergence(orders=(10, 20, 40, 80, 160, 320)):
 def speed():
     """256 x 256 grids of both variants (after compilation) beside the simulated map's cells per second."""
     out = {}
-    for preset, keys in (("table4.1-sim1", ("operation.wob_n", (4e4, 1.6e5), "operation.omega_rad_s", (5.0, 80.0))),
+    for preset, keys in (("table4.1-sim1", ("operation.wob_n", (4e4, 1.6e5), "operation.omega_rad_s", (5.0, 60.0))),
                          ("lab-single-strong", ("operation.applied_weight_n", (1300.0, 2300.0),
                                                 "operation.omega_rad_s", (10.0, 40.0)))):
         from drilljax.stability import stability_grid
