@@ -21,6 +21,9 @@ import sys
 import time
 from pathlib import Path
 
+if __package__ in (None, ""):  # run as a script: this checkout's packages, not an installed copy's
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -29,7 +32,6 @@ import optax
 import drilljax as dj
 from drilljax.stability import linearise, rightmost_root
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # experiments.stability_verification
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 OPERATING_POINT = {"operation.omega_rad_s": 31.41, "operation.bhp_psi": 100.0, "operation.flow_gpm": 23.95,
                    "rig.tool": "custom"}

@@ -18,12 +18,14 @@ import math
 import sys
 from pathlib import Path
 
+if __package__ in (None, ""):  # run as a script: this checkout's packages, not an installed copy's
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 import numpy as np
 
 import drilljax as dj
 from drilljax.stability import plot_stability, stability_grid
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 KICK, THRESHOLD = 0.01, 0.05
 
