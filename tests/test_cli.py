@@ -219,7 +219,7 @@ def test_every_command_takes_the_shared_options():
     from drilljax.cli import build_parser
 
     sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    reads_config = {"simulate", "regress", "fit", "map", "synth", "riser"}
+    reads_config = {"simulate", "regress", "fit", "map", "stability", "synth", "riser"}
     for name, parser in sub.choices.items():
         options = {o for a in parser._actions for o in a.option_strings}
         assert {"--out", "--quiet"} <= options, name
