@@ -114,9 +114,39 @@ def run_map(config, x, y, out_dir, quiet: bool = False, *, chunk_cells=None, tit
     return frame
 
 
-def _cmd_map(args) -> int:
+def load_grid_config(args, x, y):
+    """The config of a grid command (``map``, ``stability``) with both axes checked before any compute.
+
+    An axis key that is not in the config gets the closest valid one, as ``--set`` does
+    (``Config.get``); then every swept value goes through ``drilljax.maps.validate_grid``.
+    Raises ConfigError naming the flag, key or value.
+    """
     from drilljax.config import ConfigError, load_config
-    from drilljax.maps import MapResumeError, validate_grid
+    from drilljax.maps import validate_grid
+
+    config = load_config(args.config, overrides=args.set)
+    for flag, text, key in (("--x", args.x, x[0]), ("--y", args.y, y[0])):
+        try:
+            config.get(key)
+        except KeyError as err:
+            raise ConfigError(f"{flag} {text}: {err.args[0]}") from None
+    validate_grid(config, x, y)
+    return config
+
+
+def add_axis_arguments(p, set_example: str) -> None:
+    """``--x``, ``--y`` and ``--set`` of a grid command."""
+    p.add_argument("--x", required=True, metavar="KEY=LO:HI:N",
+                   help="x axis: config key and linspace(LO, HI, N), e.g. operation.omega_rad_s=5:25:41")
+    p.add_argument("--y", required=True, metavar="KEY=LO:HI:N",
+                   help="y axis, e.g. operation.wob_n=30000:90000:25")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help=f"override a config key (repeatable), e.g. --set {set_example}")
+
+
+def _cmd_map(args) -> int:
+    from drilljax.config import ConfigError
+    from drilljax.maps import MapResumeError
     from drilljax.outputs import OutputBusy
 
     try:
@@ -144,13 +174,7 @@ def _cmd_map(args) -> int:
         print(f"drilljax map: {err}", file=sys.stderr)
         return EXIT_USAGE
     try:
-        config = load_config(args.config, overrides=args.set)
-        for flag, text, key in (("--x", args.x, x[0]), ("--y", args.y, y[0])):
-            try:  # an unknown key gets the closest valid one, as --set does (Config.get)
-                config.get(key)
-            except KeyError as err:
-                raise ConfigError(f"{flag} {text}: {err.args[0]}") from None
-        validate_grid(config, x, y)  # every refusal before the distributed runtime starts
+        config = load_grid_config(args, x, y)  # every refusal before the distributed runtime starts
         if args.distributed:
             _initialize_distributed(args)
         frame = run_map(config, x, y, Path(args.out), quiet=args.quiet, chunk_cells=args.chunk_cells,
@@ -229,12 +253,7 @@ def add_map_command(subparsers) -> argparse.ArgumentParser:
     from drilljax.cli import add_config_argument, add_output_arguments
 
     add_config_argument(p, "TOML configuration (SPEC §4)")
-    p.add_argument("--x", required=True, metavar="KEY=LO:HI:N",
-                   help="x axis: config key and linspace(LO, HI, N), e.g. operation.omega_rad_s=5:25:41")
-    p.add_argument("--y", required=True, metavar="KEY=LO:HI:N",
-                   help="y axis, e.g. operation.wob_n=30000:90000:25")
-    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override a config key (repeatable), e.g. --set numerics.duration_s=30")
+    add_axis_arguments(p, "numerics.duration_s=30")
     p.add_argument("--starts", default=None, metavar="P1,P2,...",
                    help="also run every cell from these start kicks (numerics.perturbation values, e.g. "
                         "-0.5,0.1,0.3) and a twin kick, and mark the cells whose settled motion depends on the "

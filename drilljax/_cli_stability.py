@@ -72,9 +72,8 @@ def run_stability(config, x, y, out_dir, *, overlay=None, quiet: bool = False, t
 
 
 def _cmd_stability(args) -> int:
-    from drilljax._cli_map import AxisError, parse_axis
-    from drilljax.config import ConfigError, load_config
-    from drilljax.maps import validate_grid
+    from drilljax._cli_map import AxisError, load_grid_config, parse_axis
+    from drilljax.config import ConfigError
     from drilljax.outputs import OutputBusy
 
     try:
@@ -84,13 +83,7 @@ def _cmd_stability(args) -> int:
         print(f"drilljax stability: {err}", file=sys.stderr)
         return EXIT_USAGE
     try:
-        config = load_config(args.config, overrides=args.set)
-        for flag, text, key in (("--x", args.x, x[0]), ("--y", args.y, y[0])):
-            try:
-                config.get(key)
-            except KeyError as err:
-                raise ConfigError(f"{flag} {text}: {err.args[0]}") from None
-        validate_grid(config, x, y)
+        config = load_grid_config(args, x, y)
         overlay = read_overlay(args.overlay, x[0], y[0]) if args.overlay else None
         frame = run_stability(config, x, y, Path(args.out), overlay=overlay, quiet=args.quiet)
     except (ConfigError, OverlayError, OutputBusy) as err:
@@ -115,15 +108,11 @@ def add_stability_command(subparsers) -> argparse.ArgumentParser:
         description="The rightmost characteristic root of the linearised delay model about steady drilling "
                     "(SPEC §9, docs/stability.md) at every cell of a grid over two physical parameters: its "
                     "growth rate, frequency, mode and the margin. Seconds for a 256 x 256 grid; no simulation.")
+    from drilljax._cli_map import add_axis_arguments
     from drilljax.cli import add_config_argument, add_output_arguments
 
     add_config_argument(p, "TOML configuration (SPEC §4)")
-    p.add_argument("--x", required=True, metavar="KEY=LO:HI:N",
-                   help="x axis: config key and linspace(LO, HI, N), e.g. operation.omega_rad_s=5:25:41")
-    p.add_argument("--y", required=True, metavar="KEY=LO:HI:N",
-                   help="y axis, e.g. operation.wob_n=30000:90000:25")
-    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
-                   help="override a config key (repeatable), e.g. --set rig.tool=double-strong")
+    add_axis_arguments(p, "rig.tool=double-strong")
     p.add_argument("--overlay", default=None, metavar="MAP.csv",
                    help="the map.csv of a `drilljax map` over the same two keys: its simulated regimes are drawn "
                         "over the linear boundary")

@@ -15,20 +15,21 @@ of the scalar
 
     q(lam) = 1 - E(lam) G(lam)                                                       (1)
 
-and the eigenvalues of B that d cannot reach (zero residue in G). The structural zeros of
-det Delta (a shift of U or theta alone, and the inert tool state of tool "none") are poles of
-G cancelled by E(0) = 0, so (1) has none of them.
+and the eigenvalues of B that d cannot reach (zero residue in G). The two structural zeros of
+det Delta (a shift of U or theta alone; the linearisation drops tool "none"'s inert tool state)
+are removed exactly by eliminating theta and U (``_Triangular``).
 
 Two ways to the roots:
 
 * ``spectral_roots``: the Chebyshev collocation of the DDE's infinitesimal generator (Breda,
   Maset & Vermiglio 2005), an (N+1) m square eigenproblem whose eigenvalues converge
   spectrally to every root with |Im lam| tau << N. The reference: exhaustive, not fast.
-* ``rightmost_root``: Newton's method on (1) from seeds (B's eigenvalues moved by their first-
-  order delay shift, the imaginary axis every pi/tau up to where |G| has fallen below 1/4, a
-  few real points), G in pole-residue form for the iterations, then polished with exact solves.
-  Its derivative is the implicit function theorem's, d lam = -(dq/dp)/(dq/dlam), through one
-  differentiable Newton step from the converged root. Checked against ``spectral_roots`` in
+* ``rightmost_root``: Newton's method on the entire function det Delta/lam^2 (``_newton_step``)
+  from seeds (B's eigenvalues, the peaks of the chains' envelope, the imaginary axis every pi/tau
+  up to where |G| has fallen below 1/4, a few real points), with G by back substitution in the
+  complex Schur form of B's motion block (``_Triangular``). Its derivative is the implicit
+  function theorem's, d lam = -(dq/dp)/(dq/dlam), through one differentiable Newton step from
+  the converged root. Checked against ``spectral_roots`` in
   tests/test_stability.py.
 """
 
