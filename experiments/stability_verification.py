@@ -83,6 +83,7 @@ def measure(label, preset, overrides, signal, duration, dt, quick=False):
         gap = max(abs(nearest.imag - lam.imag), 0.2 * lam.imag)
     else:
         gap = 0.5 * lam.imag
+    gap = min(gap, 2 * lam.imag)  # the real signal's image at -Im lam lands 2 Im lam away after demodulation
     second = others[np.argmax(others.real)]
     if quick:
         duration = min(duration, 0.5)
@@ -182,7 +183,8 @@ def plot(rows, path):
     for ax, r in zip(axes.ravel(), rows, strict=False):
         t, amp, idx = r["_t"], r["_amp"], r["_idx"]
         ax.semilogy(t, np.abs(r["_x"]), color="0.75", lw=0.5, label="|kick transient|")
-        ax.semilogy(t[: amp.size], amp, lw=1.0, label="demodulated envelope")
+        # the envelope over its fit window only: beyond it the average runs off the linear range's end
+        ax.semilogy(t[idx], amp[idx], lw=1.5, label="demodulated envelope (fit window)")
         fit_t = t[idx]
         ax.semilogy(fit_t, amp[idx[0]] * np.exp(r["root_growth_rate_1_s"] * (fit_t - fit_t[0])), "k--", lw=1.2,
                     label=f"root: Re λ = {r['root_growth_rate_1_s']:.4g} 1/s")
