@@ -134,6 +134,17 @@ class FitOptions:
       at epsilon -6.4 % (57.7), where forward mode went to within 0.6 % (51 and below).
     lead_s: with ``start = "record"``, how long before the steady window the simulation starts
       [s]: the start's mismatch under wrong parameters decays in it, outside the comparison.
+    start_leads_s: with ``start = "record"``, further leads [s] from which every test is also
+      started, at the start point and again where the first pass ends (as the step error); the
+      spread of each feature over these starts and ``lead_s``'s is added to its sigma, like the
+      twin runs' (``FitProblem.start_scatter``). () turns it off. Why: where a test's window
+      still holds the growth to its limit cycle (axial stick-slip at lower speeds), its
+      statistics depend on the measured start, which carries the sensors' noise: on the
+      600 kN/m holdout2 draw 5 (experiments/lab_datasets.py), at the true parameters, the
+      deflection spread of the two 25 rad/s, 135 psi tests moved by 1.3 % between starts 0.5 s
+      and 1.0 s before the window, the 30 rad/s tests' by 0.02 %. Weighed as exact, those two
+      tests pulled k_s to +7.2 % at 16 standard errors, a minimum whose 1/2 chi^2 (1014) was below the
+      truth's (1049); with the spread in their sigmas the truth's is the lower (999 against 1009).
     reweight_rounds, reweight_limit: after the second pass (and any repeat without tests chaotic
       at the optimum), each residual group's sigma is estimated again from the residuals at the
       pass's end, with the step error evaluated afresh there; where some group's sigma shrinks
@@ -171,6 +182,7 @@ class FitOptions:
     phase_span_s: float = 3.0
     start: str = "record"
     lead_s: float = 0.5
+    start_leads_s: tuple = (0.75, 1.0)
     jacobian: str = "both"
     consistency: float = 1.0
     reweight_rounds: int = 2
@@ -194,6 +206,12 @@ class FitOptions:
                              f"{self.reweight_limit!r}: need rounds >= 0 and 0 < limit <= 1")
         if not self.lead_s >= 0:
             raise ValueError(f"FitOptions.lead_s = {self.lead_s!r}: must be non-negative")
+        leads = tuple(self.start_leads_s)
+        if any(not (isinstance(v, (int, float)) and v >= 0 and v != self.lead_s) for v in leads) \
+                or len(set(leads)) != len(leads):
+            raise ValueError(f"FitOptions.start_leads_s = {self.start_leads_s!r}: distinct non-negative seconds, "
+                             f"each other than lead_s = {self.lead_s!r}")
+        object.__setattr__(self, "start_leads_s", tuple(float(v) for v in leads))
         if not self.max_step > 0:
             raise ValueError(f"FitOptions.max_step = {self.max_step!r}: must be positive")
         if self.phase_windows < 1 or (self.phase_windows > 1 and not self.phase_span_s > 0):

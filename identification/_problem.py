@@ -71,7 +71,7 @@ class FitProblem:
     between iterations.
     """
 
-    def __init__(self, config, dataset, drops, free, options: FitOptions, start: dict):
+    def __init__(self, config, dataset, drops, free, options: FitOptions, start: dict, *, layout_of=None):
         self.config = config
         self.options = options
         self.free = tuple(free)
@@ -134,8 +134,14 @@ class FitProblem:
                 shifts = np.linspace(0, span, self.n_windows).round().astype(int)
                 n_samples = max(o + n for o, n in zip(offsets, lengths)) + span
             duration = n_samples * save_every * dt
+            window_start = min(offsets) * sample_dt
+            if layout_of is not None and self.record_start:
+                # start_scatter's twins: one run length and analysis window (settings), so one compilation
+                n_samples = max(n_samples, layout_of.settings.n_samples)
+                duration, window_start = n_samples * save_every * dt, layout_of.window_start_s
+            self.window_start_s = window_start
             run = config.replace({"numerics.duration_s": duration, "numerics.save_every": save_every,
-                                  "analysis.window_start_s": min(offsets) * sample_dt})
+                                  "analysis.window_start_s": window_start})
             self.settings = dataclasses.replace(run.settings, interval_mean_forces=True)
             self.harmonics = min(
                 estimators.harmonics_resolved(estimators.rotation_angle(t.time_s[t.steady_slice],
@@ -173,6 +179,8 @@ class FitProblem:
         self._runs = {}  # z's bytes -> (features, the windows' spread, fault step) of every test at z
         self.rough_checked = False
         self.chaos = np.zeros_like(self.measured) if self.tests else None
+        # The features' spread over record starts at other leads (start_scatter), set by fit().
+        self.start_spread = np.zeros_like(self.measured) if self.tests else None
         self.phase = np.zeros_like(self.measured) if self.tests else None  # see _phase_scatter
         # Step-error correction of the simulated features (FitOptions.step_correction), set by
         # fit() after the first pass; zero until then.
@@ -420,6 +428,33 @@ class FitProblem:
         error = 2.0 * (np.asarray(coarse) - np.asarray(fine))
         return np.where(self.mask & np.isfinite(error), error, 0.0)
 
+    def start_scatter(self, z):
+        """Each test's features at z from its record's state at ``lead_s`` and at each of
+        ``FitOptions.start_leads_s`` before its steady window: their standard deviation, shape
+        (n_tests, len(FEATURES)) (zero where masked or not finite; all zero for the steady start or
+        without further leads).
+
+        A settled motion forgets its start; a window that still holds the growth to a limit cycle
+        does not, and the measured start carries the sensors' noise, so its statistics scatter with
+        the start's instant. That scatter is model noise no parameter removes: ``fit`` adds it to
+        the sigmas (``FitOptions.start_leads_s``).
+        """
+        leads = [v for v in self.options.start_leads_s]
+        if not self.tests or not self.record_start or not leads:
+            return np.zeros_like(self.measured)
+        start = {name: float(v) for name, v in zip(self.free, np.asarray(self.reference), strict=True)}
+        twins = []
+        for lead in sorted(leads, reverse=True):  # the earliest start first: its run serves all
+            twins.append(FitProblem(self.config, self.tests, None, self.free,
+                                    dataclasses.replace(self.options, lead_s=lead, start_leads_s=()), start,
+                                    layout_of=twins[0] if twins else None))
+        values = [np.asarray(self.drilloff(z, jacobian=False)[0])]
+        for twin in twins:
+            values.append(np.asarray(twin.drilloff(z, jacobian=False)[0]))
+            self.simulations += twin.simulations
+        spread = np.std(np.stack(values), axis=0, ddof=1)
+        return np.where(self.mask & np.isfinite(spread), spread, 0.0)
+
     def roughness(self, z, jacobian, steps=(1e-3, 1e-2)):
         """RMS departure of every secant test's features from the secant's straight line under +-``step``
         changes of each log-parameter, the largest over ``steps``, shape (n_tests, len(FEATURES)); zero for
@@ -505,7 +540,7 @@ class FitProblem:
                     rms = math.sqrt(np.mean(raw[m, j] ** 2) / correction)
                     floor = 1e-6 * np.mean(np.abs(self.measured[m, j]))
                     new[m, j] = np.maximum(max(rms, floor), phase[m, j])
-            sigma["drilloff"] = np.sqrt(new**2 + self.chaos**2)
+            sigma["drilloff"] = np.sqrt(new**2 + self.chaos**2 + self.start_spread**2)
         for kind in ("head", "string"):
             res = [sim - t["measured"] for sim, t in zip(info["drops"], self.drop_data, strict=True)
                    if t["drop"].kind == kind]

@@ -104,7 +104,10 @@ def record_rows(problem, info, rough, params, secant_kind: str, secant_step: flo
                    "roughness_relative": (float(np.max(rough[i, :3] / np.maximum(np.abs(problem.measured[i, :3]),
                                                                                1e-300))) if rough is not None else 0.0),
                    "chaos_relative_spread": float(np.max(problem.chaos[i, :3] /
-                                                         np.maximum(np.abs(problem.measured[i, :3]), 1e-300)))}
+                                                         np.maximum(np.abs(problem.measured[i, :3]), 1e-300))),
+                   # the features' spread over record starts at other leads (FitOptions.start_leads_s)
+                   "start_spread_relative": float(np.max(np.where(problem.mask[i], problem.start_spread[i], 0.0) /
+                                                         np.maximum(np.abs(problem.measured[i]), 1e-300)))}
             for j, feat in enumerate(FEATURES):
                 if problem.mask[i, j]:
                     row[f"measured_{feat}"] = float(problem.measured[i, j])

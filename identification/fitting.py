@@ -200,13 +200,14 @@ def _exclude_chaotic_at_start(problem: FitProblem, z, options: FitOptions) -> tu
     if measure is None:
         return [], []
     problem.chaos, problem.phase = measure.absolute, measure.phase
+    problem.start_spread = problem.start_scatter(z)
     problem.sigma = {**problem.sigma, "drilloff": np.sqrt(problem.sigma["drilloff"] ** 2 + measure.absolute**2
-                                                          + measure.phase**2)}
+                                                          + measure.phase**2 + problem.start_spread**2)}
     spread = measure.relative[:, :3].max(axis=1)
     chaotic = _chaotic(spread, measure.shrink, options)
     noisy = [(t.test_id, float(spread[i])) for i, t in enumerate(problem.tests) if 1e-4 < spread[i]]
     excluded = [t.test_id for i, t in enumerate(problem.tests) if chaotic[i]]
-    warnings = []
+    warnings = _start_spread_warnings(problem)
     if noisy:
         warnings.append("sensitive response (a 1e-6 change of the start kick moves the window means by "
                         + ", ".join(f"{tid}: {c:.1e}" for tid, c in noisy)
@@ -225,6 +226,26 @@ def _exclude_chaotic_at_start(problem: FitProblem, z, options: FitOptions) -> tu
                 "few to fit the rock parameters. Use longer records, other weights or tool, or the "
                 "regression (drilljax regress)." + _friction_band_advice(problem.config))
     return excluded, warnings
+
+
+START_SPREAD_NOTE = 0.005  # a feature's spread over the record starts named in a warning above this (relative)
+
+
+def _start_spread_warnings(problem: FitProblem) -> list:
+    """The warning naming the tests whose features scatter over the record starts
+    (``FitOptions.start_leads_s``) by more than :data:`START_SPREAD_NOTE` relative."""
+    if problem.start_spread is None:
+        return []
+    relative = np.where(problem.mask, problem.start_spread, 0.0) / np.maximum(np.abs(problem.measured), 1e-300)
+    named = [(t.test_id, FEATURES[int(np.argmax(relative[i]))], float(relative[i].max()))
+             for i, t in enumerate(problem.tests) if relative[i].max() > START_SPREAD_NOTE]
+    if not named:
+        return []
+    return ["start-sensitive windows (the features differ between record starts "
+            f"{', '.join(f'{v:g}' for v in (problem.options.lead_s, *problem.options.start_leads_s))} s before the "
+            "window, FitOptions.start_leads_s): " + ", ".join(f"{tid} ({feat} {v:.1%})" for tid, feat, v in named)
+            + "; that spread is added to their sigmas and to the errors. A window that still holds the growth "
+            "to a limit cycle does this: a later steady_start_s in the manifest makes it settled"]
 
 
 def _chaotic_at_optimum(problem: FitProblem, z, options: FitOptions, final: bool) -> tuple:
@@ -479,12 +500,12 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
         if losses[1] <= losses[0]:
             history, converged = history + list(other.losses), other.converged
             end = other
-        else:
-            stopping[-1]["converged"] = True  # the search not taken does not decide convergence
+        stopping[0]["taken"], stopping[1]["taken"] = losses[0] < losses[1], losses[1] <= losses[0]
     if options.step_correction and problem.tests and not out_of_time():
         # The data are the dt -> 0 limit: take the integrator's step error out of the simulated
         # features (near the optimum, where it is evaluated once) before the second pass.
         problem.step_bias = problem.step_error(end.z)
+        problem.start_spread = problem.start_scatter(end.z)  # where the first pass ended, as the step error
         relative = np.abs(problem.step_bias) / np.maximum(np.abs(problem.measured), 1e-300)
         warnings.append(f"step-error correction (features at dt = {config.dt_s:g} s and dt/2, Richardson): "
                         f"up to {relative[:, :3].max():.1e} relative in WOB, TOB and ROP"
@@ -499,7 +520,9 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
                  "scale)", first=steps + 1)
         stopping.append({"pass": "pass 2", "converged": end.converged, "steps": end.steps, "reason": end.reason})
         history += end.losses
-        converged, steps = converged and end.converged, steps + end.steps
+        # Each pass goes on from the last one's end, so the reported point is converged where the
+        # last pass converged: a first pass that stopped at its step cap is a stage, not the end.
+        converged, steps = end.converged, steps + end.steps
     for attempt in range(2 if problem.tests and not out_of_time() else 0):
         # The optimum may sit where the response of some tests is chaotic although the start
         # did not. Exclude those and fit again from there, once; refuse if that recurs or
@@ -521,7 +544,7 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
         stopping.append({"pass": f"again without {', '.join(late)}", "converged": end.converged, "steps": end.steps,
                          "reason": end.reason})
         history += end.losses
-        converged, steps = converged and end.converged, steps + end.steps
+        converged, steps = end.converged, steps + end.steps
     for _ in range(options.reweight_rounds):
         # Iteratively reweighted: the pass's sigmas came from an earlier end point. Where the
         # residuals here are much smaller than the sigmas they were weighted with, the stopping
@@ -542,7 +565,7 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
         stopping.append({"pass": f"again with re-estimated sigmas ({group} x{ratio:.2f})",
                          "converged": end.converged, "steps": end.steps, "reason": end.reason})
         history += end.losses
-        converged, steps = converged and end.converged, steps + end.steps
+        converged, steps = end.converged, steps + end.steps
     z = end.z
     timed_out = out_of_time()
     if timed_out:
@@ -574,8 +597,7 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
     if not timed_out:
         warnings += _settled_motion_rows(problem, z, end.info, tests, options)
     if not converged:
-        warnings.append("not converged: " + "; ".join(f"{p['pass']} stopped at {p['reason']}" for p in stopping
-                                                         if not p["converged"]))
+        warnings.append(f"not converged: the last pass ({stopping[-1]['pass']}) stopped at {stopping[-1]['reason']}")
     return FitResult(parameters=parameters, fixed={name: values[name] for name in FIT_PARAMETERS if name not in free},
                      correlation=errors.correlation, free=free, loss_history=history, converged=converged,
                      iterations=steps, tests=tests, drops=drop_rows, warnings=warnings,

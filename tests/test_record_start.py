@@ -170,3 +170,58 @@ def test_the_fit_from_the_records_state_reproduces_drilljax_s_own_record(tmp_pat
     relative = np.abs(value / problem.measured - 1)
     assert np.all(relative[:, :3] < 1e-3), relative  # WOB, TOB, ROP
     assert np.all(relative[:, 3:][problem.mask[:, 3:]] < 2e-2), relative
+
+
+@pytest.fixture(scope="module")
+def growing_and_settled(tmp_path_factory):
+    """drilljax's own noise-free record of a test growing to its axial limit cycle (lab-single-strong,
+    25 rad/s, a 0.3 % kick), loaded with its steady window once inside the growth and once on the
+    settled cycle."""
+    import warnings
+
+    from identification.data import load_drilloff_series
+    from identification.synthetic import SensorNoise, make_lab_dataset
+
+    folder = tmp_path_factory.mktemp("growth")
+    cfg = preset_config("lab-single-strong", operation__omega_rad_s=25.0)
+    make_lab_dataset(cfg, folder, applied_weights_n=[1800.0], duration_s=8.0, perturbation=0.003,
+                     noise=SensorNoise.none(), progress=False, drop_kinds=())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        growing = load_drilloff_series(folder / "drilloff.csv", steady_start_s=1.5)
+        settled = load_drilloff_series(folder / "drilloff.csv", steady_start_s=6.0)
+    return cfg, growing, settled
+
+
+def test_start_scatter_is_large_inside_the_growth_and_small_on_the_settled_cycle(growing_and_settled):
+    """FitOptions.start_leads_s: a settled window forgets which instant of its record the simulation
+    started from; a window holding the growth to the limit cycle does not (the oracle: the same noise-free
+    record, two windows)."""
+    from identification.fitting import FitProblem
+
+    cfg, growing, settled = growing_and_settled
+    spreads = []
+    for ds in (growing, settled):
+        problem = FitProblem(cfg, ds, None, ("epsilon_pa",), FitOptions(), {"epsilon_pa": cfg.params.epsilon_pa})
+        spread = problem.start_scatter(jnp.zeros(1))
+        assert spread.shape == problem.measured.shape and np.all(np.isfinite(spread))
+        spreads.append(float(np.max(spread[:, 2:4] / np.abs(problem.measured[:, 2:4]))))  # ROP, deflection
+    growing_spread, settled_spread = spreads
+    assert settled_spread < 1e-3, spreads
+    assert growing_spread > 10 * settled_spread, spreads
+
+
+def test_start_scatter_is_zero_without_further_leads_or_from_the_steady_start(growing_and_settled):
+    from identification.fitting import FitProblem
+
+    cfg, _, settled = growing_and_settled
+    for options in (FitOptions(start_leads_s=()), FitOptions(start="steady", settle_s=1.0)):
+        problem = FitProblem(cfg, settled, None, ("epsilon_pa",), options, {"epsilon_pa": cfg.params.epsilon_pa})
+        assert not np.any(problem.start_scatter(jnp.zeros(1)))
+        assert problem.simulations == 0
+
+
+@pytest.mark.parametrize("leads", [(-0.1,), (0.5,), (0.75, 0.75), ("1",)])
+def test_fit_options_refuse_bad_start_leads(leads):
+    with pytest.raises(ValueError, match="start_leads_s"):
+        FitOptions(start_leads_s=leads)
