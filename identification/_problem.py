@@ -8,6 +8,7 @@ residuals) return values; ``identification.fitting.fit`` decides what enters the
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from typing import NamedTuple
@@ -175,6 +176,7 @@ class FitProblem:
         if options.jacobian == "secant":
             self.use_secants('FitOptions.jacobian = "secant"')
         self.simulations = 0  # drill-off test runs so far (the fit's cost, machine-independent)
+        self.step_weight = 1  # a run's cost in runs at the config's first dt (2 after one refined())
         self._last_jacobian = None  # (state key, drilloff(z, jacobian=True)) of the last true Jacobian
         self._runs = {}  # z's bytes -> (features, the windows' spread, fault step) of every test at z
         self.rough_checked = False
@@ -311,7 +313,7 @@ class FitProblem:
     def _batch(self, fn, members, shared):
         """``map_over_devices`` over the tests in ``members``, counted in ``simulations`` (test runs at
         the fit's dt; a forward-mode run counts as one, whatever its p tangents cost)."""
-        self.simulations += int(jax.tree_util.tree_leaves(members)[0].shape[0])
+        self.simulations += self.step_weight * int(jax.tree_util.tree_leaves(members)[0].shape[0])
         return map_over_devices(fn, members, shared)
 
     def _methods(self, secant_name):
@@ -416,6 +418,19 @@ class FitProblem:
                                    / sigma for d in deltas]))
         return np.concatenate(parts, axis=1)
 
+    def refined(self) -> "FitProblem":
+        """The same problem at half the step (``numerics.dt_s`` / 2): what the caller set (``mask``,
+        ``sigma``, ``chaos``, ``phase``, ``start_spread``) and the Jacobian methods carried over, the
+        step bias zero until taken again at the new step. Runs count twice (``simulations``)."""
+        config = self.config.replace({"numerics.dt_s": self.config.dt_s / 2})
+        start = {name: float(v) for name, v in zip(self.free, np.asarray(self.reference), strict=True)}
+        twin = FitProblem(config, self.tests, self.drops, self.free, self.options, start)
+        for name in ("mask", "sigma", "chaos", "phase", "start_spread", "secant_reason"):
+            setattr(twin, name, copy.deepcopy(getattr(self, name)))
+        twin.rough_checked, twin.simulations = self.rough_checked, self.simulations
+        twin.step_weight = 2 * self.step_weight
+        return twin
+
     def step_error(self, z):
         """The simulated features' first-order step error at z, e = 2 (f(dt) - f(dt/2)) ~ f(dt) - f(0),
         shape (n_tests, len(FEATURES)) (zero where masked or not finite)."""
@@ -423,7 +438,7 @@ class FitProblem:
         start = {name: float(v) for name, v in zip(self.free, np.asarray(self.reference), strict=True)}
         twin = FitProblem(half, self.tests, None, self.free, self.options, start)
         fine, _, _, _ = twin.drilloff(z, jacobian=False)
-        self.simulations += 2 * twin.simulations  # at dt/2: twice the steps
+        self.simulations += 2 * self.step_weight * twin.simulations  # at dt/2: twice the steps
         coarse, _, _, _ = self.drilloff(z, jacobian=False)
         error = 2.0 * (np.asarray(coarse) - np.asarray(fine))
         return np.where(self.mask & np.isfinite(error), error, 0.0)
@@ -451,7 +466,7 @@ class FitProblem:
         values = [np.asarray(self.drilloff(z, jacobian=False)[0])]
         for twin in twins:
             values.append(np.asarray(twin.drilloff(z, jacobian=False)[0]))
-            self.simulations += twin.simulations
+            self.simulations += self.step_weight * twin.simulations
         spread = np.std(np.stack(values), axis=0, ddof=1)
         return np.where(self.mask & np.isfinite(spread), spread, 0.0)
 

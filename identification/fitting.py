@@ -303,6 +303,16 @@ def _roughness_into_sigmas(problem: FitProblem, z, r, jac, info, options: FitOpt
     return rough, r, jac, 1.0, [tid for tid, _ in worst], warnings
 
 
+def _unresolved_by_step(problem, relative, limit: float) -> str:
+    """The tests (and their worst feature) whose relative step error exceeds ``limit`` in a compared axial
+    feature or ``limit`` / 10 in WOB, TOB or ROP, as text; "" if none."""
+    bounds = np.where(np.arange(len(FEATURES)) < 3, 0.1 * limit, limit)
+    over = problem.mask & (relative > bounds)
+    rows = np.flatnonzero(over.any(axis=1))
+    return ", ".join(f"{problem.tests[i].test_id} ({FEATURES[int(np.argmax(np.where(over[i], relative[i], 0)))]} "
+                     f"{float(np.max(np.where(over[i], relative[i], 0))):.1%})" for i in rows)
+
+
 def _drop_unresolved(problem, relative, limit: float) -> list:
     """Stop comparing the axial features whose relative step error exceeds ``limit``
     (``FitOptions.unresolved_limit``); the warning names them, per feature."""
@@ -417,7 +427,7 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
         return _fit(problem, config, values, options, progress, best)
     except KeyboardInterrupt as err:
         if best.z is not None:
-            err.partial_fit = best.result(problem, config, values)
+            err.partial_fit = best.result(best.problem or problem, config, values)
         raise
 
 
@@ -428,6 +438,7 @@ class _BestPoint:
     def __init__(self):
         self.z, self.loss, self.epoch, self.at = None, math.inf, -1, ""
         self.current_epoch, self.label, self.history, self.stopping = 0, "", [], []
+        self.problem = None  # the fit's problem, once refined to a smaller step (FitOptions.step_refinements)
 
     def accept(self, z, loss):
         if self.current_epoch > self.epoch or loss < self.loss:
@@ -444,7 +455,7 @@ class _BestPoint:
                          correlation=np.full((len(free), len(free)), np.nan), free=free,
                          loss_history=list(self.history), converged=False, iterations=len(self.history),
                          tests=[], drops=[], warnings=[note],
-                         fitted_config=fitted_config(config, fitted, problem.tests),
+                         fitted_config=fitted_config(problem.config, fitted, problem.tests),
                          simulations=problem.simulations,
                          stopping=[*self.stopping, {"pass": self.label, "converged": False, "steps": 0,
                                                     "reason": "interrupted"}],
@@ -505,8 +516,22 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
         # The data are the dt -> 0 limit: take the integrator's step error out of the simulated
         # features (near the optimum, where it is evaluated once) before the second pass.
         problem.step_bias = problem.step_error(end.z)
-        problem.start_spread = problem.start_scatter(end.z)  # where the first pass ended, as the step error
         relative = np.abs(problem.step_bias) / np.maximum(np.abs(problem.measured), 1e-300)
+        for _ in range(options.step_refinements):
+            # A step that does not resolve a test can put its simulation on another cycle than
+            # dt -> 0 does: go on at half the step rather than compare the integrator's cycle.
+            unresolved = _unresolved_by_step(problem, relative, options.unresolved_limit)
+            if not unresolved:
+                break
+            coarse = problem.config.dt_s
+            problem = best.problem = problem.refined()
+            problem.step_bias = problem.step_error(end.z)
+            relative = np.abs(problem.step_bias) / np.maximum(np.abs(problem.measured), 1e-300)
+            warnings.append(f"the step numerics.dt_s = {coarse:g} s does not resolve {unresolved} at the first "
+                            f"pass's end (their features change by more than the step limits between dt and dt/2): "
+                            f"the fit goes on at dt = {problem.config.dt_s:g} s (FitOptions.step_refinements), "
+                            "and fitted.toml carries it")
+        problem.start_spread = problem.start_scatter(end.z)  # where the first pass ended, as the step error
         warnings.append(f"step-error correction (features at dt = {config.dt_s:g} s and dt/2, Richardson): "
                         f"up to {relative[:, :3].max():.1e} relative in WOB, TOB and ROP"
                         + (f", {relative[:, 3:].max():.1e} in the axial features" if problem.mask[:, 3:].any()
@@ -601,7 +626,7 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
     return FitResult(parameters=parameters, fixed={name: values[name] for name in FIT_PARAMETERS if name not in free},
                      correlation=errors.correlation, free=free, loss_history=history, converged=converged,
                      iterations=steps, tests=tests, drops=drop_rows, warnings=warnings,
-                     fitted_config=fitted_config(config, fitted, problem.tests), drop_curves=drop_curves,
+                     fitted_config=fitted_config(problem.config, fitted, problem.tests), drop_curves=drop_curves,
                      excluded=excluded, rough_tests=rough_tests, second_pass_start=second_pass,
                      simulations=problem.simulations, stopping=stopping, exclusions=reasons,
                      simulation_start=options.start)

@@ -225,3 +225,42 @@ def test_start_scatter_is_zero_without_further_leads_or_from_the_steady_start(gr
 def test_fit_options_refuse_bad_start_leads(leads):
     with pytest.raises(ValueError, match="start_leads_s"):
         FitOptions(start_leads_s=leads)
+
+
+def test_refined_is_the_problem_at_half_the_step(growing_and_settled):
+    """FitOptions.step_refinements: FitProblem.refined() is a fresh problem at dt/2 that keeps what the fit
+    set (mask, sigmas); its runs count twice."""
+    from identification.fitting import FitProblem
+
+    cfg, _, settled = growing_and_settled
+    start = {"epsilon_pa": cfg.params.epsilon_pa}
+    problem = FitProblem(cfg, settled, None, ("epsilon_pa",), FitOptions(start_leads_s=()), start)
+    problem.mask[0, 4] = False
+    problem.sigma = {**problem.sigma, "drilloff": 2.0 * problem.sigma["drilloff"]}
+    twin = problem.refined()
+    assert twin.config.dt_s == cfg.dt_s / 2 and twin.settings.save_every == 2 * problem.settings.save_every
+    np.testing.assert_array_equal(twin.mask, problem.mask)
+    np.testing.assert_array_equal(twin.sigma["drilloff"], problem.sigma["drilloff"])
+    fresh = FitProblem(cfg.replace({"numerics.dt_s": cfg.dt_s / 2}), settled, None, ("epsilon_pa",),
+                       FitOptions(start_leads_s=()), start)
+    z = jnp.asarray([0.01])
+    np.testing.assert_array_equal(twin.drilloff(z, jacobian=False)[0], fresh.drilloff(z, jacobian=False)[0])
+    assert twin.simulations == 2 * fresh.simulations == 2
+
+
+def test_a_step_error_beyond_the_limits_names_the_test():
+    import types
+
+    from identification.fitting import _unresolved_by_step
+
+    tests = [types.SimpleNamespace(test_id=f"T{i}") for i in range(3)]
+    mask = np.ones((3, 6), bool)
+    mask[2, 5] = False
+    relative = np.zeros((3, 6))
+    relative[0, 3] = 0.09  # an axial feature under the 10 % limit
+    relative[1, 2] = 0.02  # ROP over a tenth of it
+    relative[2, 5] = 0.5  # not compared
+    problem = types.SimpleNamespace(mask=mask, tests=tests)
+    assert _unresolved_by_step(problem, relative, 0.1) == "T1 (rop_m_s 2.0%)"
+    relative[1, 2] = 0.0
+    assert _unresolved_by_step(problem, relative, 0.1) == ""

@@ -74,8 +74,11 @@ def test_every_step_lands_on_backward_eulers_root(v0, push):
     # Newton's method starts from the start's own argument w(v0) and falls back to the safe
     # path where two steps have not converged: from far outside the band into it, across it,
     # and along it, either way the step's end is the root to round-off.
+    # Round-off is relative to the equation's terms (v0 and dt F/m), not to the root: where the root
+    # lands near zero from a v0 of 1e-3 a relative bound on the root alone fails at 1e-17 m/s.
     oracle = _backward_euler_oracle(v0, push)
-    assert abs(float(_STEP(jnp.asarray(v0), jnp.asarray(push))) - oracle) < 1e-12 * max(abs(oracle), 1e-6)
+    scale = max(abs(oracle), abs(v0), DT * push / MASS, 1e-6)
+    assert abs(float(_STEP(jnp.asarray(v0), jnp.asarray(push))) - oracle) < 1e-12 * scale
 
 
 def test_the_switch_step_tangent_is_the_implicit_function_theorem_derivative():
