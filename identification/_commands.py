@@ -225,7 +225,7 @@ def plot_fit(result, measured=None):
     ax.set_title("relative residuals at the fit, every compared feature", fontsize=10)
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
-    _drop_panel(bottom[1], result, "drop tests: dots measured, lines fitted")
+    _drop_panel(bottom[1], result, "drop tests: circles measured, lines fitted")
     _loss_panel(bottom[2], result)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.text(0.01, 0.005, _result_text(result), family="monospace", fontsize=8, va="bottom")
@@ -237,7 +237,7 @@ def _plot_drop_fit(result):
     import matplotlib.pyplot as plt
 
     fig, (ax, loss) = plt.subplots(1, 2, figsize=(13, 5.4), gridspec_kw={"width_ratios": [1.4, 1]})
-    _drop_panel(ax, result, "drop tests: dots measured, lines fitted (no drill-off tests)")
+    _drop_panel(ax, result, "drop tests: circles measured, lines fitted (no drill-off tests)")
     _loss_panel(loss, result)
     fig.tight_layout(rect=(0, 0.12, 1, 1))
     fig.text(0.01, 0.005, _result_text(result), family="monospace", fontsize=8, va="bottom")
@@ -249,9 +249,14 @@ def _drop_panel(ax, result, title: str):
     import numpy as np
 
     for curve in result.drop_curves:
-        line, = ax.plot(curve["time_s"], np.asarray(curve["measured_m"]) * 1e3, ".", ms=3,
-                        label=f"{curve['test_id']} ({curve['kind']})")
-        ax.plot(curve["time_s"], np.asarray(curve["simulated_m"]) * 1e3, "-", color=line.get_color(), lw=1)
+        t = np.asarray(curve["time_s"])
+        measured, simulated = np.asarray(curve["measured_m"]) * 1e3, np.asarray(curve["simulated_m"]) * 1e3
+        rms_um = 1e3 * float(np.sqrt(np.mean((simulated - measured) ** 2)))
+        # thinned hollow markers under the fitted line: both stay visible where they agree
+        every = max(1, len(t) // 40)
+        line, = ax.plot(t[::every], measured[::every], "o", mfc="none", ms=5, mew=0.8, zorder=2,
+                        label=f"{curve['test_id']} ({curve['kind']}), RMS residual {rms_um:.3g} µm")
+        ax.plot(t, simulated, "-", color=line.get_color(), lw=1.6, zorder=3)
     ax.set_xlabel("time since release [s]")
     ax.set_ylabel("position [mm]")
     ax.set_title(title, fontsize=10)
@@ -325,9 +330,13 @@ def _fitted_comments(result, cfg, dataset) -> list:
              + ", ".join(result.free) + "); a valid CONFIG for drilljax simulate"]
     test = median_test(list(dataset) if dataset is not None else [])
     if test is not None:
-        lines.append(f"[operation]: test {test.test_id!r}'s operating point, the median of the "
+        lines.append(f"[operation]: the operating point of test {test.test_id}, the median of the "
                      f"{len(dataset)} drill-off tests by applied weight "
                      f"({test.applied_weight_n:g} N, {test.imposed_omega_rad_s:g} rad/s)")
+        lines.append("the fit simulated each test from its record's state; drilljax simulate starts from steady "
+                     "drilling plus a kick and settles for several seconds: to compare with a test, run 10 s "
+                     "or more and read the window after 6 s "
+                     "(--set numerics.duration_s=12 --set analysis.window_start_s=6)")
     return lines
 
 
@@ -370,6 +379,9 @@ def run_fit(config, drilloff=None, drop=None, out_dir="out", *, free=None, stead
         partial = getattr(err, "partial_fit", None)
         if partial is not None:
             _write_partial_fit(partial, cfg, Path(out_dir))
+        else:
+            print("drilljax fit: interrupted before the first pass reached a point (the start and the twin runs): "
+                  "no fit.json was written", file=sys.stderr)
         raise
     if start_note:
         result.warnings.insert(0, start_note)

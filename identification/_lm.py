@@ -191,6 +191,8 @@ def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance
             significant = loss - loss_try >= loss_resolution
             small = decrease < tolerance and float(jnp.max(jnp.abs(step))) < 1e3 * tolerance
             z = z_try
+            if on_accept is not None:  # before the Jacobian there, which an interrupt may cut short
+                on_accept(z, loss_try)
             if broyden and significant and not small:
                 # The rows the model could not afford (NaN: its secant rows) by Broyden's rank-one
                 # update, J+ = J + (r+ - r - J s) s^T / (s^T s): exact along the step just taken.
@@ -203,14 +205,10 @@ def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance
                 fresh = True
             if not significant:
                 losses.append(0.5 * float(r @ r))
-                if on_accept is not None:
-                    on_accept(z, losses[-1])
                 converged, reason = True, f"a gain below {loss_resolution:g} in 1/2 chi^2"
                 break
             loss = 0.5 * float(r @ r)
             losses.append(loss)
-            if on_accept is not None:
-                on_accept(z, loss)
             if small:
                 converged, reason = True, "the relative decrease and the step are below the tolerance"
                 break

@@ -439,21 +439,26 @@ class _BestPoint:
         self.z, self.loss, self.epoch, self.at = None, math.inf, -1, ""
         self.current_epoch, self.label, self.history, self.stopping = 0, "", [], []
         self.problem = None  # the fit's problem, once refined to a smaller step (FitOptions.step_refinements)
+        self.live, self.z_start = [], None
 
     def accept(self, z, loss):
+        self.live.append(float(loss))  # this pass's accepted points (its losses reach history at its end)
         if self.current_epoch > self.epoch or loss < self.loss:
             self.z, self.loss, self.epoch, self.at = np.asarray(z).copy(), float(loss), self.current_epoch, self.label
 
     def result(self, problem, config, values) -> FitResult:
         free = problem.free
         fitted = {name: float(problem.reference[i] * np.exp(float(self.z[i]))) for i, name in enumerate(free)}
-        parameters = {name: Estimate(value=fitted[name], stderr=math.nan, start=values[name]) for name in free}
+        start = values if self.z_start is None else {
+            name: values[name] * math.exp(float(self.z_start[i])) for i, name in enumerate(free)}
+        parameters = {name: Estimate(value=fitted[name], stderr=math.nan, start=start[name]) for name in free}
+        history = list(self.history) + self.live
         note = (f"interrupted: the parameters are the best point so far ({self.at}, 1/2 chi^2 {self.loss:.6g}), "
                 "not an optimum; no standard errors or per-test rows. Rerun to finish, or give --time-limit "
                 "for a fit that stops by itself with its errors")
         return FitResult(parameters=parameters, fixed={n: values[n] for n in FIT_PARAMETERS if n not in free},
                          correlation=np.full((len(free), len(free)), np.nan), free=free,
-                         loss_history=list(self.history), converged=False, iterations=len(self.history),
+                         loss_history=history, converged=False, iterations=max(len(history) - 1, 0),
                          tests=[], drops=[], warnings=[note],
                          fitted_config=fitted_config(problem.config, fitted, problem.tests),
                          simulations=problem.simulations,
@@ -481,10 +486,11 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
                                   consistency=options.consistency, say=say, label=label, first=first,
                                   deadline=deadline, on_accept=best.accept)
         best.history += end.losses
+        best.live = []
         return end
 
     z, warnings = _starting_point(problem, config, values, say)
-    z_start = np.asarray(z)
+    z_start = best.z_start = np.asarray(z)
     excluded, notes = _exclude_chaotic_at_start(problem, z, options)
     warnings += notes
     # Why each excluded test is out (fit.json's ``exclusions``): chaotic records cannot be matched by

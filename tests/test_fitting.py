@@ -549,6 +549,32 @@ def test_an_interrupted_fit_carries_its_best_point(small_dataset, monkeypatch):
     assert all(np.isnan(partial.parameters[n].stderr) for n in partial.free)
 
 
+def test_an_interrupt_during_the_jacobian_after_a_step_keeps_that_step(small_dataset, monkeypatch):
+    # The bug: the accepted point was recorded only after the Jacobian there, so Ctrl-C during that
+    # (costly) Jacobian wrote the start with its loss. The first step of a drop-only fit is accepted
+    # (its loss falls by ~100x), and the interrupt comes in the second Jacobian, at that step's point.
+    out, _, _ = small_dataset
+    nominal = preset_config("lab-double-strong")
+    drops = load_drop_tests(out / "drops.csv")
+    original, count = FitProblem.residuals, {"jacobians": 0}
+
+    def residuals(self, z, *, jacobian):
+        count["jacobians"] += bool(jacobian)
+        if count["jacobians"] == 2:
+            raise KeyboardInterrupt
+        return original(self, z, jacobian=jacobian)
+
+    monkeypatch.setattr(FitProblem, "residuals", residuals)
+    with pytest.raises(KeyboardInterrupt) as err:
+        fit(nominal, None, drops, progress=False)
+    partial = err.value.partial_fit
+    start = {n: float(getattr(nominal.params, n)) for n in partial.free}
+    assert all(partial.parameters[n].start == pytest.approx(start[n], rel=1e-12) for n in partial.free)
+    assert any(partial.parameters[n].value != start[n] for n in partial.free)
+    assert len(partial.loss_history) == 2 and partial.loss_history[1] < 0.1 * partial.loss_history[0]
+    assert partial.iterations == 1
+
+
 def test_fit_command_writes_the_best_point_when_interrupted(small_dataset, tmp_path, monkeypatch):
     import identification
     import identification.fitting as fitting

@@ -114,6 +114,19 @@ def test_every_missing_column_is_named_at_once_with_its_likely_match(tmp_path, c
     assert "omega_rad_s (or omega_rpm)" in message and "tob_nm or motor_current_a" in message
 
 
+def test_a_suggested_rename_across_units_says_how_to_convert(tmp_path):
+    """'Bit pos (mm)' is bit_position_m in mm: renaming alone would put mm into a metre column."""
+    columns = _record()
+    header = ["Time [ms]", "wob_n", "omega_rad_s", "Bit pos (mm)", "Torque (N m)"]
+    _write(tmp_path / "r.csv", columns, header=header)
+    with pytest.raises(DataError) as info:
+        _load(_manifest(tmp_path, ["r.csv"]))
+    message = str(info.value)
+    assert "'Bit pos (mm)' → bit_position_m? (in mm: divide by 1000 to get bit_position_m)" in message, message
+    assert "'Time [ms]' → time_s? (in ms: divide by 1000 to get time_s)" in message, message
+    assert "'Torque (N m)' → tob_nm?:" in message, message  # N m is tob_nm's own unit: nothing to convert
+
+
 def test_a_summary_names_its_missing_columns_and_the_either_or_at_once(tmp_path):
     path = tmp_path / "s.csv"
     path.write_text("test_id,WOB (N),TOB [N m],Depth of cut [mm]\nA,1300,18,0.2\nB,1500,19,0.3\n")

@@ -448,6 +448,31 @@ def _requirement_text(required, either, allowed) -> str:
     return ", ".join([shown(n) for n in required] + [" or ".join(option(o) for o in group) for group in either])
 
 
+# A header's unit in brackets against the suggested column's suffix: what renaming alone would get wrong.
+_UNIT_IN_HEADER = re.compile(r"[\(\[]\s*([^\)\]]+?)\s*[\)\]]")
+_CONVERSIONS = {("mm", "m"): "divide by 1000", ("um", "m"): "divide by 1e6", ("µm", "m"): "divide by 1e6",
+                ("ms", "s"): "divide by 1000", ("kn", "n"): "multiply by 1000", ("kn m", "n m"): "multiply by 1000",
+                ("knm", "n m"): "multiply by 1000", ("mm/s", "m/s"): "divide by 1000", ("ma", "a"): "divide by 1000",
+                ("lbf", "n"): "multiply by 4.448", ("in", "m"): "multiply by 0.0254"}
+_SUFFIX_UNIT = {"_s": "s", "_n": "n", "_m": "m", "_nm": "n m", "_a": "a", "_rad_s": "rad/s", "_m_s": "m/s",
+                "_mm": "mm", "_mm_s": "mm/s", "_rpm": "rpm"}
+
+
+def _unit_conversion(file_name: str, target: str) -> str:
+    """" (in mm: divide by 1000)" where ``file_name`` names a unit in brackets that ``target``'s suffix does
+    not have and the conversion is known; "" otherwise."""
+    found = _UNIT_IN_HEADER.search(file_name)
+    if found is None:
+        return ""
+    unit = " ".join(found.group(1).lower().replace("·", " ").replace("*", " ").split())
+    suffix = max((sfx for sfx in _SUFFIX_UNIT if target.endswith(sfx)), key=len, default=None)
+    if suffix is None:
+        return ""
+    wanted = _SUFFIX_UNIT[suffix]
+    conversion = _CONVERSIONS.get((unit, wanted))
+    return f" (in {found.group(1)}: {conversion} to get {target})" if conversion else ""
+
+
 def _missing_columns(path, what, header_line, header, names, required, either, allowed, present, units_note):
     """Refuse, in one error, every required column and every ``either`` requirement the header lacks, each
     with the file's column it most likely is."""
@@ -472,7 +497,7 @@ def _missing_columns(path, what, header_line, header, names, required, either, a
             break
         if k in met or file_name in used_files:
             continue
-        hints[k] = f"{file_name!r} → {target}?"
+        hints[k] = f"{file_name!r} → {target}?" + _unit_conversion(file_name, target)
         met.add(k)
         used_files.add(file_name)
     labels, firsts = list(missing), list(missing)
