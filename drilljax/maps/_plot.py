@@ -174,6 +174,7 @@ def plot_map(frame: pd.DataFrame, x_key: str, y_key: str, *, title: str = "", ma
         vmin = float(finite.min()) if finite.size else 0.0
     mesh = ax_s.pcolormesh(xe, ye, sev, cmap="magma", shading="flat", vmin=vmin, vmax=vmax)
     fig.colorbar(mesh, ax=ax_s, extend="max" if top > vmax else "neither", label=_metric_label(metric))
+    levels = []
     if metric in ("stick_slip_severity", "axial_severity") and xs.size >= 2 and ys.size >= 2 \
             and np.isfinite(severity).sum() >= 4:
         lo, hi = np.nanmin(severity), np.nanmax(severity)
@@ -181,10 +182,16 @@ def plot_map(frame: pd.DataFrame, x_key: str, y_key: str, *, title: str = "", ma
         if levels:
             cs = ax_s.contour(xs * xf, ys * yf, severity, levels=levels, colors="w", linewidths=0.8)
             ax_s.clabel(cs, fmt="%g", fontsize=7)
+    # the title names the threshold contour only where it is drawn (every cell on one side: not)
+    finite = severity[np.isfinite(severity)]
+    threshold = ("; contour 0.05: the oscillation threshold" if 0.05 in levels else
+                 "" if not finite.size else
+                 "; every cell above the 0.05 threshold" if finite.min() >= 0.05 else
+                 "; every cell below the 0.05 threshold" if finite.max() <= 0.05 else "")
     if metric == "stick_slip_severity":
-        ax_s.set_title("stick-slip severity (contour 0.05: torsional-oscillation threshold)", fontsize=9)
+        ax_s.set_title("stick-slip severity" + threshold, fontsize=9)
     elif metric == "axial_severity":
-        ax_s.set_title("axial severity (contour 0.05: axial-oscillation threshold)", fontsize=9)
+        ax_s.set_title("axial severity" + threshold, fontsize=9)
     else:
         ax_s.set_title(metric, fontsize=9)
 
