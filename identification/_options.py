@@ -193,7 +193,7 @@ class FitOptions:
     start_leads_s: tuple = (0.75, 1.0)
     jacobian: str = "both"
     consistency: float = 1.0
-    step_refinements: int = 2
+    step_refinements: int = 0
     reweight_rounds: int = 2
     reweight_limit: float = 0.5
     time_limit_s: Optional[float] = None

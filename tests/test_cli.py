@@ -124,7 +124,12 @@ def test_synth_regress_fit_and_the_fitted_config_simulates(tmp_path, capsys):
     assert (out / "tests.csv").read_text().splitlines()[0].startswith("test_id,")
     # fitted.toml: the preset, the fitted values and the median test's operating point, nothing derived
     fitted = tomllib.loads((out / "fitted.toml").read_text())
-    assert fitted["preset"] == "lab-double-strong" and "analysis" not in fitted and "numerics" not in fitted
+    assert fitted["preset"] == "lab-double-strong" and "analysis" not in fitted
+    refined = [w for w in fit["warnings"] if "FitOptions.step_refinements" in w]
+    # numerics only where the fit went on at a smaller step, which it then carries
+    assert set(fitted.get("numerics", {})) == ({"dt_s"} if refined else set()), (fitted, refined)
+    if refined:
+        assert f"the fit goes on at dt = {fitted['numerics']['dt_s']:g} s" in refined[-1]
     assert set(fitted["rock"]) == {"epsilon_pa", "sigma_pa"} and set(fitted["rig"]) == {"rack_pinion_ns_m"}
     assert fitted["operation"]["applied_weight_n"] == 1800.0  # of 1400, 1800, 2200 N
     assert "median" in (out / "fitted.toml").read_text()
@@ -184,6 +189,8 @@ def test_warnings_print_as_one_line(tmp_path, capsys):
 
     _one_line_warning(UserWarning("a\n  two-line   note"), UserWarning, "x.py", 1)
     assert capsys.readouterr().err == "warning: a two-line note\n"
+    _one_line_warning(UserWarning("a note"), UserWarning, "x.py", 1, command="fit")
+    assert capsys.readouterr().err == "drilljax fit: warning: a note\n"  # as the commands' own lines
     shown = warnings.showwarning
     assert main(["simulate", "nope.toml"]) == 2  # a usage error
     assert warnings.showwarning is shown  # restored
