@@ -25,6 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from drilljax.cli import EXIT_USAGE
+from drilljax.config import SCHEMA
+
+_PERTURBATION = next(spec for spec in SCHEMA if spec.full == "numerics.perturbation")
 
 OUTPUTS = ("map.csv", "map.meta.json", "map.png")
 
@@ -201,7 +204,7 @@ def _cmd_map(args) -> int:
 
 
 def parse_starts(text) -> tuple:
-    """``--starts P1,P2,...``: the start kicks (numerics.perturbation values), each finite and > -1."""
+    """``--starts P1,P2,...``: the start kicks (numerics.perturbation values), each in that key's range."""
     if not text:
         return ()
     values = []
@@ -210,8 +213,10 @@ def parse_starts(text) -> tuple:
             value = float(part)
         except ValueError:
             raise AxisError(f"--starts {text!r}: {part!r} is not a number") from None
-        if not (np.isfinite(value) and value > -1.0):
-            raise AxisError(f"--starts {text!r}: {part!r} must be a finite kick above -1 (V(0) = (1 + p) V0)")
+        lo, hi = _PERTURBATION.lo, _PERTURBATION.hi
+        if not (np.isfinite(value) and lo <= value <= hi):
+            raise AxisError(f"--starts {text!r}: {part!r} must be a kick in [{lo:g}, {hi:g}], the range of "
+                            "numerics.perturbation (V(0) = (1 + p) V0)")
         values.append(value)
     return tuple(values)
 

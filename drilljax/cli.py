@@ -8,6 +8,7 @@ and writes nothing.
 from __future__ import annotations
 
 import argparse
+import functools
 import signal
 import sys
 import time
@@ -319,9 +320,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _one_line_warning(message, category, filename, lineno, file=None, line=None):
-    # A user sees what the warning says, not the source line that raised it.
-    print(f"warning: {' '.join(str(message).split())}", file=file or sys.stderr)
+def _one_line_warning(message, category, filename, lineno, file=None, line=None, *, command=None):
+    # A user sees what the warning says, not the source line that raised it, prefixed like every other
+    # line a command prints to stderr.
+    prefix = f"drilljax {command}: " if command else ""
+    print(f"{prefix}warning: {' '.join(str(message).split())}", file=file or sys.stderr)
 
 
 def main(argv=None) -> int:
@@ -346,7 +349,7 @@ def main(argv=None) -> int:
             print(f"drilljax {args.command}: --out: {reason}. Nothing was computed.", file=sys.stderr)
             return EXIT_USAGE
     shown = warnings.showwarning
-    warnings.showwarning = _one_line_warning
+    warnings.showwarning = functools.partial(_one_line_warning, command=args.command)
     previous_term = _terminate_as_interrupt()
     try:
         with command_scope(args.command, force=force):  # every output set it writes is labelled as its own

@@ -418,16 +418,18 @@ class FitProblem:
                                    / sigma for d in deltas]))
         return np.concatenate(parts, axis=1)
 
-    def refined(self) -> "FitProblem":
+    def refined(self, keep_methods: bool = True) -> "FitProblem":
         """The same problem at half the step (``numerics.dt_s`` / 2): what the caller set (``mask``,
-        ``sigma``, ``chaos``, ``phase``, ``start_spread``) and the Jacobian methods carried over, the
-        step bias zero until taken again at the new step. Runs count twice (``simulations``)."""
+        ``sigma``, ``chaos``, ``phase``, ``start_spread``) and, with ``keep_methods``, the Jacobian
+        methods carried over (else chosen afresh at the next Jacobian), the step bias zero until taken
+        again at the new step. Runs count twice (``simulations``)."""
         config = self.config.replace({"numerics.dt_s": self.config.dt_s / 2})
         start = {name: float(v) for name, v in zip(self.free, np.asarray(self.reference), strict=True)}
         twin = FitProblem(config, self.tests, self.drops, self.free, self.options, start)
-        for name in ("mask", "sigma", "chaos", "phase", "start_spread", "secant_reason"):
+        for name in ("mask", "sigma", "chaos", "phase", "start_spread") + (("secant_reason",) if keep_methods else ()):
             setattr(twin, name, copy.deepcopy(getattr(self, name)))
-        twin.rough_checked, twin.simulations = self.rough_checked, self.simulations
+        twin.rough_checked = self.rough_checked if keep_methods else False
+        twin.simulations = self.simulations
         twin.step_weight = 2 * self.step_weight
         return twin
 

@@ -498,47 +498,62 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
     reasons = {tid: "chaotic at the start: its window means from the record's state move under a 1e-6 and a "
                     "1e-7 change of the kick alike" for tid in excluded}
     both = options.jacobian == "both" and bool(problem.tests)
-    end = lm(z, label="pass 1 (initial residual sigmas" + (", forward-mode tangents)" if both else ")"))
-    stopping = [{"pass": "pass 1", "converged": end.converged, "steps": end.steps, "reason": end.reason}]
-    best.stopping = stopping
-    history, converged, steps = list(end.losses), end.converged, end.steps
-    if both and not out_of_time():
-        # A second local search from the same start with the other derivative model, and the better end
-        # by the same loss: where cycles coexist, forward mode's local tangents keep to the record's
-        # cycle, while the secant follows the statistics' trend (FitOptions.jacobian).
-        problem.use_secants("the robust secant, the better of the two first passes (FitOptions.jacobian)")
-        other = lm(z, label="pass 1, again with secants", first=steps + 1)
-        stopping.append({"pass": "pass 1 with secants", "converged": other.converged, "steps": other.steps,
-                         "reason": other.reason})
-        losses = [0.5 * float(e.r @ e.r) for e in (end, other)]
-        say(f"first passes: 1/2 chi^2 {losses[0]:.6g} with forward-mode tangents, {losses[1]:.6g} with secants: "
-            f"going on from the {'secants' if losses[1] <= losses[0] else 'tangents'}' end, with secants")
-        steps += other.steps
-        if losses[1] <= losses[0]:
-            history, converged = history + list(other.losses), other.converged
-            end = other
-        stopping[0]["taken"], stopping[1]["taken"] = losses[0] < losses[1], losses[1] <= losses[0]
+    stopping = best.stopping = []
+
+    def first_passes(tag=""):
+        """Pass 1 from the start, and with ``both`` again with secants, the better end kept: (end, its loss
+        history, converged, steps)."""
+        end = lm(z_start, label=f"pass 1{tag} (initial residual sigmas" + (", forward-mode tangents)" if both else ")"),
+                 first=steps_before() + 1)
+        stopping.append({"pass": f"pass 1{tag}", "converged": end.converged, "steps": end.steps, "reason": end.reason})
+        history, converged, steps = list(end.losses), end.converged, end.steps
+        if both and not out_of_time():
+            # A second local search from the same start with the other derivative model, and the better end
+            # by the same loss: where cycles coexist, forward mode's local tangents keep to the record's
+            # cycle, while the secant follows the statistics' trend (FitOptions.jacobian).
+            problem.use_secants("the robust secant, the better of the two first passes (FitOptions.jacobian)")
+            other = lm(z_start, label=f"pass 1{tag}, again with secants", first=steps_before() + 1)
+            stopping.append({"pass": f"pass 1{tag} with secants", "converged": other.converged,
+                             "steps": other.steps, "reason": other.reason})
+            losses = [0.5 * float(e.r @ e.r) for e in (end, other)]
+            say(f"first passes: 1/2 chi^2 {losses[0]:.6g} with forward-mode tangents, {losses[1]:.6g} with "
+                f"secants: going on from the {'secants' if losses[1] <= losses[0] else 'tangents'}' end, with secants")
+            steps += other.steps
+            if losses[1] <= losses[0]:
+                history, converged = history + list(other.losses), other.converged
+                end = other
+            stopping[-2]["taken"], stopping[-1]["taken"] = losses[0] < losses[1], losses[1] <= losses[0]
+        return end, history, converged, steps
+
+    def steps_before():
+        return sum(entry["steps"] for entry in stopping)
+
+    end, history, converged, steps = first_passes()
     if options.step_correction and problem.tests and not out_of_time():
         # The data are the dt -> 0 limit: take the integrator's step error out of the simulated
         # features (near the optimum, where it is evaluated once) before the second pass.
         problem.step_bias = problem.step_error(end.z)
         relative = np.abs(problem.step_bias) / np.maximum(np.abs(problem.measured), 1e-300)
         for _ in range(options.step_refinements):
-            # A step that does not resolve a test can put its simulation on another cycle than
-            # dt -> 0 does: go on at half the step rather than compare the integrator's cycle.
+            # A step that does not resolve a test at the first passes' end can put its simulation on
+            # another cycle than dt -> 0 does, and those passes followed the integrator's cycles there:
+            # start them again at half the step.
             unresolved = _unresolved_by_step(problem, relative, options.unresolved_limit)
-            if not unresolved:
+            if not unresolved or out_of_time():
                 break
             coarse = problem.config.dt_s
-            problem = best.problem = problem.refined()
+            problem = best.problem = problem.refined(keep_methods=False)
+            best.current_epoch += 1  # losses at another step: not comparable
+            warnings.append(f"the step numerics.dt_s = {coarse:g} s does not resolve {unresolved} at the first "
+                            f"passes' end (their features change by more than the step limits between dt and "
+                            f"dt/2): the fit started again at dt = {problem.config.dt_s:g} s "
+                            "(FitOptions.step_refinements), and fitted.toml carries it")
+            end, history, converged, more = first_passes(f" at dt = {problem.config.dt_s:g} s")
+            steps += more
             problem.step_bias = problem.step_error(end.z)
             relative = np.abs(problem.step_bias) / np.maximum(np.abs(problem.measured), 1e-300)
-            warnings.append(f"the step numerics.dt_s = {coarse:g} s does not resolve {unresolved} at the first "
-                            f"pass's end (their features change by more than the step limits between dt and dt/2): "
-                            f"the fit goes on at dt = {problem.config.dt_s:g} s (FitOptions.step_refinements), "
-                            "and fitted.toml carries it")
         problem.start_spread = problem.start_scatter(end.z)  # where the first pass ended, as the step error
-        warnings.append(f"step-error correction (features at dt = {config.dt_s:g} s and dt/2, Richardson): "
+        warnings.append(f"step-error correction (features at dt = {problem.config.dt_s:g} s and dt/2, Richardson): "
                         f"up to {relative[:, :3].max():.1e} relative in WOB, TOB and ROP"
                         + (f", {relative[:, 3:].max():.1e} in the axial features" if problem.mask[:, 3:].any()
                            else ""))

@@ -322,22 +322,25 @@ def test_non_finite_refused(value):
 
 def test_non_finite_in_toml(tmp_path):
     path = write(tmp_path, "variant = 1\n[rock]\nepsilon_pa = inf\n", "inf.toml")
-    refused(path, None, "inf.toml", "rock.epsilon_pa", "finite", "> 0")
+    refused(path, None, "inf.toml", "rock.epsilon_pa", "finite", ">= 100000")
 
 
 # --------------------------------------------------------------------------- refusals: ranges
 
 RANGE_CASES = [
     # (variant, key, bad value, range text that must appear)
-    (1, "bit.radius_m", 0.0, "in (0, 1]"),
-    (1, "bit.radius_m", 108.0, "in (0, 1]"),
+    (1, "bit.radius_m", 0.0, "in [0.001, 1]"),
+    (1, "bit.radius_m", 1e-300, "in [0.001, 1]"),  # ZeroDivisionError in regress before the bound
+    (1, "bit.radius_m", 108.0, "in [0.001, 1]"),
     (1, "bit.blades", 0, "an integer in [1, 64]"),
     (1, "bit.wearflat_length_m", 0.0, "in (0, 1]"),
-    (1, "rock.epsilon_pa", 0.0, "> 0"),
-    (1, "rock.zeta", -1.0, "> 0"),
+    (1, "rock.epsilon_pa", 0.0, ">= 100000"),
+    (1, "rock.epsilon_pa", 1e-300, ">= 100000"),  # ran to a 1 m/s ROP before the bound
+    (1, "rock.zeta", -1.0, ">= 0.001"),
     (1, "rock.sigma_pa", -1.0, ">= 0"),
     (1, "rock.gamma_mu", -0.1, ">= 0"),
-    (1, "operation.omega_rad_s", 0.0, "> 0"),
+    (1, "operation.omega_rad_s", 0.0, ">= 0.01"),
+    (1, "operation.omega_rad_s", 1e-300, ">= 0.01"),  # exit 0 with d = -3e295 m before the bound
     (1, "operation.wob_n", -1.0, ">= 0"),
     (2, "operation.applied_weight_n", -5.0, ">= 0"),
     (2, "operation.bhp_psi", -1.0, ">= 0"),

@@ -119,10 +119,12 @@ def test_a_tiny_step_or_a_huge_duration_is_refused_before_any_compute(tmp_path, 
     assert not (tmp_path / "o").exists()
 
 
-def test_a_tiny_omega_is_validated_at_once():
+def test_a_tiny_omega_is_refused_at_once():
+    # It hung in history_limits once; then it was accepted and ran to d = -3e295 m (exit 0).
     started = time.perf_counter()
-    config = load_config({"preset": "table4.1-sim2"}, {"operation.omega_rad_s": 1e-300})
-    assert time.perf_counter() - started < 5.0 and config.params.omega_rad_s == 1e-300
+    with pytest.raises(ConfigError, match=r"operation.omega_rad_s = 1e-300 .*>= 0.01"):
+        load_config({"preset": "table4.1-sim2"}, {"operation.omega_rad_s": 1e-300})
+    assert time.perf_counter() - started < 5.0
 
 
 # --------------------------------------------------------------------------- only regular files, never empty

@@ -49,6 +49,6 @@ def test_settled_motion_thresholds():
 def test_parse_starts_refuses_bad_kicks():
     assert parse_starts("-0.5,0.1") == (-0.5, 0.1)
     assert parse_starts(None) == ()
-    for bad in ("-1", "x", "nan", "0.1,,0.2"):
+    for bad in ("-1", "x", "nan", "0.1,,0.2", "-0.99", "0.9", "5"):  # beyond numerics.perturbation's range too
         with pytest.raises(AxisError):
             parse_starts(bad)

@@ -99,5 +99,12 @@ def _type_name(value) -> str:
     return type(value).__name__
 
 
+def _brief(value, limit: int = 80) -> str:
+    """``_toml_value(value)`` for a message: cut to ``limit`` characters with the full length named (a 50 MB
+    string in a config must not come back on stderr whole)."""
+    text = _toml_value(value)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
 def _show(value) -> str:
-    return f"{_type_name(value)} {_toml_value(value)}"
+    return f"{_type_name(value)} {_brief(value)}"

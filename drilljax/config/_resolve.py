@@ -22,7 +22,7 @@ from typing import Optional
 
 from drilljax import _presets
 from drilljax._parameters import Params, Settings, params_class
-from drilljax.config._format import _ceil_sig, _floor_sig, _fmt, _show, _toml_value
+from drilljax.config._format import _brief, _ceil_sig, _floor_sig, _fmt, _show, _toml_value
 from drilljax.config._numerics import _SPEED_FACTOR, FLOAT32_REASON, MAX_STEPS, history_limits
 from drilljax.config._render import full_toml, user_toml
 from drilljax.config._schema import (
@@ -54,7 +54,8 @@ class _Origin:
 
     def suffix(self) -> str:
         if self.kind == "override":
-            return f" (from {self.text})"
+            text = self.text if len(self.text) <= 120 else f"{self.text[:120]}... ({len(self.text)} characters)"
+            return f" (from {text})"
         if self.kind == "preset":
             return f" (from preset {self.text!r})"
         return ""
@@ -120,10 +121,10 @@ def _check_value(spec: KeySpec, value, origin: _Origin, ctx: _Context):
     if spec.full == "numerics.dtype" and value == "float32":
         raise ctx.error(f'numerics.dtype = "float32"{at} is refused: {FLOAT32_REASON}')
     if spec.full == "preset" and value not in spec.choices:
-        raise ctx.error(f"unknown preset {_toml_value(value)}{at}; known presets: "
+        raise ctx.error(f"unknown preset {_brief(value)}{at}; known presets: "
                         + ", ".join(spec.choices))
     if spec.choices is not None and value not in spec.choices:
-        raise ctx.error(f"{name} = {_toml_value(value)}{at} is not allowed: must be {spec.range_text}")
+        raise ctx.error(f"{name} = {_brief(value)}{at} is not allowed: must be {spec.range_text}")
 
     if spec.type in ("float", "int"):
         bad = (

@@ -251,17 +251,18 @@ def load_riser_config(source, overrides=None) -> RiserConfig:
         raise ConfigError(f"numerics.save_dt_s{_where(origin_of('numerics.save_dt_s'))}: {samples:.3g} samples; "
                           "allowed at most 2e6 (raise save_dt_s or shorten duration_s)")
     if nm["solver"] == "sdirk3":
-        ratio = nm["save_dt_s"] / nm["step_s"]
-        if nm["step_s"] > nm["save_dt_s"] or abs(ratio - round(ratio)) > 1e-9 * ratio:
-            raise ConfigError(f"numerics.step_s{_where(origin_of('numerics.step_s'))} = {nm['step_s']:g}: "
-                              f"numerics.save_dt_s = {nm['save_dt_s']:g} must be a whole multiple of it")
-        # The fixed-step solver's budget is the adaptive one's: the most numerics.max_steps allows.
+        # The fixed-step solver's budget is the adaptive one's: the most numerics.max_steps allows. Checked
+        # first: a step of 5e-324 s made the multiple check below overflow (save_dt_s / step_s = inf).
         budget = BY_FULL["numerics.max_steps"].high
         if not nm["duration_s"] / nm["step_s"] <= budget:
             raise ConfigError(f"numerics.step_s{_where(origin_of('numerics.step_s'))} = {nm['step_s']:g} s is "
                               f"{nm['duration_s'] / nm['step_s']:.3g} steps over numerics.duration_s = "
                               f"{nm['duration_s']:g} s, more than {budget:.0e}: raise step_s to at least "
                               f"{nm['duration_s'] / budget:.3g} s or shorten duration_s")
+        ratio = nm["save_dt_s"] / nm["step_s"]
+        if nm["step_s"] > nm["save_dt_s"] or not math.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise ConfigError(f"numerics.step_s{_where(origin_of('numerics.step_s'))} = {nm['step_s']:g}: "
+                              f"numerics.save_dt_s = {nm['save_dt_s']:g} must be a whole multiple of it")
     config = RiserConfig(tree=out, source=path)
     _check_tension(config, origin_of("riser.top_tension_factor"))
     return config
