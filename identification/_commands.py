@@ -465,6 +465,19 @@ def _write_partial_fit(result, cfg, out_dir: Path) -> None:
           "(converged: false, no standard errors)", file=sys.stderr)
 
 
+def _seed(text: str) -> int:
+    """``--seed``: a whole number >= 0 (numpy's generators take no negative seed); argparse names the option."""
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: the seed must be 0 or more")
+    return value
+
+
 def _cmd_fit(args) -> int:
     from drilljax.config import ConfigError, load_config
     from identification.data import DataError
@@ -645,7 +658,7 @@ def add_synth_command(subparsers) -> argparse.ArgumentParser:
                    help="applied weights [N]: N drill-off tests from LO to HI (default: 1300:2300:6)")
     p.add_argument("--duration", type=float, default=4.0, metavar="S",
                    help="record length per drill-off test [s] (default: 4)")
-    p.add_argument("--seed", type=int, default=0, metavar="N",
+    p.add_argument("--seed", type=_seed, default=0, metavar="N",
                    help="seed of the sensor noise and the rotor unbalance phases: the same seed writes the "
                         "same files (default: 0)")
     p.add_argument("--out", default="synthetic", metavar="DIR",
