@@ -145,14 +145,14 @@ class FitOptions:
       and 1.0 s before the window, the 30 rad/s tests' by 0.02 %. Weighed as exact, those two
       tests pulled k_s to +7.2 % at 16 standard errors, a minimum whose 1/2 chi^2 (1014) was below the
       truth's (1049); with the spread in their sigmas the truth's is the lower (999 against 1009).
-    step_refinements: where the step error at the first pass's end (``step_correction``) exceeds
-      ``unresolved_limit`` in an axial feature or a tenth of that in WOB, TOB or ROP, the fit goes on at
-      half the step, at most this many times (0: set those features aside instead, as it still does
-      beyond the last refinement). ``fitted.toml`` then carries the step. Why: at a step that does not
-      resolve a test its simulation can sit on another cycle than at dt -> 0, and the fit follows the
-      integrator's cycle: on the 600 kN/m holdout2 draw 4 the step error at the first pass's end was
-      36 % in the axial features and the fit at dt = 1e-5 s ended at R_d +9.9 %, epsilon -1.3 %; run
-      at 5e-6 s throughout it ended within 0.2 % on every parameter (experiments/lab_datasets.py).
+    step_refinements: where the step error at the first passes' end (``step_correction``) exceeds
+      ``unresolved_limit`` in an axial feature or a tenth of that in WOB, TOB or ROP, the first passes
+      start again from the start at half the step, at most this many times (0, the default: set the
+      unresolved axial features aside instead, as it still does beyond the last refinement).
+      ``fitted.toml`` then carries the step. Why a restart: at a step that does not resolve a test its
+      simulation can sit on another cycle than at dt -> 0, and passes at that step follow the
+      integrator's cycle (docs/identification.md, "The stages"); going on from their end at the finer
+      step did not recover. Off by default: measured on one dataset only.
     reweight_rounds, reweight_limit: after the second pass (and any repeat without tests chaotic
       at the optimum), each residual group's sigma is estimated again from the residuals at the
       pass's end, with the step error evaluated afresh there; where some group's sigma shrinks
