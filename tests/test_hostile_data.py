@@ -317,7 +317,8 @@ def rig():
     ("epsilon_pa", math.nan, "not a finite number"),  # these four said "reduce numerics.dt_s"
     ("omega_rad_s", math.nan, "not a finite number"),
     ("wob_n", math.nan, "not a finite number"),
-    ("omega_rad_s", 0.0, "must be > 0"),
+    ("omega_rad_s", 0.0, "must be >= 0.01"),
+    ("omega_rad_s", 1e-300, "must be >= 0.01"),  # ran to d = -3e295 m, exit 0
     ("wob_n", None, "is None"),
     ("zeta", np.array([1.0, 1.1]), "has shape (2,)"),
     ("sigma_pa", "big", "not a real number"),

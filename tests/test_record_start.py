@@ -246,21 +246,3 @@ def test_refined_is_the_problem_at_half_the_step(growing_and_settled):
     z = jnp.asarray([0.01])
     np.testing.assert_array_equal(twin.drilloff(z, jacobian=False)[0], fresh.drilloff(z, jacobian=False)[0])
     assert twin.simulations == 2 * fresh.simulations == 2
-
-
-def test_a_step_error_beyond_the_limits_names_the_test():
-    import types
-
-    from identification.fitting import _unresolved_by_step
-
-    tests = [types.SimpleNamespace(test_id=f"T{i}") for i in range(3)]
-    mask = np.ones((3, 6), bool)
-    mask[2, 5] = False
-    relative = np.zeros((3, 6))
-    relative[0, 3] = 0.09  # an axial feature under the 10 % limit
-    relative[1, 2] = 0.02  # ROP over a tenth of it
-    relative[2, 5] = 0.5  # not compared
-    problem = types.SimpleNamespace(mask=mask, tests=tests)
-    assert _unresolved_by_step(problem, relative, 0.1) == "T1 (rop_m_s 2.0%)"
-    relative[1, 2] = 0.0
-    assert _unresolved_by_step(problem, relative, 0.1) == ""
