@@ -361,7 +361,7 @@ def main(argv=None) -> int:
         terminated = isinstance(err, Terminated)
         print(f"drilljax {args.command}: {'terminated' if terminated else 'interrupted'}; finished files are whole, "
               f"unfinished ones were not written", file=sys.stderr)
-        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
+        return (128 + err.signum) if terminated else EXIT_INTERRUPTED
     except OSError as err:  # a full disk, a folder that vanished: the environment, not the input
         if debug:
             raise
@@ -376,22 +376,28 @@ def main(argv=None) -> int:
         return EXIT_FAILED
     finally:
         warnings.showwarning = shown
-        if previous_term is not None:
-            signal.signal(signal.SIGTERM, previous_term)
+        for signum, handler in (previous_term or {}).items():
+            signal.signal(signum, handler)
 
 
 class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised where the program runs: a KeyboardInterrupt, so every clean-up written for Ctrl-C
-    (output sets, locks) runs for it too, told apart only for the exit status (143, not 130)."""
+    """SIGTERM or SIGHUP, raised where the program runs: a KeyboardInterrupt, so every clean-up written for
+    Ctrl-C (output sets, locks) runs for it too, told apart only for the exit status (128 + the signal:
+    143, 129; not 130)."""
+
+    def __init__(self, signum: int = signal.SIGTERM):
+        super().__init__()
+        self.signum = int(signum)
 
 
 def _terminate_as_interrupt():
-    """SIGTERM raises :class:`Terminated`, so output sets clean up as on Ctrl-C; returns the old handler."""
+    """SIGTERM and SIGHUP (a closed terminal: it left the lock behind) raise :class:`Terminated`, so output
+    sets and locks clean up as on Ctrl-C; returns the old handlers by signal (None off the main thread)."""
     def handler(signum, frame):
-        raise Terminated
+        raise Terminated(signum)
 
     try:
-        return signal.signal(signal.SIGTERM, handler)
+        return {signum: signal.signal(signum, handler) for signum in (signal.SIGTERM, signal.SIGHUP)}
     except ValueError:  # not the main thread (a test runner's worker): leave it
         return None
 

@@ -340,7 +340,8 @@ def test_simulate_takes_over_an_empty_lock(tmp_path, capsys):
 
 @pytest.mark.skipif(threading.current_thread() is not threading.main_thread(), reason="signals need the main thread")
 @pytest.mark.parametrize("signum, code, word", [(signal.SIGTERM, EXIT_TERMINATED, "terminated"),
-                                                (signal.SIGINT, EXIT_INTERRUPTED, "interrupted")])
+                                                (signal.SIGINT, EXIT_INTERRUPTED, "interrupted"),
+                                                (signal.SIGHUP, 129, "terminated")])  # it left the lock
 def test_sigterm_exits_143_and_sigint_130_writing_nothing(tmp_path, capsys, monkeypatch, signum, code, word):
     import drilljax.cli as cli
 
