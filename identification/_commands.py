@@ -465,19 +465,6 @@ def _write_partial_fit(result, cfg, out_dir: Path) -> None:
           "(converged: false, no standard errors)", file=sys.stderr)
 
 
-def _seed(text: str) -> int:
-    """``--seed``: a whole number >= 0 (numpy's generators take no negative seed); argparse names the option."""
-    import argparse
-
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: the seed must be 0 or more")
-    return value
-
-
 def _cmd_fit(args) -> int:
     from drilljax.config import ConfigError, load_config
     from identification.data import DataError
@@ -545,14 +532,24 @@ def _non_negative_seconds(text: str) -> float:
     return value
 
 
-def _positive_int(text: str) -> int:
+def _whole_number(text: str, minimum: int) -> int:
+    """An option's whole number >= ``minimum``; argparse names the option in the refusal."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be at least 1")
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be at least {minimum}")
     return value
+
+
+def _positive_int(text: str) -> int:
+    return _whole_number(text, 1)
+
+
+def _seed(text: str) -> int:
+    """``--seed``: numpy's generators take no negative seed."""
+    return _whole_number(text, 0)
 
 
 def _positive_seconds(text: str) -> float:

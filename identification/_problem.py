@@ -418,13 +418,17 @@ class FitProblem:
                                    / sigma for d in deltas]))
         return np.concatenate(parts, axis=1)
 
+    def reference_values(self) -> dict:
+        """The reference point z = 0 by parameter name: the start a twin problem is built with."""
+        return {name: float(v) for name, v in zip(self.free, np.asarray(self.reference), strict=True)}
+
     def refined(self, keep_methods: bool = True) -> "FitProblem":
         """The same problem at half the step (``numerics.dt_s`` / 2): what the caller set (``mask``,
         ``sigma``, ``chaos``, ``phase``, ``start_spread``) and, with ``keep_methods``, the Jacobian
         methods carried over (else chosen afresh at the next Jacobian), the step bias zero until taken
         again at the new step. Runs count twice (``simulations``)."""
         config = self.config.replace({"numerics.dt_s": self.config.dt_s / 2})
-        start = {name: float(v) for name, v in zip(self.free, np.asarray(self.reference), strict=True)}
+        start = self.reference_values()
         twin = FitProblem(config, self.tests, self.drops, self.free, self.options, start)
         for name in ("mask", "sigma", "chaos", "phase", "start_spread") + (("secant_reason",) if keep_methods else ()):
             setattr(twin, name, copy.deepcopy(getattr(self, name)))
@@ -437,7 +441,7 @@ class FitProblem:
         """The simulated features' first-order step error at z, e = 2 (f(dt) - f(dt/2)) ~ f(dt) - f(0),
         shape (n_tests, len(FEATURES)) (zero where masked or not finite)."""
         half = self.config.replace({"numerics.dt_s": self.config.dt_s / 2})
-        start = {name: float(v) for name, v in zip(self.free, np.asarray(self.reference), strict=True)}
+        start = self.reference_values()
         twin = FitProblem(half, self.tests, None, self.free, self.options, start)
         fine, _, _, _ = twin.drilloff(z, jacobian=False)
         self.simulations += 2 * self.step_weight * twin.simulations  # at dt/2: twice the steps
@@ -456,10 +460,10 @@ class FitProblem:
         the start's instant. That scatter is model noise no parameter removes: ``fit`` adds it to
         the sigmas (``FitOptions.start_leads_s``).
         """
-        leads = [v for v in self.options.start_leads_s]
+        leads = self.options.start_leads_s
         if not self.tests or not self.record_start or not leads:
             return np.zeros_like(self.measured)
-        start = {name: float(v) for name, v in zip(self.free, np.asarray(self.reference), strict=True)}
+        start = self.reference_values()
         twins = []
         for lead in sorted(leads, reverse=True):  # the earliest start first: its run serves all
             twins.append(FitProblem(self.config, self.tests, None, self.free,

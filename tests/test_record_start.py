@@ -246,3 +246,22 @@ def test_refined_is_the_problem_at_half_the_step(growing_and_settled):
     z = jnp.asarray([0.01])
     np.testing.assert_array_equal(twin.drilloff(z, jacobian=False)[0], fresh.drilloff(z, jacobian=False)[0])
     assert twin.simulations == 2 * fresh.simulations == 2
+
+
+def test_step_refinements_restart_the_first_passes_at_half_the_step(growing_and_settled):
+    """FitOptions.step_refinements (off by default): where the step error at the first passes' end exceeds
+    the limits (forced here by a limit of 1e-12), the first passes start again from the start at dt/2, and
+    the result's config carries that step."""
+    from identification.fitting import fit
+
+    cfg, _, settled = growing_and_settled
+    options = FitOptions(step_refinements=1, unresolved_limit=1e-12, max_iterations=2, start_leads_s=(),
+                         jacobian="auto", reweight_rounds=0)
+    result = fit(cfg, settled, None, free=("epsilon_pa",), options=options, progress=False)
+    passes = [p["pass"] for p in result.stopping]
+    assert passes[:2] == ["pass 1", f"pass 1 at dt = {cfg.dt_s / 2:g} s"], passes
+    assert any(f"the fit started again at dt = {cfg.dt_s / 2:g} s" in w for w in result.warnings)
+    assert result.fitted_config.dt_s == cfg.dt_s / 2
+    assert abs(result.parameters["epsilon_pa"].value / cfg.params.epsilon_pa - 1) < 0.01  # its own record
+    with pytest.raises(ValueError, match="step_refinements"):
+        FitOptions(step_refinements=-1)
