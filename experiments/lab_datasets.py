@@ -51,8 +51,9 @@ ROCK = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu")
 
 # Seed streams: the sets' draws never share a generator state. "holdout" was fitted once and then
 # read to diagnose its two misses (2026-12-24), so it is tuning data now; so is "holdout2", whose three
-# misses were read (2026-12-25, third session) to find the start-sensitive windows. "holdout3" is the fresh one.
-SETS = {"study": 3001, "holdout": 9001, "holdout2": 9002, "holdout3": 9003}
+# misses were read (2026-12-25, third session) to find the start-sensitive windows; so is "holdout3", whose
+# 600 kN/m draw 2 (a valley minimum) was read to build the valley probe. "holdout4" is the fresh one.
+SETS = {"study": 3001, "holdout": 9001, "holdout2": 9002, "holdout3": 9003, "holdout4": 9004}
 
 TOOLS = {
     # preset the user gives; the truth's tool (k_s range, R_d range) and the weights' range [N]
@@ -80,7 +81,7 @@ def draw_design(set_name: str, tool: str, draw: int, n_tests: int = 6) -> dict:
     rng = _draw_rng(set_name, tool, draw)
     base = drilljax.load_config({"preset": spec["preset"]})
     p = base.params
-    low = 0.65 if set_name in ("holdout", "holdout3") else 0.75  # the holdouts' rock wider and softer
+    low = 0.65 if set_name in ("holdout", "holdout3", "holdout4") else 0.75  # the holdouts' rock wider and softer
     truth = {"rock.epsilon_pa": float(p.epsilon_pa) * rng.uniform(low, 1.12)}
     for k in ROCK[1:]:
         truth[f"rock.{k}"] = float(getattr(p, k)) * rng.uniform(0.9, 1.1)

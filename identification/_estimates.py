@@ -22,7 +22,8 @@ def _num(x) -> Optional[float]:
 class Estimate(Mapping):
     """A value and its standard error (NaN when it cannot be estimated, e.g. n = 2), SI units.
 
-    The fit's estimates carry more (``start``, ``stderr_gauss_newton``, ``stderr_jackknife``;
+    The fit's estimates carry more (``start``, ``stderr_gauss_newton``, ``stderr_jackknife``,
+    ``stderr_valley``;
     NaN where the method gives none, and then not among the keys). A read-only mapping of
     its keys too: ``est["value"]``, ``dict(est)``, ``est == {"value": ..., "stderr": ...}``.
     """
@@ -32,6 +33,7 @@ class Estimate(Mapping):
     start: float = math.nan
     stderr_gauss_newton: float = math.nan
     stderr_jackknife: float = math.nan
+    stderr_valley: float = math.nan
 
     def __getitem__(self, key: str) -> float:
         if key not in self.fields():

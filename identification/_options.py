@@ -163,6 +163,23 @@ class FitOptions:
       stopping rule (``loss_resolution`` in units of those sigmas) fires while the parameters are
       still several true standard errors from the optimum, and the fit reports converged there.
       0 rounds: one re-estimate, as before.
+    valley_stiffness_factors, valley_damping_factors: the valley search's grid (``identification._valley``):
+      after the second pass, where both tool parameters are free and drill-off tests are fitted, every
+      product of these factors on the end's tool_stiffness_n_m and tool_damping_ns_m is evaluated in
+      two batches, the other free parameters conditioned on each point by one Gauss-Newton step, and
+      where the lowest point's 1/2 chi^2 is below the end's by more than ``valley_margin``, a pass
+      starts from it and the fit goes on from the lower of the two ends. () in either turns it off.
+      Why: where axial cycles coexist the loss over (k_s, R_d) has several basins, and epsilon moves
+      with them; a local search keeps to the one it starts in. On the 600 kN/m holdout3 draw 2 the
+      fit ended at k_s -14 %, R_d +56 % (1/2 chi^2 1014) while the truth's was 996; the conditioned
+      grid found k_s x1.2, R_d x0.6 at 1002 (a plain grid with the rock held: nothing below 1014).
+      Cost: 2 x (grid points) runs per test, ~350 on 6 tests, and the extra pass where it moves.
+    valley_margin: see above, in 1/2 chi^2 (1: a point must fit better by more than ~1.4 sigma in
+      chi^2 to be worth a pass).
+    valley_width_loss: the grid points within this of the final 1/2 chi^2 are fits the data do not
+      reject (2 in 1/2 chi^2, 4 in chi^2: ~2 sigma for one parameter); half the largest offset of
+      each parameter over them is its valley standard error (``Estimate.stderr_valley``), and the
+      reported stderr is the largest of the Gauss-Newton, jackknife and valley ones.
     time_limit_s: wall-clock seconds for the whole fit (None: no limit; ``drilljax fit --time-limit``).
       Past it no further step is tried; the fit reports the point reached, not converged, with
       "the time limit" as its stopping reason, skipping the stages after the passes that cost
@@ -196,6 +213,10 @@ class FitOptions:
     step_refinements: int = 0
     reweight_rounds: int = 2
     reweight_limit: float = 0.5
+    valley_stiffness_factors: tuple = (0.8, 0.9, 1.0, 1.1, 1.2)
+    valley_damping_factors: tuple = (0.6, 0.75, 0.9, 1.0, 1.15, 1.35)
+    valley_margin: float = 1.0
+    valley_width_loss: float = 2.0
     time_limit_s: Optional[float] = None
 
     def __post_init__(self):
@@ -223,6 +244,14 @@ class FitOptions:
             raise ValueError(f"FitOptions.start_leads_s = {self.start_leads_s!r}: distinct non-negative seconds, "
                              f"each other than lead_s = {self.lead_s!r}")
         object.__setattr__(self, "start_leads_s", tuple(float(v) for v in leads))
+        for name in ("valley_stiffness_factors", "valley_damping_factors"):
+            factors = tuple(getattr(self, name))
+            if any(not (isinstance(v, (int, float)) and v > 0) for v in factors):
+                raise ValueError(f"FitOptions.{name} = {factors!r}: positive factors (or () for no valley search)")
+            object.__setattr__(self, name, tuple(float(v) for v in factors))
+        if not (self.valley_margin >= 0 and self.valley_width_loss >= 0):
+            raise ValueError(f"FitOptions.valley_margin = {self.valley_margin!r}, valley_width_loss = "
+                             f"{self.valley_width_loss!r}: must be non-negative")
         if not self.max_step > 0:
             raise ValueError(f"FitOptions.max_step = {self.max_step!r}: must be positive")
         if self.phase_windows < 1 or (self.phase_windows > 1 and not self.phase_span_s > 0):

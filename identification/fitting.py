@@ -45,6 +45,11 @@ Jacobian is reported; nothing is silent. The second pass weighs each residual gr
 of its residuals at the first pass's end; the sigmas are estimated again at each pass's end and
 the pass repeated while some group's shrinks below half (``FitOptions.reweight_rounds``).
 
+Valley: after the second pass, where k_s and R_d are both free, a grid of their products by
+``FitOptions.valley_*_factors`` about the end, the other free parameters conditioned on each point by
+one Gauss-Newton step (:func:`valley_search`); where its lowest point beats the end by more than
+``valley_margin`` in 1/2 chi^2, a pass from there, and the lower end is kept.
+
 Chaos: twin runs (from the record's state) with the start kick changed by 1e-6 and by 1e-7 measure how much
 each test's features depend on the start. That spread is added to the residual
 sigmas; a test whose spread exceeds ``chaos_limit`` and does not shrink with the
@@ -53,7 +58,7 @@ once without it); the fit refuses if too few remain or if that recurs. Where tha
 happens above ``friction_band_dt_limit_s`` the message says the chaos may be an
 integration artifact (it is on the rigid tool).
 
-Standard errors: the larger of two, per parameter (both are reported).
+Standard errors: the largest of two or three, per parameter (each is reported).
 - Gauss-Newton: J^T J at the optimum, with each residual group's sigma re-estimated from
   its own residuals (and no less than each drill-off residual's beat-phase scatter, the
   part of the data's error that the sensor noise does not show), so cov(z) = s^2 (J^T J)^-1
@@ -63,6 +68,9 @@ Standard errors: the larger of two, per parameter (both are reported).
   independent; a record's residuals share its model error (a drop's 1e5 samples, a test's
   beat phase and what the integrator and the model leave out), which the fit absorbs into
   the parameters, most into those the data pin weakly (k_s, R_d).
+- After a valley search, half the largest offset of each parameter over the grid points whose
+  1/2 chi^2 is within ``valley_width_loss`` of the end's (:func:`valley_stderr`): the other
+  basins the data do not reject, which no local curvature sees.
 
 At the end every test is also run from drilljax's steady start, and a test whose ROP or axial
 features differ by more than ``COEXISTING_LIMIT`` is reported ``coexisting``
@@ -90,11 +98,13 @@ from identification._problem import Chaos, FitProblem
 from identification._record_start import RecordStart, record_start, record_state, start_index_bounds
 from identification._report import FitResult, record_rows
 from identification._standard_errors import JACKKNIFE_MIN_RECORDS, jackknife_covariance, standard_errors
+from identification._valley import ValleySearch, valley_search, valley_stderr
 
 __all__ = ["FIT_PARAMETERS", "ROCK_PARAMETERS", "FEATURES", "FitError", "FitOptions", "FitProblem", "FitResult",
            "Chaos", "JACKKNIFE_MIN_RECORDS", "LMState", "default_free", "drop_weight_n", "fit",
            "jackknife_covariance", "levenberg_marquardt", "median_test", "scale_by_levenberg_marquardt",
-           "RecordStart", "record_start", "record_state", "start_index_bounds"]
+           "RecordStart", "record_start", "record_state", "start_index_bounds", "ValleySearch", "valley_search",
+           "valley_stderr"]
 
 FIT_PARAMETERS = ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu", "tool_stiffness_n_m", "tool_damping_ns_m",
                   "rack_pinion_ns_m", "seal_ns_m")
@@ -303,6 +313,63 @@ def _roughness_into_sigmas(problem: FitProblem, z, r, jac, info, options: FitOpt
     return rough, r, jac, 1.0, [tid for tid, _ in worst], warnings
 
 
+VALLEY = ("tool_stiffness_n_m", "tool_damping_ns_m")
+
+
+def _valley_applies(problem: FitProblem, options: FitOptions) -> bool:
+    return (bool(problem.tests) and bool(options.valley_stiffness_factors) and bool(options.valley_damping_factors)
+            and set(VALLEY) <= set(problem.free))
+
+
+def _valley_stage(problem: FitProblem, end, options: FitOptions, say, lm, first: int) -> tuple:
+    """The valley search about a pass's end (:func:`valley_search`, ``FitOptions.valley_*``) and, where
+    it finds a lower point, a pass from there; the lower end is kept.
+
+    Returns (the end to go on from, the grid record for fit.json, each parameter's valley standard
+    error in z or None, the steps the extra pass took, its ``stopping`` entries, warnings)."""
+    free = problem.free
+    columns = tuple(free.index(name) for name in VALLEY)
+    factors = (options.valley_stiffness_factors, options.valley_damping_factors)
+    centre = np.asarray(end.z, np.float64)
+    search = valley_search(lambda deltas: problem.residuals_at(centre, deltas), np.asarray(end.r),
+                           np.asarray(end.jac), columns, tuple(tuple(math.log(f) for f in fs) for fs in factors),
+                           options.valley_margin)
+    lowest = int(np.argmin(search.losses))
+    say(f"valley search: {len(search.losses)} points over k_s x{min(factors[0]):g}-{max(factors[0]):g} and R_d "
+        f"x{min(factors[1]):g}-{max(factors[1]):g} about the end, the other free parameters conditioned on each: "
+        f"lowest 1/2 chi^2 {search.losses[lowest]:.6g} (k_s x{math.exp(search.deltas[lowest, columns[0]]):.3g}, "
+        f"R_d x{math.exp(search.deltas[lowest, columns[1]]):.3g}) against {search.loss_end:.6g} at the end"
+        + ("" if search.best >= 0 else ": none lower by more than FitOptions.valley_margin, the end kept"))
+    taken, more, notes, moved = [], 0, [], False
+    if search.best >= 0:
+        delta = search.deltas[search.best]
+        other = lm(centre + delta, label=f"pass from the valley search's lowest point (k_s "
+                   f"x{math.exp(delta[columns[0]]):.3g}, R_d x{math.exp(delta[columns[1]]):.3g})", first=first)
+        more = other.steps
+        loss_other = 0.5 * float(other.r @ other.r)
+        moved = loss_other < search.loss_end
+        taken.append({"pass": "from the valley search", "converged": other.converged, "steps": other.steps,
+                      "reason": other.reason, "taken": moved})
+        say(f"valley search: that pass ended at 1/2 chi^2 {loss_other:.6g} against {search.loss_end:.6g}: going "
+            f"on from {'its end' if moved else 'the earlier end'}")
+        if moved:
+            notes.append("the valley search (FitOptions.valley_*) found a lower minimum of the k_s-R_d valley than "
+                         f"the passes' end: 1/2 chi^2 {loss_other:.6g} against {search.loss_end:.6g}, at k_s "
+                         f"x{math.exp(float(other.z[columns[0]] - centre[columns[0]])):.3g}, R_d "
+                         f"x{math.exp(float(other.z[columns[1]] - centre[columns[1]])):.3g} of it; the fit went on "
+                         "from there")
+            end = other
+    final = np.asarray(end.z, np.float64)
+    stderr_z = valley_stderr(search, final - centre, 0.5 * float(end.r @ end.r), options.valley_width_loss)
+    record = {"names": list(free), "stage": "valley search",
+              "values": [[float(problem.reference[k] * math.exp(v)) for k, v in enumerate(centre + d)]
+                         for d in search.deltas],
+              "loss": [float(v) if math.isfinite(v) else None for v in search.losses],
+              "conditioned": [bool(c) for c in search.conditioned],
+              "loss_at_centre": search.loss_end, "moved": moved}
+    return end, record, stderr_z, more, taken, notes
+
+
 def _unresolved_by_step(problem, relative, limit: float) -> str:
     """The tests (and their worst feature) whose relative step error exceeds ``limit`` in a compared axial
     feature or ``limit`` / 10 in WOB, TOB or ROP, as text; "" if none."""
@@ -392,7 +459,8 @@ def fit(config, dataset=None, drops=None, *, free: Optional[tuple] = None, start
     The stages: the start (of two candidates, the better fit); twin runs for chaos and the beat's
     scatter; Levenberg-Marquardt with the initial sigmas (twice, with tangents and with secants,
     the better end kept: ``FitOptions.jacobian``); the integrator's step error taken out; a second
-    pass with each residual group's sigma from its residuals; a chaos check at the optimum (tests
+    pass with each residual group's sigma from its residuals; the valley search over k_s and R_d
+    (``FitOptions.valley_*``: a pass from its lowest point where that is lower); a chaos check at the optimum (tests
     chaotic there are left out and the pass repeated, once, with a fresh step error); the sigmas
     re-estimated at the end and the pass repeated while they shrink (``FitOptions.reweight_rounds``);
     the roughness into the sigmas; the
@@ -569,6 +637,15 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
         # Each pass goes on from the last one's end, so the reported point is converged where the
         # last pass converged: a first pass that stopped at its step cap is a stage, not the end.
         converged, steps = end.converged, steps + end.steps
+    grid, valley_z = None, None
+    if _valley_applies(problem, options) and not out_of_time():
+        end, grid, valley_z, more, taken, note = _valley_stage(problem, end, options, say, lm, steps + 1)
+        stopping += taken
+        if taken and taken[0]["taken"]:
+            history += end.losses
+            converged = end.converged
+        steps += more
+        warnings += note
     for attempt in range(2 if problem.tests and not out_of_time() else 0):
         # The optimum may sit where the response of some tests is chaotic although the start
         # did not. Exclude those and fit again from there, once; refuse if that recurs or
@@ -630,13 +707,24 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
     warnings += errors.warnings
     fitted = {name: float(problem.reference[i] * np.exp(float(z[i]))) for i, name in enumerate(free)}
     var_gn, var_jk = errors.gauss_newton, errors.jackknife
+    var_valley = np.full(len(free), np.nan) if valley_z is None else np.asarray(valley_z) ** 2
     parameters = {
-        name: Estimate(value=fitted[name], stderr=fitted[name] * math.sqrt(np.nanmax([var_gn[i], var_jk[i]])),
+        name: Estimate(value=fitted[name],
+                       stderr=fitted[name] * math.sqrt(np.nanmax([var_gn[i], var_jk[i], var_valley[i]])),
                        start=values[name] * math.exp(float(z_start[i])),
                        stderr_gauss_newton=fitted[name] * math.sqrt(var_gn[i]),
-                       stderr_jackknife=fitted[name] * math.sqrt(var_jk[i]))
+                       stderr_jackknife=fitted[name] * math.sqrt(var_jk[i]),
+                       stderr_valley=fitted[name] * math.sqrt(var_valley[i]))
         for i, name in enumerate(free)
     }
+    if valley_z is not None:
+        wide = [name for i, name in enumerate(free)
+                if var_valley[i] > np.nanmax([var_gn[i], var_jk[i]]) and var_valley[i] > 0]
+        if wide:
+            warnings.append("the valley search found other points the data do not reject (within "
+                            f"{options.valley_width_loss:g} in 1/2 chi^2 of the end): for {', '.join(wide)} the "
+                            "valley standard error (half the largest offset over them) exceeds the local ones "
+                            "and is the one reported (fit.json's grid)")
     tests, drop_rows, drop_curves, notes = record_rows(problem, end.info, rough, config.params, options.secant,
                                                        options.secant_step)
     warnings += notes
@@ -650,4 +738,4 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
                      fitted_config=fitted_config(problem.config, fitted, problem.tests), drop_curves=drop_curves,
                      excluded=excluded, rough_tests=rough_tests, second_pass_start=second_pass,
                      simulations=problem.simulations, stopping=stopping, exclusions=reasons,
-                     simulation_start=options.start)
+                     simulation_start=options.start, grid=grid)
