@@ -3,7 +3,12 @@
 The loss is L(z) = 1/2 r(z)^T r(z), residuals in units of their sigmas. A pass repeats
 
     step  = -(J^T J + lambda diag(J^T J))^-1 J^T r,  scaled down as a whole to |step|_inf <= max_step
-    z_try = z + step;  accept if L(z_try) < L(z) (lambda / 3), else reject (lambda x 4)
+    z_try = z + step;  accept if L(z_try) < L(z), else reject
+
+with Nielsen's damping schedule (Nielsen 1999; Madsen, Nielsen & Tingleff 2004, eq. 2.21): on an
+accepted step of gain ratio rho (achieved over predicted decrease) lambda x max(1/3, 1 - (2 rho - 1)^3)
+and nu = 2; on a rejected one lambda x nu and nu x 2, so a run of rejections climbs 2, 8, 64, ...
+instead of 4, 16, 64, ...; lambda never below ``DAMPING_FLOOR``.
 
 and stops on the first of its rules (:func:`levenberg_marquardt`), each a statistical statement
 where the sigmas are honest: a predicted or an achieved gain in 1/2 chi^2 below what moves the
@@ -27,33 +32,45 @@ import optax
 __all__ = ["LMState", "LMPass", "scale_by_levenberg_marquardt", "levenberg_marquardt"]
 
 
+# Marquardt's damping is relative to diag(J^T J); below 1e-9 it changes no step (the fit's J^T J spans
+# ~1e6 in its eigenvalues), while a damping left at 1e-14 after many good steps took ten rejections
+# in a row to climb back (issue 34).
+DAMPING_FLOOR = 1e-9
+
+
 class LMState(NamedTuple):
     damping: jax.Array
+    nu: jax.Array  # Nielsen's factor for the next rejection: 2 after an accepted step, doubled per rejection
 
 
 def scale_by_levenberg_marquardt(initial_damping: float = 1e-3,
                                  max_step: float = math.inf) -> optax.GradientTransformationExtraArgs:
     """Levenberg-Marquardt as an optax transformation.
 
-    ``update(grads, state, params, *, hessian, improved)`` turns the loss gradient
+    ``update(grads, state, params, *, hessian, improved, gain_ratio=None)`` turns the loss gradient
     g = J^T r into the step -(J^T J + lambda diag(J^T J))^-1 g, scaled down as a whole
     (its direction kept) where its largest component exceeds ``max_step``. ``improved``
-    (did the last step lower the loss?) adapts lambda: /3 on success, x4 on failure.
+    (did the last step lower the loss?) and ``gain_ratio`` (its achieved over its predicted
+    decrease; None: 1/3 as the factor) adapt lambda by Nielsen's schedule (the module's
+    docstring), never below ``DAMPING_FLOOR``.
     """
 
     def init(params):
         del params
-        return LMState(jnp.asarray(initial_damping, jnp.float64))
+        return LMState(jnp.asarray(initial_damping, jnp.float64), jnp.asarray(2.0, jnp.float64))
 
-    def update(grads, state, params=None, *, hessian, improved=True, **_):
+    def update(grads, state, params=None, *, hessian, improved=True, gain_ratio=None, **_):
         del params
-        damping = jnp.where(improved, state.damping / 3.0, state.damping * 4.0)
+        shrink = (jnp.asarray(1.0 / 3.0) if gain_ratio is None
+                  else jnp.maximum(1.0 / 3.0, 1.0 - (2.0 * jnp.asarray(gain_ratio, jnp.float64) - 1.0) ** 3))
+        damping = jnp.maximum(jnp.where(improved, state.damping * shrink, state.damping * state.nu), DAMPING_FLOOR)
+        nu = jnp.where(improved, 2.0, state.nu * 2.0)
         diag = jnp.diag(hessian)
         system = hessian + damping * jnp.diag(jnp.where(diag > 0, diag, 1.0))
         step = -jnp.linalg.solve(system, grads)
         largest = jnp.max(jnp.abs(step))
         step = step * jnp.minimum(1.0, max_step / jnp.maximum(largest, 1e-300))
-        return step, LMState(damping)
+        return step, LMState(damping, nu)
 
     return optax.GradientTransformationExtraArgs(init, update)
 
@@ -132,7 +149,7 @@ def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance
     fresh = True  # J was evaluated at z, not updated (broyden)
     loss = 0.5 * float(r @ r)
     losses = [loss]
-    improved = True
+    improved, gain_ratio = True, None
     converged = False
     tried = 0
     reason = f"{max_iterations} steps"
@@ -149,11 +166,11 @@ def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance
     def refresh():
         # A rule that would stop, or a rejected step, on an updated Jacobian is no verdict on the
         # point: evaluate the Jacobian there, and step again at the same damping.
-        nonlocal r, jac, info, fresh, state, improved
+        nonlocal r, jac, info, fresh, state, improved, gain_ratio
         r, jac, info = evaluate(z, True)
         fresh = True
         say("    (Jacobian evaluated afresh)")
-        improved = True  # the next update divides the damping by 3: multiply it by 3 first
+        improved, gain_ratio = True, None  # the next update divides the damping by 3: multiply it by 3 first
         state = state._replace(damping=state.damping * 3.0)
 
     for _ in range(max_iterations):
@@ -162,7 +179,7 @@ def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance
             break
         grad = jnp.asarray(jac.T @ r)
         hess = jnp.asarray(jac.T @ jac)
-        step, state = opt.update(grad, state, z, hessian=hess, improved=improved)
+        step, state = opt.update(grad, state, z, hessian=hess, improved=improved, gain_ratio=gain_ratio)
         predicted = -float(grad @ step) - 0.5 * float(step @ (hess @ step))
         if improved and predicted < max(tolerance * loss, 1e-3):
             if not fresh:
@@ -186,6 +203,7 @@ def levenberg_marquardt(evaluate: Callable, z, *, max_iterations: int, tolerance
         say(f"  step {first + tried - 1}: loss {loss:.6g} -> {loss_try:.6g}, "
             + ("accepted" if improved else f"rejected ({why}), damping now {float(state.damping):.2g}")
             + timing())
+        gain_ratio = (loss - loss_try) / predicted if improved and predicted > 0 else None
         if improved:
             decrease = (loss - loss_try) / max(loss, 1e-300)
             significant = loss - loss_try >= loss_resolution

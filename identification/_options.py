@@ -249,6 +249,10 @@ class FitOptions:
             if any(not (isinstance(v, (int, float)) and v > 0) for v in factors):
                 raise ValueError(f"FitOptions.{name} = {factors!r}: positive factors (or () for no valley search)")
             object.__setattr__(self, name, tuple(float(v) for v in factors))
+        if (self.valley_stiffness_factors and self.valley_damping_factors
+                and set(self.valley_stiffness_factors) | set(self.valley_damping_factors) == {1.0}):
+            raise ValueError("FitOptions.valley_stiffness_factors and valley_damping_factors hold only 1: a grid "
+                             "without a point off the end (give factors other than 1, or () for no valley search)")
         if not (self.valley_margin >= 0 and self.valley_width_loss >= 0):
             raise ValueError(f"FitOptions.valley_margin = {self.valley_margin!r}, valley_width_loss = "
                              f"{self.valley_width_loss!r}: must be non-negative")

@@ -42,8 +42,9 @@ class FitResult:
     stopping: list = dataclasses.field(default_factory=list)  # per pass: {"pass", "converged", "steps", "reason"}
     simulation_start: str = "record"  # FitOptions.start: where each test's simulation started
     exclusions: dict = dataclasses.field(default_factory=dict)  # excluded test id -> why
-    # The fit from averages (``fit --summary``) only: its global stage's grid ({names, values, loss})
-    # and each mean's relative residual sigma.
+    # A global stage's grid ({names, values, loss, ...}): the fit from averages' (``fit --summary``) or
+    # the time-series fit's valley search (``stage``: "valley search"); and, from averages only, each
+    # mean's relative residual sigma.
     grid: Optional[dict] = None
     relative_sigma: dict = dataclasses.field(default_factory=dict)
 

@@ -56,7 +56,7 @@ def _losses(residuals: np.ndarray) -> np.ndarray:
 
 
 def valley_search(residuals_at: Callable, r: np.ndarray, jac: np.ndarray, columns: tuple, steps: tuple,
-                  margin: float) -> ValleySearch:
+                  margin: float, stop: Callable[[], bool] = lambda: False) -> ValleySearch:
     """The grid over two parameters about an end point, the others conditioned on each point.
 
     Args:
@@ -65,6 +65,7 @@ def valley_search(residuals_at: Callable, r: np.ndarray, jac: np.ndarray, column
       columns: the indices (i, j) in z of the two valley parameters.
       steps: (offsets along i, offsets along j) in z (ln of the factor); the point (0, 0) is left out.
       margin: a point is a candidate where its 1/2 chi^2 is below the end's by more than this.
+      stop: asked after the plain batch; True skips the conditioned one (a time limit).
     """
     i, j = columns
     p = jac.shape[1]
@@ -76,7 +77,7 @@ def valley_search(residuals_at: Callable, r: np.ndarray, jac: np.ndarray, column
     loss_plain = _losses(r_plain)
     others = [k for k in range(p) if k not in (i, j)]
     conditioned = plain.copy()
-    if others:
+    if others and not stop():
         rows = np.isfinite(r_plain).all(axis=1)
         solution, *_ = np.linalg.lstsq(jac[:, others], np.where(rows[:, None], r_plain, 0.0).T, rcond=None)
         conditioned[:, others] = -solution.T
@@ -92,14 +93,17 @@ def valley_search(residuals_at: Callable, r: np.ndarray, jac: np.ndarray, column
     return ValleySearch(deltas=deltas, losses=losses, loss_end=loss_end, best=best, conditioned=better)
 
 
-def valley_stderr(search: ValleySearch, z_offset: np.ndarray, loss_final: float, width_loss: float) -> np.ndarray:
+def valley_stderr(offsets: np.ndarray, losses: np.ndarray, loss_final: float, width_loss: float) -> np.ndarray:
     """Each parameter's valley standard error in z: half the largest offset from the final point over the
-    grid points (and the grid's centre) whose 1/2 chi^2 is within ``width_loss`` of ``loss_final``; NaN
-    where none is (the grid's spacing is then no bound: the local errors stand). ``z_offset``: the final
-    point's offset from the grid's centre, shape (p,)."""
-    points = np.vstack([search.deltas, np.zeros_like(z_offset)])
-    losses = np.append(search.losses, search.loss_end)
-    close = losses <= loss_final + width_loss
+    points whose 1/2 chi^2 is within ``width_loss`` of the final point's ``loss_final``; NaN where none is
+    (the grid's spacing is then no bound: the local errors stand).
+
+    Args:
+      offsets: (G, p) the points' offsets in z from the final point; losses: (G,) their 1/2 chi^2 at the
+        final point's sigmas.
+    """
+    offsets = np.atleast_2d(np.asarray(offsets, np.float64))
+    close = np.asarray(losses) <= loss_final + width_loss
     if not close.any():
-        return np.full(np.shape(z_offset), np.nan)
-    return 0.5 * np.max(np.abs(points[close] - z_offset[None, :]), axis=0)
+        return np.full(offsets.shape[1], np.nan)
+    return 0.5 * np.max(np.abs(offsets[close]), axis=0)

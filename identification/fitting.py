@@ -69,8 +69,9 @@ Standard errors: the largest of two or three, per parameter (each is reported).
   beat phase and what the integrator and the model leave out), which the fit absorbs into
   the parameters, most into those the data pin weakly (k_s, R_d).
 - After a valley search, half the largest offset of each parameter over the grid points whose
-  1/2 chi^2 is within ``valley_width_loss`` of the end's (:func:`valley_stderr`): the other
-  basins the data do not reject, which no local curvature sees.
+  1/2 chi^2, evaluated again at the final sigmas, is within ``valley_width_loss`` of the final
+  point's (:func:`valley_stderr`): the other basins the data do not reject, which no local
+  curvature sees.
 
 At the end every test is also run from drilljax's steady start, and a test whose ROP or axial
 features differ by more than ``COEXISTING_LIMIT`` is reported ``coexisting``
@@ -321,27 +322,27 @@ def _valley_applies(problem: FitProblem, options: FitOptions) -> bool:
             and set(VALLEY) <= set(problem.free))
 
 
-def _valley_stage(problem: FitProblem, end, options: FitOptions, say, lm, first: int) -> tuple:
+def _valley_stage(problem: FitProblem, end, options: FitOptions, say, lm, first: int, out_of_time) -> tuple:
     """The valley search about a pass's end (:func:`valley_search`, ``FitOptions.valley_*``) and, where
     it finds a lower point, a pass from there; the lower end is kept.
 
-    Returns (the end to go on from, the grid record for fit.json, each parameter's valley standard
-    error in z or None, the steps the extra pass took, its ``stopping`` entries, warnings)."""
+    Returns (the end to go on from, the search, its centre z, the steps the extra pass took, its
+    ``stopping`` entries, warnings)."""
     free = problem.free
     columns = tuple(free.index(name) for name in VALLEY)
     factors = (options.valley_stiffness_factors, options.valley_damping_factors)
     centre = np.asarray(end.z, np.float64)
     search = valley_search(lambda deltas: problem.residuals_at(centre, deltas), np.asarray(end.r),
                            np.asarray(end.jac), columns, tuple(tuple(math.log(f) for f in fs) for fs in factors),
-                           options.valley_margin)
+                           options.valley_margin, stop=out_of_time)
     lowest = int(np.argmin(search.losses))
     say(f"valley search: {len(search.losses)} points over k_s x{min(factors[0]):g}-{max(factors[0]):g} and R_d "
         f"x{min(factors[1]):g}-{max(factors[1]):g} about the end, the other free parameters conditioned on each: "
         f"lowest 1/2 chi^2 {search.losses[lowest]:.6g} (k_s x{math.exp(search.deltas[lowest, columns[0]]):.3g}, "
         f"R_d x{math.exp(search.deltas[lowest, columns[1]]):.3g}) against {search.loss_end:.6g} at the end"
         + ("" if search.best >= 0 else ": none lower by more than FitOptions.valley_margin, the end kept"))
-    taken, more, notes, moved = [], 0, [], False
-    if search.best >= 0:
+    taken, more, notes = [], 0, []
+    if search.best >= 0 and not out_of_time():
         delta = search.deltas[search.best]
         other = lm(centre + delta, label=f"pass from the valley search's lowest point (k_s "
                    f"x{math.exp(delta[columns[0]]):.3g}, R_d x{math.exp(delta[columns[1]]):.3g})", first=first)
@@ -359,15 +360,46 @@ def _valley_stage(problem: FitProblem, end, options: FitOptions, say, lm, first:
                          f"x{math.exp(float(other.z[columns[1]] - centre[columns[1]])):.3g} of it; the fit went on "
                          "from there")
             end = other
-    final = np.asarray(end.z, np.float64)
-    stderr_z = valley_stderr(search, final - centre, 0.5 * float(end.r @ end.r), options.valley_width_loss)
-    record = {"names": list(free), "stage": "valley search",
-              "values": [[float(problem.reference[k] * math.exp(v)) for k, v in enumerate(centre + d)]
-                         for d in search.deltas],
+    return end, search, centre, more, taken, notes
+
+
+def _valley_width(problem: FitProblem, search, centre, z, r, options: FitOptions) -> tuple:
+    """The valley standard errors in z at the final point z (residuals r), and the grid record for fit.json.
+
+    The grid's 1/2 chi^2 were taken at the stage's sigmas and mask; later passes re-estimate both. So the
+    points the stage found within ten widths of its lowest loss (and the stage's centre, where the fit
+    moved off it) are evaluated again at the final point's sigmas, in one batch, and those within
+    ``valley_width_loss`` of the final 1/2 chi^2 give :func:`valley_stderr`. Returns (errors in z, NaN
+    where no point is close; whether a close point lies on the grid's edge; the record)."""
+    z = np.asarray(z, np.float64)
+    points = np.vstack([centre + search.deltas, centre])
+    stage_losses = np.append(search.losses, search.loss_end)
+    near = stage_losses <= np.min(stage_losses) + 10 * options.valley_width_loss
+    near &= np.any(np.abs(points - z) > 1e-12, axis=1)  # not the final point itself
+    loss_final = 0.5 * float(r @ r)
+    final_losses = np.full(len(points), np.inf)
+    if near.any():
+        res = problem.residuals_at(z, points[near] - z)
+        finite = np.all(np.isfinite(res), axis=1)
+        final_losses[near] = np.where(finite, 0.5 * np.sum(np.where(np.isfinite(res), res, 0.0) ** 2, axis=1),
+                                      np.inf)
+    stderr_z = valley_stderr(points - z, final_losses, loss_final, options.valley_width_loss)
+    close = final_losses <= loss_final + options.valley_width_loss
+    columns = [problem.free.index(name) for name in VALLEY]
+    offsets = points[:, columns] - centre[columns]
+    bounds = [(math.log(min(f)), math.log(max(f))) for f in (options.valley_stiffness_factors,
+                                                              options.valley_damping_factors)]
+    edge = bool(np.any(close[:, None] & np.isclose(offsets, [[b[0] for b in bounds]])
+                       | close[:, None] & np.isclose(offsets, [[b[1] for b in bounds]])))
+    record = {"names": list(problem.free), "stage": "valley search",
+              "values": [[float(problem.reference[k] * math.exp(v)) for k, v in enumerate(pt)]
+                         for pt in centre + search.deltas],
               "loss": [float(v) if math.isfinite(v) else None for v in search.losses],
               "conditioned": [bool(c) for c in search.conditioned],
-              "loss_at_centre": search.loss_end, "moved": moved}
-    return end, record, stderr_z, more, taken, notes
+              "loss_at_centre": search.loss_end, "moved": bool(np.any(np.abs(z - centre) > 1e-12)),
+              "loss_final_sigmas": [float(v) if math.isfinite(v) else None for v in final_losses[:-1]],
+              "loss_final": loss_final}
+    return stderr_z, edge, record
 
 
 def _unresolved_by_step(problem, relative, limit: float) -> str:
@@ -637,9 +669,11 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
         # Each pass goes on from the last one's end, so the reported point is converged where the
         # last pass converged: a first pass that stopped at its step cap is a stage, not the end.
         converged, steps = end.converged, steps + end.steps
-    grid, valley_z = None, None
+    valley = None
     if _valley_applies(problem, options) and not out_of_time():
-        end, grid, valley_z, more, taken, note = _valley_stage(problem, end, options, say, lm, steps + 1)
+        end, search, centre, more, taken, note = _valley_stage(problem, end, options, say, lm, steps + 1,
+                                                               out_of_time)
+        valley = (search, centre)
         stopping += taken
         if taken and taken[0]["taken"]:
             history += end.losses
@@ -690,6 +724,7 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
         history += end.losses
         converged, steps = end.converged, steps + end.steps
     z = end.z
+    valley_z, valley_edge, grid = None, False, None
     timed_out = out_of_time()
     if timed_out:
         converged = False
@@ -700,6 +735,8 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
                         "more time, or fix parameters (--free) to make each step cheaper")
         rough, r, jac, s2_floor, rough_tests = None, end.r, end.jac, 0.0, []
     else:
+        if valley is not None:
+            valley_z, valley_edge, grid = _valley_width(problem, *valley, z, end.r, options)
         rough, r, jac, s2_floor, rough_tests, notes = _roughness_into_sigmas(problem, z, end.r, end.jac, end.info,
                                                                               options)
         warnings += notes
@@ -722,16 +759,19 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
                 if var_valley[i] > np.nanmax([var_gn[i], var_jk[i]]) and var_valley[i] > 0]
         if wide:
             warnings.append("the valley search found other points the data do not reject (within "
-                            f"{options.valley_width_loss:g} in 1/2 chi^2 of the end): for {', '.join(wide)} the "
+                            f"{options.valley_width_loss:g} in 1/2 chi^2 of the end's): for {', '.join(wide)} the "
                             "valley standard error (half the largest offset over them) exceeds the local ones "
-                            "and is the one reported (fit.json's grid)")
+                            "and is the one reported (fit.json's grid)"
+                            + ("; one of them is on the grid's edge, so the valley may reach further and the "
+                               "error is a lower bound (widen FitOptions.valley_*_factors)" if valley_edge else ""))
     tests, drop_rows, drop_curves, notes = record_rows(problem, end.info, rough, config.params, options.secant,
                                                        options.secant_step)
     warnings += notes
     if not timed_out:
         warnings += _settled_motion_rows(problem, z, end.info, tests, options)
     if not converged:
-        warnings.append(f"not converged: the last pass ({stopping[-1]['pass']}) stopped at {stopping[-1]['reason']}")
+        last = [entry for entry in stopping if entry.get("taken", True)][-1]  # the pass the result comes from
+        warnings.append(f"not converged: the last pass ({last['pass']}) stopped at {last['reason']}")
     return FitResult(parameters=parameters, fixed={name: values[name] for name in FIT_PARAMETERS if name not in free},
                      correlation=errors.correlation, free=free, loss_history=history, converged=converged,
                      iterations=steps, tests=tests, drops=drop_rows, warnings=warnings,

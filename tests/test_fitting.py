@@ -606,3 +606,37 @@ def test_sigmas_are_reestimated_until_consistent(small_dataset):
     assert [p["pass"] for p in once.stopping] == ["pass 1", "pass 2"]
     with pytest.raises(ValueError, match="reweight"):
         FitOptions(reweight_limit=0.0)
+
+
+def test_the_valley_search_goes_on_from_its_lowest_point_and_reports_its_grid():
+    # The passes take no step here, so the search runs about the start: the shipped example's truth with
+    # k_s x1.25 and R_d x0.8. Its grid holds the truth's tool (k_s x0.8, R_d x1.25 of the start), which fits
+    # the reference's records best; a pass from there takes no step either, and the fit ends exactly there.
+    # (That the conditioned grid finds a lower basin a plain one misses is tests/test_valley.py's.)
+    _, truth, ds, cfg = _shipped_examples()
+    k, r = truth["tool_stiffness_n_m"], truth["tool_damping_ns_m"]
+    start = cfg.replace({**{f"rock.{n}": truth[n] for n in ("epsilon_pa", "zeta", "sigma_pa", "gamma_mu")},
+                         "rig.rack_pinion_ns_m": truth["rack_pinion_ns_m"], "rig.seal_ns_m": truth["seal_ns_m"],
+                         "rig.tool": "custom", "rig.tool_stiffness_n_m": 1.25 * k, "rig.tool_damping_ns_m": 0.8 * r})
+    factors = ((0.8, 1.0, 1.1), (1.0, 1.25))
+    options = FitOptions(max_iterations=0, reweight_rounds=0, jacobian="auto", step_correction=False,
+                         start_leads_s=(), valley_stiffness_factors=factors[0], valley_damping_factors=factors[1])
+    free = ("epsilon_pa", "tool_stiffness_n_m", "tool_damping_ns_m")
+    result = fit(start, ds, None, free=free, options=options, progress=False)
+    grid = result.to_json_dict()["grid"]
+    assert grid["stage"] == "valley search" and grid["names"] == list(free)
+    points = [(a, b) for a in factors[0] for b in factors[1] if (a, b) != (1.0, 1.0)]
+    np.testing.assert_allclose([v[1:] for v in grid["values"]], [(1.25 * a * k, 0.8 * b * r) for a, b in points],
+                               rtol=1e-12)
+    lowest = int(np.argmin(grid["loss"]))
+    assert points[lowest] == (0.8, 1.25), grid["loss"]
+    assert grid["loss"][lowest] < grid["loss_at_centre"] - options.valley_margin
+    valley = [p for p in result.stopping if p["pass"] == "from the valley search"]
+    assert grid["moved"] and len(valley) == 1 and valley[0]["taken"] and valley[0]["steps"] == 0
+    assert any("found a lower minimum of the k_s-R_d valley" in w for w in result.warnings)
+    end = result.parameters
+    assert (end["tool_stiffness_n_m"].value, end["tool_damping_ns_m"].value) == pytest.approx((k, r), rel=1e-9)
+    assert end["epsilon_pa"].value == pytest.approx(grid["values"][lowest][0], rel=1e-9)  # conditioned or not
+    for est in result.to_json_dict()["parameters"].values():
+        local = [est[key] for key in ("stderr_gauss_newton", "stderr_jackknife", "stderr_valley") if key in est]
+        assert est["stderr"] == pytest.approx(max(local))

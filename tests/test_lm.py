@@ -80,3 +80,29 @@ def test_without_broyden_the_model_is_never_asked_for_a_cheap_jacobian():
     evaluate, calls, _ = _model()
     levenberg_marquardt(evaluate, np.array([1.0, 0.3, 0.0]), **OPTIONS)
     assert calls["cheap"] == 0 and calls["full"] > 1
+
+
+def test_the_damping_follows_nielsens_schedule_and_keeps_its_floor():
+    import jax.numpy as jnp
+
+    from identification.fitting import scale_by_levenberg_marquardt
+
+    opt = scale_by_levenberg_marquardt(initial_damping=1e-3)
+    state = opt.init(jnp.zeros(2))
+    g, h = jnp.array([1.0, 2.0]), jnp.array([[2.0, 0.1], [0.1, 3.0]])
+    damping = []
+    for improved, rho in [(True, None), (False, None), (False, None), (False, None), (True, 1.0), (True, 0.5),
+                          (True, 0.9), (False, None)]:
+        step, state = opt.update(g, state, hessian=h, improved=improved, gain_ratio=rho)
+        damping.append(float(state.damping))
+    d0 = 1e-3 / 3
+    expected = [d0, 2 * d0, 8 * d0, 64 * d0, 64 * d0 / 3, 64 * d0 / 3 * 1.0, 64 * d0 / 3 * (1 - 0.8**3)]
+    expected.append(expected[-1] * 2)  # nu back to 2 after an accepted step
+    np.testing.assert_allclose(damping, expected, rtol=1e-12)
+    # the step is the damped Gauss-Newton one
+    lam = damping[-1]
+    np.testing.assert_allclose(step, -np.linalg.solve(np.asarray(h) + lam * np.diag(np.diag(h)), np.asarray(g)),
+                               rtol=1e-12)
+    for _ in range(40):  # a long run of very good steps: never below the floor
+        _, state = opt.update(g, state, hessian=h, improved=True, gain_ratio=1.0)
+    assert float(state.damping) == pytest.approx(1e-9)

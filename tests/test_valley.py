@@ -54,6 +54,8 @@ def test_the_conditioned_grid_finds_the_lower_basin_that_a_plain_grid_misses():
     # every point is the better of its plain and conditioned evaluations
     for delta, loss in zip(search.deltas, search.losses, strict=True):
         assert loss == pytest.approx(0.5 * float(np.sum(_residuals(delta) ** 2)), rel=1e-12)
+        plain = np.array([delta[0], delta[1], 0.0])
+        assert loss <= 0.5 * float(np.sum(_residuals(plain) ** 2)) + 1e-12
 
 
 def test_no_candidate_within_the_margin_and_inf_where_a_run_failed():
@@ -67,24 +69,27 @@ def test_no_candidate_within_the_margin_and_inf_where_a_run_failed():
     search = valley_search(with_a_failure, _residuals(z_end), _jacobian(z_end), (0, 1), STEPS, margin=1.0)
     assert search.best == -1
     assert search.losses[0] == math.inf and np.isfinite(search.losses[1:]).all()
+    # the failed point is not conditioned on its NaN residuals (they would make every offset NaN)
+    assert search.deltas[0, 2] == 0.0 and np.isfinite(search.deltas).all()
+    # stopped after the plain batch (a time limit): no conditioned points
+    stopped = valley_search(lambda deltas: _residuals(z_end + deltas), _residuals(z_end), _jacobian(z_end), (0, 1),
+                            STEPS, margin=1.0, stop=lambda: True)
+    assert not stopped.conditioned.any() and (stopped.deltas[:, 2] == 0).all()
 
 
 def test_valley_stderr_is_half_the_largest_offset_over_the_points_the_data_do_not_reject():
-    z_end = np.zeros(3)
-    search = valley_search(lambda deltas: _residuals(z_end + deltas), _residuals(z_end), _jacobian(z_end), (0, 1),
-                           STEPS, margin=1.0)
-    # from the global minimum (loss 1), points within 2: FAR's basin out to 50 d^2 <= 2 - (grid offsets)
-    final = np.array([FAR[0], FAR[1], 0.1 * FAR[0] - 0.2 * FAR[1]])
-    se = valley_stderr(search, final, loss_final=1.0, width_loss=2.0)
-    close = np.append(search.losses, search.loss_end) <= 3.0
-    points = np.vstack([search.deltas, np.zeros(3)])[close]
-    assert close.sum() >= 2
-    np.testing.assert_allclose(se, 0.5 * np.max(np.abs(points - final), axis=0))
-    assert np.isnan(valley_stderr(search, final, loss_final=-10.0, width_loss=2.0)).all()  # no point close
+    offsets = np.array([[0.2, -0.1, 0.0], [-0.1, 0.4, 0.05], [0.3, 0.3, 0.3], [0.0, 0.0, -0.02]])
+    losses = np.array([11.5, 12.9, 13.1, np.inf])
+    # within 3 of the final 10.0: the first two; half the largest |offset| per parameter over them
+    np.testing.assert_allclose(valley_stderr(offsets, losses, 10.0, 3.0), [0.1, 0.2, 0.025])
+    np.testing.assert_allclose(valley_stderr(offsets, losses, 10.0, 2.0), [0.1, 0.05, 0.0])
+    np.testing.assert_allclose(valley_stderr(offsets, losses, 10.0, 3.5), [0.15, 0.2, 0.15])
+    assert np.isnan(valley_stderr(offsets, losses, 0.0, 2.0)).all()  # no point close: no bound from the grid
 
 
 @pytest.mark.parametrize("bad", [{"valley_stiffness_factors": (0.9, -1.0)}, {"valley_damping_factors": ("x",)},
-                                 {"valley_margin": -1.0}, {"valley_width_loss": float("nan")}])
+                                 {"valley_margin": -1.0}, {"valley_width_loss": float("nan")},
+                                 {"valley_stiffness_factors": (1.0,), "valley_damping_factors": (1.0, 1)}])
 def test_fit_options_refuse_bad_valley_settings(bad):
     with pytest.raises(ValueError, match="valley"):
         FitOptions(**bad)
