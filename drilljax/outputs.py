@@ -257,9 +257,10 @@ LOCK_NAME = ".drilljax.lock"
 def folder_lock(out_dir):
     """Hold ``out_dir/.drilljax.lock`` while the block runs: one writer per output folder.
 
-    The lock holds its owner's pid from the moment it exists (:func:`_take_lock`). A live
-    owner's lock raises ``OutputBusy`` naming its pid; a stale one is taken over: its pid no
-    longer runs (a killed writer), or it holds no pid at all (0 bytes, text). The folder is
+    The lock holds its owner's pid and start time from the moment it exists (:func:`_take_lock`). A
+    live owner's lock raises ``OutputBusy`` naming its pid; a stale one is taken over: its pid no
+    longer runs (a killed writer), runs a process started at another time (the pid reused), or it
+    holds no pid at all (0 bytes, text). The folder is
     created. Re-entrant within a process. On taking it, a killed writer's temporary files are
     removed.
     """
@@ -292,13 +293,51 @@ def folder_lock(out_dir):
                 out_dir.rmdir()
 
 
-def _lock_pid(lock: Path):
-    """The pid a lock file holds; None if it holds none (0 bytes, text) or is gone."""
+def _process_start(pid: int):
+    """The start time of process ``pid`` in clock ticks since boot (``/proc/PID/stat``, field 22), as text;
+    None where the system does not say (no /proc) or no such process runs. With the pid it names one
+    process for the machine's uptime: a pid the system gave to another process since is not the owner."""
+    try:
+        with open(f"/proc/{int(pid)}/stat", "rb") as fh:
+            stat = fh.read().decode("ascii", "replace")
+    except (OSError, ValueError, OverflowError):
+        return None
+    fields = stat[stat.rfind(")") + 2:].split()  # after the command name, which may hold spaces
+    return fields[19] if len(fields) > 19 and fields[19].isdigit() else None
+
+
+def _owner_text() -> str:
+    """What a lock holds: this process's pid and, where the system gives it, its start time."""
+    start = _process_start(os.getpid())
+    return f"{os.getpid()} {start}" if start else str(os.getpid())
+
+
+def _lock_owner(lock: Path):
+    """(pid, start time or None) that a lock file holds; None if it holds no pid (0 bytes, text) or is gone."""
     try:
         text = lock.read_text(errors="replace").strip()
     except FileNotFoundError:
         return None
-    return int(text) if text.isascii() and text.isdigit() and int(text) > 0 else None
+    parts = text.split(" ")
+    if not (1 <= len(parts) <= 2 and all(p.isascii() and p.isdigit() for p in parts) and int(parts[0]) > 0):
+        return None
+    return int(parts[0]), (parts[1] if len(parts) == 2 else None)
+
+
+def _lock_pid(lock: Path):
+    """The pid a lock file holds; None if it holds none (0 bytes, text) or is gone."""
+    owner = _lock_owner(lock)
+    return None if owner is None else owner[0]
+
+
+def _owner_runs(owner) -> bool:
+    """Whether the lock's owner still runs: its pid does and, where both are known, started when the lock says
+    (a pid reused by another process since does not hold the lock)."""
+    pid, start = owner
+    if not _pid_runs(pid):
+        return False
+    now = _process_start(pid) if start is not None else None
+    return start is None or now is None or now == start
 
 
 def _pid_runs(pid: int) -> bool:
@@ -327,7 +366,7 @@ def _take_lock(lock: Path) -> None:
         try:
             try:
                 with os.fdopen(fd, "w") as fh:
-                    fh.write(str(os.getpid()))
+                    fh.write(_owner_text())
             except OSError as err:  # a full disk: name what could not be written
                 raise OSError(err.errno, f"cannot write the lock {lock.name}: {err.strerror}",
                               str(lock.parent)) from None
@@ -350,28 +389,28 @@ def _take_lock(lock: Path) -> None:
                     pass
                 else:
                     with os.fdopen(lock_fd, "w") as fh:
-                        fh.write(str(os.getpid()))
+                        fh.write(_owner_text())
                     return
         finally:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(tmp)
-        pid = _lock_pid(lock)
-        if pid is not None and _pid_runs(pid):
-            raise OutputBusy(f"{lock.parent}: another drilljax process (pid {pid}) is writing there; wait for "
-                             f"it or choose another --out (if no such process runs, remove {lock})")
-        _remove_stale(lock, pid)
+        owner = _lock_owner(lock)
+        if owner is not None and _owner_runs(owner):
+            raise OutputBusy(f"{lock.parent}: another drilljax process (pid {owner[0]}) is writing there; wait "
+                             f"for it or choose another --out (if no such process runs, remove {lock})")
+        _remove_stale(lock, owner)
     raise OutputBusy(f"{lock.parent}: cannot take the lock {lock}: other processes keep taking it; "
                      f"wait for them or choose another --out")
 
 
-def _remove_stale(lock: Path, pid) -> None:
-    """Remove ``lock``, judged stale while it held ``pid`` (None: no pid), unless it changed since."""
+def _remove_stale(lock: Path, owner) -> None:
+    """Remove ``lock``, judged stale while it held ``owner`` (None: no pid), unless it changed since."""
     aside = lock.with_name(f"{lock.name}.{TEMP_MARK}stale-{os.getpid()}")
     try:
         os.replace(lock, aside)
     except FileNotFoundError:  # another process removed it first
         return
-    if _lock_pid(aside) != pid:  # a fresh lock was taken meanwhile: put it back
+    if _lock_owner(aside) != owner:  # a fresh lock was taken meanwhile: put it back
         with contextlib.suppress(OSError):
             os.link(aside, lock)
     with contextlib.suppress(FileNotFoundError):

@@ -283,8 +283,31 @@ def test_a_lock_that_names_no_running_process_is_taken_over(tmp_path, content):
     lock = out / outputs.LOCK_NAME
     lock.write_text(str(_dead_pid()) if content == "dead" else content)
     with outputs.folder_lock(out):
-        assert lock.read_text() == str(os.getpid())
+        assert lock.read_text().split(" ")[0] == str(os.getpid())
     assert not lock.exists() and list(out.iterdir()) == []
+
+
+def _start_ticks(pid: int) -> str:
+    stat = Path(f"/proc/{pid}/stat").read_text()
+    return stat[stat.rfind(")") + 2:].split()[19]
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc for process start times")
+def test_a_lock_whose_pid_now_runs_another_process_is_taken_over(tmp_path):
+    # The lock of a writer killed long ago names a pid the system has since given to another process: its
+    # start time differs, so the lock is stale. The same pid with its own start time is a live holder.
+    out = tmp_path / "o"
+    out.mkdir()
+    lock = out / outputs.LOCK_NAME
+    parent = os.getppid()
+    lock.write_text(f"{parent} {int(_start_ticks(parent)) + 1}")
+    with outputs.folder_lock(out):
+        assert lock.read_text() == f"{os.getpid()} {_start_ticks(os.getpid())}"
+    assert not lock.exists()
+    lock.write_text(f"{parent} {_start_ticks(parent)}")
+    with pytest.raises(outputs.OutputBusy, match=f"pid {parent}"):
+        with outputs.folder_lock(out):
+            pass
 
 
 def test_a_live_holder_is_named_and_its_lock_kept(tmp_path):
