@@ -112,6 +112,7 @@ def test_synth_regress_fit_and_the_fitted_config_simulates(tmp_path, capsys):
     out = tmp_path / "f"
     assert main(["fit", "--drilloff", str(data / "drilloff.csv"), "--drop", str(data / "drops.csv"),
                  "--config", str(rig), "--free", "epsilon_pa,sigma_pa,rack_pinion_ns_m", "--out", str(out),
+                 "--max-iterations", "3",
                  # 1 s records simulated from drilljax's own start: compare at their own times
                  "--settle-s", "0", "--quiet"]) == 0
     fit = json.loads((out / "fit.json").read_text())

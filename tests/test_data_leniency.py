@@ -302,3 +302,17 @@ def test_an_unreadable_file_is_a_data_error(tmp_path, monkeypatch):
     with pytest.raises(DataError) as info:
         load_drilloff_series(manifest)
     assert info.value.file.name == "test0.csv" and "Permission denied" in str(info.value)
+
+
+@pytest.mark.parametrize("where", ["header", "row"])
+def test_a_byte_that_is_not_utf8_is_refused_with_its_line(tmp_path, where):
+    # A DAQ's Latin-1 export: "°C" in the header, or "µm" in a units cell. The refusal names the line.
+    _plain(tmp_path, _record())
+    path = tmp_path / "test0.csv"
+    lines = path.read_bytes().split(b"\n")
+    at = 0 if where == "header" else 5
+    lines[at] = lines[at] + (b",temp \xb0C" if where == "header" else b"\xb5")
+    path.write_bytes(b"\n".join(lines))
+    with pytest.raises(DataError) as info:
+        load_drilloff_series(_manifest(tmp_path, ["test0.csv"]))
+    assert info.value.line == at + 1 and "0xb" in str(info.value) and "UTF-8" in str(info.value)

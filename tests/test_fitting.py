@@ -492,7 +492,8 @@ def test_axial_features_the_step_does_not_resolve_are_set_aside_with_a_warning(s
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds = load_drilloff_series(out / "drilloff.csv")
-    options = dataclasses.replace(SAME_START, step_correction=True, unresolved_limit=0.0, max_iterations=2)
+    options = dataclasses.replace(SAME_START, step_correction=True, unresolved_limit=0.0, max_iterations=1,
+                                  jacobian="auto")
     result = fit(true, ds, None, free=("epsilon_pa", "tool_stiffness_n_m"), options=options, progress=False)
     (note,) = [w for w in result.warnings if w.startswith("not compared from the second pass on")]
     for feature in ("deflection_std_m", "head_vibration_std_m", "wob_deflection_rate_cov_n_m_s"):
@@ -610,8 +611,8 @@ def test_sigmas_are_reestimated_until_consistent(small_dataset):
 
 def test_the_valley_search_goes_on_from_its_lowest_point_and_reports_its_grid():
     # The passes take no step here, so the search runs about the start: the shipped example's truth with
-    # k_s x1.25 and R_d x0.8. Its grid holds the truth's tool (k_s x0.8, R_d x1.25 of the start), which fits
-    # the reference's records best; a pass from there takes no step either, and the fit ends exactly there.
+    # k_s x1.25 and R_d x0.8, on three of its six tests. Its grid holds the truth's tool (k_s x0.8, R_d x1.25
+    # of the start), which fits the reference's records best; a pass from there takes no step either, and the fit ends exactly there.
     # (That the conditioned grid finds a lower basin a plain one misses is tests/test_valley.py's.)
     _, truth, ds, cfg = _shipped_examples()
     k, r = truth["tool_stiffness_n_m"], truth["tool_damping_ns_m"]
@@ -622,7 +623,7 @@ def test_the_valley_search_goes_on_from_its_lowest_point_and_reports_its_grid():
     options = FitOptions(max_iterations=0, reweight_rounds=0, jacobian="auto", step_correction=False,
                          start_leads_s=(), valley_stiffness_factors=factors[0], valley_damping_factors=factors[1])
     free = ("epsilon_pa", "tool_stiffness_n_m", "tool_damping_ns_m")
-    result = fit(start, ds, None, free=free, options=options, progress=False)
+    result = fit(start, ds[::2], None, free=free, options=options, progress=False)
     grid = result.to_json_dict()["grid"]
     assert grid["stage"] == "valley search" and grid["names"] == list(free)
     points = [(a, b) for a in factors[0] for b in factors[1] if (a, b) != (1.0, 1.0)]

@@ -267,6 +267,22 @@ def _units_row_note(row, line: int, header, names) -> Optional[tuple]:
     return line, note
 
 
+def _not_utf8(path: Path, err: UnicodeDecodeError) -> "DataError":
+    """The refusal of a file that is not UTF-8, naming the first line (and its byte) that is not."""
+    try:
+        with path.open("rb") as handle:
+            for number, raw in enumerate(handle, start=1):
+                try:
+                    raw.decode("utf-8")
+                except UnicodeDecodeError as bad:
+                    return DataError(f"not a UTF-8 text file: byte 0x{raw[bad.start]:02x} at byte {bad.start + 1} of "
+                                     f"the line ({bad.reason}); save it as UTF-8 (or plain ASCII)",
+                                     file=path, line=number)
+    except OSError:
+        pass
+    return DataError(f"not a UTF-8 text file ({err.reason})", file=path)
+
+
 def _sniff(path: Path) -> str:
     """The delimiter of ``path``: the most frequent of , ; and tab on its first content line."""
     try:
@@ -277,7 +293,7 @@ def _sniff(path: Path) -> str:
                     counts = [text.count(d) for d in DELIMITERS]
                     return DELIMITERS[int(np.argmax(counts))] if max(counts) else ","
     except UnicodeDecodeError as err:
-        raise DataError(f"not a UTF-8 text file ({err.reason})", file=path) from None
+        raise _not_utf8(path, err) from None
     except OSError as err:
         raise DataError(f"cannot read the file: {err.strerror or err}", file=path) from None
     return ","
@@ -360,7 +376,7 @@ def read_table(path, columns, *, what: str, referenced_from=None, optional_requi
                 rows.append(row)
                 lines.append(reader.line_num)
     except UnicodeDecodeError as err:
-        raise DataError(f"not a UTF-8 text file ({err.reason})", file=path) from None
+        raise _not_utf8(path, err) from None
     except OSError as err:
         raise DataError(f"cannot read the file: {err.strerror or err}", file=path) from None
     except csv.Error as err:
