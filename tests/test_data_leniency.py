@@ -316,3 +316,18 @@ def test_a_byte_that_is_not_utf8_is_refused_with_its_line(tmp_path, where):
     with pytest.raises(DataError) as info:
         load_drilloff_series(_manifest(tmp_path, ["test0.csv"]))
     assert info.value.line == at + 1 and "0xb" in str(info.value) and "UTF-8" in str(info.value)
+
+
+def test_a_drop_in_milliseconds_is_refused_and_the_same_drop_in_seconds_loads(tmp_path):
+    # A damped fall under the rig's weight (~1 m/s after ~0.1 s), once with time_s in s, once in ms.
+    t = np.arange(400) * 1e-3
+    fall = 1.2 * (t - 0.1 * (1 - np.exp(-t / 0.1)))
+    for name, stamps in (("s", t), ("ms", t * 1e3)):
+        rows = "".join(f"{float(a)!r},{float(x)!r}\n" for a, x in zip(stamps, fall, strict=True))
+        (tmp_path / f"{name}.csv").write_text("time_s,position_m\n" + rows)
+        (tmp_path / f"m_{name}.csv").write_text(f"test_id,file,kind\nS,{name}.csv,string\n")
+    (drop,) = load_drop_tests(tmp_path / "m_s.csv")
+    assert drop.time_s[-1] == pytest.approx(0.399)
+    with pytest.raises(DataError) as info:
+        load_drop_tests(tmp_path / "m_ms.csv")
+    assert info.value.column == "time_s" and "in ms" in str(info.value)

@@ -51,6 +51,11 @@ TIME_UNITS_TURNS_PER_SAMPLE = 0.25
 TIME_UNITS_RECORD_DEPTH_MM = 0.01
 TIME_UNITS_STEP_RATIO = 200.0
 TIME_UNITS_DEPTH_RATIO = 20.0
+# A drop's time_s in ms: under its own weight the lab rig falls at ~0.4-2 m/s (W_top over the rack-pinion
+# and seal resistances), so a fall whose mean speed to 90 % of its span is below DROP_SPEED_MIN_M_S is
+# 1000x too slow; a record that moves less than DROP_SPEED_SPAN_M is left to the other checks.
+DROP_SPEED_MIN_M_S = 0.01
+DROP_SPEED_SPAN_M = 5e-3
 
 DROP_KINDS = ("head", "string")
 
@@ -862,6 +867,14 @@ def load_drop_tests(manifest_path) -> list:
         if np.median(tail) < -DROP_RELEASE_POSITION_TOL_M:
             raise series.error(f"the record ends {np.median(tail):.6g} m from the release, upward: position_m is "
                                "down positive (a drop falls)", len(position) - 1, "position_m")
+        span = float(np.max(position[k:]) - position[k])
+        if span > DROP_SPEED_SPAN_M:
+            j = k + int(np.argmax(position[k:] - position[k] >= 0.9 * span))
+            speed = 0.9 * span / max(float(t[j] - t[k]), 1e-300)
+            if speed < DROP_SPEED_MIN_M_S:
+                raise series.error(f"the drop falls {0.9 * span:.3g} m in {t[j] - t[k]:.4g} s ({speed:.3g} m/s); "
+                                   f"the rig falls under its own weight at ~0.4-2 m/s: is time_s in ms? (time_s is "
+                                   "in s: divide by 1000)", j, "time_s")
         t, position = t[k:], position[k:]
         weight = None if weights is None else float(weights[i])
         drops.append(DropTest(test_id, kinds[i], path, int(table.lines[i]), t, position, weight))
