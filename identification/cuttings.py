@@ -24,7 +24,7 @@ sieve above 1 m, a sieved mass above 1 t: :data:`identification.data.COLUMN_MAX`
 invisible characters in text cells, negative masses or sizes, a sieve listed twice for a
 sample, a sample with no pan row, no sieve above the pan or no mass at all, sizes evidently
 in mm (every sieve below :data:`MESH_MIN_UM`), and, with a samples file, duplicate sample
-ids, negative depth, WOB, ROP, rpm <= 0, WOB evidently in kN or ROP evidently in m/s, and a
+ids, negative depth, WOB, ROP, rpm outside 1-3000 rev/min (:data:`RPM_RANGE`), WOB evidently in kN or ROP evidently in m/s, and a
 sieved sample missing from the samples file. Extra columns are ignored with one warning
 (:class:`CuttingsWarning`) naming them and the closest known column; a d′ more than
 :data:`RR_EXTRAPOLATION_FACTOR` times outside a sample's sieves is warned of as well. The four figures are
@@ -82,6 +82,9 @@ MESH_MIN_UM = 20.0
 WOB_MIN_N = 100.0
 # 1 cm/h is below any drilling ROP; a whole column below it is evidently in m/s.
 ROP_MIN_M_H = 0.01
+# A rotary drill turns at 1-3000 rev/min (field strings 30-250, lab rigs up to ~600); outside, ROP_n =
+# ROP*100/rpm is no normalisation but an overflow (rpm 1e-300 gave ROP_n 8.9e302 m/h).
+RPM_RANGE = (1.0, 3000.0)
 RR_RETAINED_AT_DPRIME = math.exp(-1.0)  # 36.79 %: R(d') = 1/e
 # A d' more than this factor beyond the sample's coarsest sieve, or below its finest, is the
 # Rosin-Rammler line extrapolated far outside the data (999999 g on one sieve gave 1.3 km): warned.
@@ -212,6 +215,12 @@ def load_samples(path, sample_ids=None) -> pd.DataFrame:
         i = int(np.argmax(data["wob_n"]))
         raise table.error(f"every WOB is below {WOB_MIN_N:g} N (largest {data['wob_n'][i]:g}): this looks "
                           "like kN; WOB is in N (45 kN = 45000)", i, "wob_n")
+    if "rpm" in data:
+        outside = np.flatnonzero((data["rpm"] < RPM_RANGE[0]) | (data["rpm"] > RPM_RANGE[1]))
+        if outside.size:
+            i = int(outside[0])
+            raise table.error(f"rpm {data['rpm'][i]:.6g} is outside {RPM_RANGE[0]:g}-{RPM_RANGE[1]:g} rev/min, "
+                              "where a rotary drill turns (rpm is in rev/min: 10 rad/s = 95.5 rpm)", i, "rpm")
     if "rop_m_h" in data and 0 < data["rop_m_h"].max() < ROP_MIN_M_H:
         i = int(np.argmax(data["rop_m_h"]))
         raise table.error(f"every ROP is below {ROP_MIN_M_H:g} m/h (largest {data['rop_m_h'][i]:g}): this "

@@ -219,6 +219,8 @@ SAMPLE_REFUSALS = [
     ("non-numeric", "sample_id,wob_n\nA,50000\nB,heavy\n", 3, "wob_n"),
     ("negative depth", "sample_id,depth_m\nA,-3\nB,4\n", 2, "depth_m"),
     ("zero rpm", "sample_id,rop_m_h,rpm\nA,10,100\nB,12,0\n", 3, "rpm"),
+    ("tiny rpm", "sample_id,rop_m_h,rpm\nA,10,1e-300\nB,12,90\n", 2, "rpm"),  # ROP_n overflowed to 8.9e302
+    ("rpm beyond any drill", "sample_id,rop_m_h,rpm\nA,10,100\nB,12,5000\n", 3, "rpm"),
     ("wob in kN", "sample_id,wob_n\nA,45\nB,60\n", 3, "wob_n"),
     ("rop in m/s", "sample_id,rop_m_h\nA,0.002\nB,0.003\n", 3, "rop_m_h"),
     ("duplicate column", "sample_id,wob_n,wob_n\nA,1,1\n", 1, "wob_n"),
