@@ -459,11 +459,24 @@ def output_set(out_dir, *, command: str | None = None, force: bool | None = None
             stale = ()
             if command is not None:
                 names = [p.name for p in tmp.iterdir() if p.name != SET_MARKER]
+                _refuse_foreign(out_dir, names, previous, command, force)
                 write_text(tmp / SET_MARKER, _marker_text(command, names))
                 stale = [n for n in (previous or {}).get("files", ()) if n not in names]
             _commit(tmp, out_dir, stale)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _refuse_foreign(out_dir: Path, names, previous, command: str, force: bool) -> None:
+    """Refuse (:class:`OutputClash`) to replace a file that no labelled set in ``out_dir`` wrote (the user's
+    own ``summary.json``, say), unless ``force``: nothing of the set is written then."""
+    ours = set((previous or {}).get("files", ()))
+    foreign = [n for n in names if n not in ours and os.path.lexists(out_dir / n) and not (out_dir / n).is_dir()]
+    if foreign and not force:
+        raise OutputClash(f"{out_dir} holds {', '.join(foreign)}, which no drilljax output set there wrote (none is "
+                          f"named in its {SET_MARKER}); `drilljax {command}` would replace "
+                          f"{'them' if len(foreign) > 1 else 'it'}: move {'them' if len(foreign) > 1 else 'it'} "
+                          "away, choose another --out, or give --force. Nothing was written")
 
 
 def _in_the_way(item: Path, target: Path):

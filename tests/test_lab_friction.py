@@ -416,3 +416,22 @@ def test_map_axes_get_the_same_did_you_mean_as_set(tmp_path, capsys):
     assert main(["simulate", str(config), "--set", "operation.wob_n=1500", "--out", str(tmp_path / "s")]) == 2
     assert "uses operation.applied_weight_n" in capsys.readouterr().err  # as --set names it
     assert not (tmp_path / "m").exists() and not (tmp_path / "s").exists()
+
+
+def test_a_users_own_file_that_a_set_would_replace_is_refused_unless_forced(tmp_path, capsys):
+    # The user's own tests.csv in --out, written by no drilljax set there: a regress would have replaced it.
+    summary = tmp_path / "summary.csv"
+    summary.write_text(SUMMARY)
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "tests.csv").write_text("my own notes\n")
+    regress = ["regress", str(summary), "--config", str(EXAMPLES / "rig.toml"), "--out", str(out), "--quiet"]
+    assert main(regress) == 2
+    err = capsys.readouterr().err
+    assert "tests.csv, which no drilljax output set there wrote" in err and "--force" in err, err
+    assert sorted(p.name for p in out.iterdir()) == ["tests.csv"]
+    assert (out / "tests.csv").read_text() == "my own notes\n"
+    assert main(regress) == 2  # still there: refused again, not taken for the set's own
+    assert main(regress + ["--force"]) == 0
+    assert (out / "tests.csv").read_text().startswith("test_id")
+    assert main(regress) == 0  # now the set's own: rewritten without --force
