@@ -664,8 +664,12 @@ def test_a_run_too_large_for_the_memory_is_refused_before_compute():
         load_config({"preset": "table4.1-sim2"}, overrides={"numerics.duration_s": 1e6, "numerics.save_every": 1})
 
 
-@pytest.mark.parametrize("key, value", [("operation.flow_gpm", 5000.0), ("operation.bhp_psi", 1e6)])
+@pytest.mark.parametrize("key, value", [("operation.flow_gpm", 5000.0), ("operation.bhp_psi", 1e6),
+                                        ("hydraulics.pump_off_rate_per_gpm", 1e308),
+                                        ("hydraulics.bhp_constant_n", -1e308)])
 def test_hydraulic_fits_far_outside_the_rig_are_refused(key, value):
-    # flow 5000 gpm overflowed exp(0.339 Q) and failed after 24 s; bhp 1e6 psi drilled at -3.4e6 m/s
-    with pytest.raises(ConfigError, match="hydraulic force"):
+    # flow 5000 gpm overflowed exp(0.339 Q) and failed after 24 s; bhp 1e6 psi drilled at -3.4e6 m/s; a
+    # [hydraulics] coefficient at 1e308 was blamed on operation.flow_gpm: the refusal names the key set
+    with pytest.raises(ConfigError, match="hydraulic force") as info:
         load_config({"preset": "lab-single-strong"}, overrides={key: value})
+    assert f"(from override {key})" in str(info.value), str(info.value)

@@ -489,12 +489,21 @@ def _cross_checks(variant, values, origins, explicit, ctx):
                  + values["hydraulics.bhp_linear_n_per_psi"] * p_bhp + values["hydraulics.bhp_constant_n"])
         limit = 10.0 * max(values["operation.applied_weight_n"], values["rig.weight_top_n"])
         if not abs(f_p + f_bhp) <= limit:
+            # Name the keys of the largest term: a coefficient set in [hydraulics] as well as the operation.
+            terms = {"F_p": (f_p, ("hydraulics.pump_off_force_n", "hydraulics.pump_off_rate_per_gpm",
+                                   "operation.flow_gpm")),
+                     "F_bhp's quadratic term": (values["hydraulics.bhp_quadratic_n_per_psi2"] * (p_bhp * p_bhp),
+                                                ("hydraulics.bhp_quadratic_n_per_psi2", "operation.bhp_psi")),
+                     "F_bhp's linear term": (values["hydraulics.bhp_linear_n_per_psi"] * p_bhp,
+                                             ("hydraulics.bhp_linear_n_per_psi", "operation.bhp_psi")),
+                     "F_bhp's constant": (values["hydraulics.bhp_constant_n"], ("hydraulics.bhp_constant_n",))}
+            name, (term, keys) = max(terms.items(), key=lambda kv: abs(kv[1][0]) if kv[1][0] == kv[1][0] else math.inf)
             raise ctx.error(
-                f"operation.flow_gpm = {_fmt(values['operation.flow_gpm'])} gpm and operation.bhp_psi = "
-                f"{_fmt(p_bhp)} psi give a hydraulic force F_p + F_bhp = {f_p + f_bhp:.3g} N, over ten times "
-                f"the applied weight ({limit / 10:.6g} N): the [hydraulics] fits (Fig. 5.10: F_p grows as "
-                f"exp({_fmt(values['hydraulics.pump_off_rate_per_gpm'])} Q)) do not hold there; the thesis's "
-                f"rig runs at 0-30 gpm and 0-150 psi")
+                f"the hydraulic force F_p + F_bhp = {f_p + f_bhp:.3g} N is over ten times the applied weight "
+                f"({limit / 10:.6g} N); its largest part, {name} = {term:.3g} N, comes from "
+                + ", ".join(f"{k} = {_fmt(values[k])}{origins[k].suffix()}" for k in keys)
+                + ": the [hydraulics] fits (Fig. 5.10: F_p grows as exp(0.339 Q)) do not hold there; the "
+                "thesis's rig runs at 0-30 gpm and 0-150 psi")
 
     if variant == 2 and values["operation.applied_weight_n"] < values["rig.weight_bottom_n"]:
         raise ctx.error(
