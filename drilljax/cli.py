@@ -8,7 +8,9 @@ and writes nothing.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
+import os
 import signal
 import sys
 import time
@@ -334,6 +336,7 @@ def main(argv=None) -> int:
 
     from drilljax.outputs import OutputBusy, clash_reason, command_scope, unwritable_reason
 
+    as_program = argv is None  # the drilljax command itself, not a call from Python
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     argv = [a for a in argv if a != "--debug"]
@@ -361,7 +364,10 @@ def main(argv=None) -> int:
         terminated = isinstance(err, Terminated)
         print(f"drilljax {args.command}: {'terminated' if terminated else 'interrupted'}; finished files are whole, "
               f"unfinished ones were not written", file=sys.stderr)
-        return (128 + err.signum) if terminated else EXIT_INTERRUPTED
+        code = (128 + err.signum) if terminated else EXIT_INTERRUPTED
+        if as_program:
+            _exit_now(code)
+        return code
     except OSError as err:  # a full disk, a folder that vanished: the environment, not the input
         if debug:
             raise
@@ -378,6 +384,16 @@ def main(argv=None) -> int:
         warnings.showwarning = shown
         for signum, handler in (previous_term or {}).items():
             signal.signal(signum, handler)
+
+
+def _exit_now(code: int) -> None:
+    """End the process at once with ``code``, the output sets and locks already cleaned up. Why not return:
+    a signal during a compile leaves XLA's threads running, and the interpreter's finalisation then
+    segfaulted (exit 139 after "terminated", a SIGTERM 3.5 s into `drilljax simulate`)."""
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
 
 
 class Terminated(KeyboardInterrupt):

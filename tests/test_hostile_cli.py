@@ -385,3 +385,19 @@ def test_sigterm_exits_143_and_sigint_130_writing_nothing(tmp_path, capsys, monk
         signal.signal(signal.SIGINT, previous)
     assert exit_code == code and f"drilljax simulate: {word};" in err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("after_s", [3.5, 5.0])
+def test_sigterm_during_the_compile_or_the_run_exits_143_without_a_segfault(tmp_path, after_s):
+    # "terminated" was printed and the process then died of SIGSEGV (exit 139) in the interpreter's
+    # finalisation while XLA's threads still ran: 5 of 9 runs signalled in their first seconds.
+    out = tmp_path / "o"
+    proc = subprocess.Popen([sys.executable, "-m", "drilljax", "simulate", "examples/lab_single_strong.toml",
+                             "--set", "numerics.duration_s=60", "--out", str(out), "--quiet"],
+                            cwd=Path(__file__).resolve().parents[1], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    time.sleep(after_s)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert not out.exists() or not any(out.iterdir())
