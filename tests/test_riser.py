@@ -279,6 +279,9 @@ def test_cli_end_to_end(tmp_path, capsys):
             assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["omega_n1_rad_s"] == pytest.approx(float(linear_modes(P, N).omega_lateral_rad_s[0]))
+    # 10 s is a fraction of ω_n1's period: its free response's FFT is no cross-check, and the run says so
+    assert "no cross-check below 5 periods" in summary["warning"]
+    assert "drilljax riser: warning: the free response spans" in capsys.readouterr().err
     assert summary["depth_m"] == 414.0 and summary["max_lateral_displacement_m"] > 0.05
     assert summary["max_normal_stress_pa"] > summary["mean_axial_stress_pa"] > 0
     assert len(summary["max_lateral_displacement_by_depth"]) == N

@@ -52,6 +52,10 @@ def spectrum(t: np.ndarray, signal: np.ndarray, pad: int = 16):
     return 2 * np.pi * np.fft.rfftfreq(nfft, dt), amp
 
 
+# The free response's FFT peak cross-checks ω_n1 only over several periods (its bins are 2 pi / T apart).
+FREE_RESPONSE_MIN_PERIODS = 5
+
+
 def peak_frequency(t: np.ndarray, signal: np.ndarray) -> float:
     """ω of the spectrum's highest peak, refined by a parabola through its three bins [rad/s]."""
     omega, amp = spectrum(t, signal)
@@ -162,6 +166,16 @@ def simulate_riser(config, *, progress: bool = False) -> dict:
     }
     if not math.isfinite(omega_n1):
         summary["warning"] = "the static state is buckled (a lateral eigenvalue is negative): no ω_n1"
+    elif config.free_response and omega_fft is not None:
+        periods = settings.duration_s * omega_n1 / (2 * np.pi)
+        if periods < FREE_RESPONSE_MIN_PERIODS:
+            # The FFT's bins are 2 pi / T apart: below a few periods its peak is set by the window, not ω_n1.
+            summary["warning"] = (
+                f"the free response spans {periods:.2g} periods of ω_n1 = {omega_n1:.4g} rad/s (numerics.duration_s "
+                f"= {settings.duration_s:g} s): its FFT peak ({omega_fft:.4g} rad/s, bins "
+                f"{2 * np.pi / settings.duration_s:.3g} rad/s apart) is no cross-check below "
+                f"{FREE_RESPONSE_MIN_PERIODS} periods; give numerics.duration_s >= "
+                f"{FREE_RESPONSE_MIN_PERIODS * 2 * np.pi / omega_n1:.0f} s")
     out["summary"] = summary
     return out
 
@@ -208,4 +222,8 @@ def run_riser(config, out_dir, *, quiet: bool = False, title: str = "") -> dict:
     """Simulate, then write every output into out_dir (nothing is written if the run fails)."""
     result = simulate_riser(config, progress=not quiet)
     write_outputs(result, Path(out_dir), title or (str(config.source) if config.source else "riser"))
+    if result["summary"].get("warning"):
+        import warnings
+
+        warnings.warn(result["summary"]["warning"], RuntimeWarning, stacklevel=2)
     return result["summary"]
