@@ -21,7 +21,7 @@ from drilljax._bit_rock import (  # noqa: E402
     static_lines,
     steady_depth_of_cut,
 )
-from drilljax._drops import simulate_drop  # noqa: E402
+from drilljax._drops import DROP_KINDS, simulate_drop  # noqa: E402
 from drilljax._history import History, history_from_path  # noqa: E402
 from drilljax._lab_rig import LabRigState, friction_band_dt_limit_s  # noqa: E402
 from drilljax._lab_rig import steady_state as lab_steady_state  # noqa: E402
@@ -52,6 +52,7 @@ __all__ = [
     "simulate_batch",
     "batch_params",
     "simulate_drop",
+    "DROP_KINDS",
     "stability_map",
     "map_grid",
     "trajectory_frame",

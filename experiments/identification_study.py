@@ -461,7 +461,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     size = dict(QUICK if args.quick else FULL)
     if size["fit_options"] == "quick":
-        size["fit_options"] = FitOptions(max_iterations=1, start="steady", settle_s=0.0)
+        # one valley point: the stage runs, at CI cost (the full grid's 58 runs per test took 33 s there)
+        size["fit_options"] = FitOptions(max_iterations=1, start="steady", settle_s=0.0,
+                                         valley_stiffness_factors=(1.0, 1.1), valley_damping_factors=(1.0,))
     tools = args.tools.split(",") if args.tools else (["double-strong"] if args.quick else list(TOOLS))
     unknown = [t for t in tools if t not in TOOLS]
     if unknown:

@@ -24,9 +24,9 @@ sieve above 1 m, a sieved mass above 1 t: :data:`identification.data.COLUMN_MAX`
 invisible characters in text cells, negative masses or sizes, a sieve listed twice for a
 sample, a sample with no pan row, no sieve above the pan or no mass at all, sizes evidently
 in mm (every sieve below :data:`MESH_MIN_UM`), and, with a samples file, duplicate sample
-ids, negative depth, WOB, ROP, rpm outside 1-3000 rev/min (:data:`RPM_RANGE`), WOB evidently in kN or ROP evidently in m/s, and a
-sieved sample missing from the samples file. Extra columns are ignored with one warning
-(:class:`CuttingsWarning`) naming them and the closest known column; a d′ more than
+ids, negative depth, WOB, ROP, rpm outside 1-3000 rev/min (:data:`RPM_RANGE`), WOB evidently in
+kN or ROP evidently in m/s, and a sieved sample missing from the samples file. Extra columns are
+ignored with one warning (:class:`CuttingsWarning`) naming them and the closest known column; a d′ more than
 :data:`RR_EXTRAPOLATION_FACTOR` times outside a sample's sieves is warned of as well. The four figures are
 in :mod:`identification.cuttings_plots`; the command (``drilljax cuttings``,
 :func:`identification.run_cuttings`) in ``identification/_cuttings_command.py``.

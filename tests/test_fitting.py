@@ -612,7 +612,8 @@ def test_sigmas_are_reestimated_until_consistent(small_dataset):
 def test_the_valley_search_goes_on_from_its_lowest_point_and_reports_its_grid():
     # The passes take no step here, so the search runs about the start: the shipped example's truth with
     # k_s x1.25 and R_d x0.8, on three of its six tests. Its grid holds the truth's tool (k_s x0.8, R_d x1.25
-    # of the start), which fits the reference's records best; a pass from there takes no step either, and the fit ends exactly there.
+    # of the start), which fits the reference's records best; a pass from there takes no step either, and the
+    # fit ends exactly there.
     # (That the conditioned grid finds a lower basin a plain one misses is tests/test_valley.py's.)
     _, truth, ds, cfg = _shipped_examples()
     k, r = truth["tool_stiffness_n_m"], truth["tool_damping_ns_m"]

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
-TWO_PI = 2.0 * math.pi
+from identification.estimators import TWO_PI
 
 
 def _array(x):

@@ -12,12 +12,13 @@ from typing import Optional, Union
 import numpy as np
 import pandas as pd
 
-from drilljax import TOOLS
+from drilljax import DROP_KINDS, TOOLS
 from drilljax.outputs import write_csv
 from identification import estimators
 from identification.data._calibration import TorqueCalibration
 from identification.data._files import DataError, DataWarning, Table, _choices, _ids, _nonnegative, read_table
 from identification.data._steady import MIN_SAMPLES, SteadyDetection, steady_state_check
+from identification.estimators import TWO_PI
 
 # ---------------------------------------------------------------- thresholds (SI)
 TIME_STEP_REL_TOL = 0.10
@@ -57,7 +58,6 @@ TIME_UNITS_DEPTH_RATIO = 20.0
 DROP_SPEED_MIN_M_S = 0.01
 DROP_SPEED_SPAN_M = 5e-3
 
-DROP_KINDS = ("head", "string")
 
 # Column sets: (required, optional).
 SUMMARY_COLUMNS = (
@@ -78,7 +78,6 @@ SERIES_COLUMNS = (
 DROP_MANIFEST_COLUMNS = (("test_id", "file", "kind"), ("weight_n",))
 DROP_SERIES_COLUMNS = (("time_s", "position_m"), ())
 
-TWO_PI = 2.0 * math.pi
 
 
 class SteadyStateWarning(UserWarning):

@@ -13,8 +13,8 @@ from typing import Optional
 import numpy as np
 
 from identification import estimators
+from identification.estimators import TWO_PI
 
-TWO_PI = 2.0 * math.pi
 MIN_SAMPLES = 10  # the fewest samples a window or block may hold (identification.data uses it too)
 
 
