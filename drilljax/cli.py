@@ -138,17 +138,38 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _positive_count(text: str) -> int:
+    """A whole number >= 1 (``--modes``)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is below 1")
+    return value
+
+
 def _cmd_riser(args) -> int:
     """``drilljax riser``: the marine riser of Appendix C (SPEC §8)."""
     from drilljax.config import ConfigError
     from drilljax.outputs import OutputBusy
-    from drilljax.riser import RiserError, load_riser_config, run_riser
+    from drilljax.riser import RiserError, load_riser_config, run_riser, run_riser_modes
 
     try:
         config = load_riser_config(args.config, overrides=args.set)
     except ConfigError as err:
         print(f"drilljax riser: {err}", file=sys.stderr)
         return EXIT_USAGE
+    if args.modes is not None:  # the linearisation only: no time integration
+        try:
+            summary = run_riser_modes(config, Path(args.out), count=args.modes)
+        except OutputBusy as err:
+            print(f"drilljax riser: {err}\nNothing was written.", file=sys.stderr)
+            return EXIT_USAGE
+        print(f"wrote {args.out}/modes.csv, mode_shapes.csv, summary.json, modes.png")
+        if not args.quiet:
+            _print_summary(summary)
+        return 0
     try:
         summary = run_riser(config, Path(args.out), quiet=args.quiet)
     except OutputBusy as err:  # a busy folder, or another command's set: the input's to change
@@ -293,6 +314,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_config_argument(p, "riser TOML configuration (SPEC §8; kind = \"riser\")")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a config key (repeatable), e.g. --set riser.top_tension_factor=1.6")
+    p.add_argument("--modes", type=_positive_count, nargs="?", const=5, default=None, metavar="N",
+                   help="only the first N (default 5) natural frequencies and lateral mode shapes of the "
+                        "linearisation about the static state, in seconds for any riser.segments: modes.csv, "
+                        "mode_shapes.csv, summary.json, modes.png (no time integration)")
     add_output_arguments(p, "riser")
     p.set_defaults(func=_cmd_riser)
     try:

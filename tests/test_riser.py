@@ -369,3 +369,44 @@ def test_sigterm_stops_a_riser_run_between_chunks(tmp_path):
     assert rc == 143, log.read_text()
     assert time.monotonic() - sent < 10  # ~2 s on two loaded cores
     assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+
+
+def test_modes_without_a_time_integration_match_an_independent_generalised_eigensolver(tmp_path, capsys):
+    # drilljax riser --modes: the linearisation only. The frequencies are linear_modes'; the shapes are
+    # checked against scipy's generalised symmetric eigensolver on the same K and M (lateral block).
+    import pandas as pd
+    from scipy.linalg import eigh
+
+    from drilljax.riser._model import mass_diagonal, stiffness_matrix
+
+    n = 6
+    config = tmp_path / "riser.toml"
+    config.write_text(f'kind = "riser"\npreset = "appendix-c-table1"\n[riser]\nsegments = {n}\n')
+    out = tmp_path / "modes"
+    assert main(["riser", str(config), "--modes", "3", "--out", str(out), "--quiet"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == [".drilljax-set", "mode_shapes.csv", "modes.csv", "modes.png",
+                                                    "summary.json"]  # no time series: nothing integrated
+    cfg = load_riser_config(config)
+    p = cfg.params
+    modes = pd.read_csv(out / "modes.csv")
+    exact = linear_modes(p, n)
+    lateral, axial = modes[modes.kind == "lateral"], modes[modes.kind == "axial"]
+    # (the CSV holds 10 significant digits)
+    np.testing.assert_allclose(lateral.omega_rad_s, np.asarray(exact.omega_lateral_rad_s[:3]), rtol=1e-9)
+    np.testing.assert_allclose(axial.omega_rad_s, np.asarray(exact.omega_axial_rad_s[:3]), rtol=1e-9)
+    np.testing.assert_allclose(lateral.period_s * lateral.omega_rad_s, 2 * np.pi, rtol=1e-9)
+    k = np.asarray(stiffness_matrix(p, n))[n:, n:]
+    m = np.diag(np.asarray(mass_diagonal(p, n))[n:])
+    lam, vectors = eigh(k, m)
+    np.testing.assert_allclose(np.sqrt(lam[:3]), lateral.omega_rad_s, rtol=1e-9)
+    shapes = pd.read_csv(out / "mode_shapes.csv")
+    np.testing.assert_allclose(shapes.depth_m, (np.arange(n) + 0.5) * p.water_depth_m / n)
+    for j in range(3):
+        y = vectors[:n, j] / vectors[np.argmax(np.abs(vectors[:n, j])), j]
+        np.testing.assert_allclose(shapes[f"mode_{j + 1}"], y, atol=1e-9)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["omega_n1_rad_s"] == pytest.approx(float(exact.omega_lateral_rad_s[0]), rel=1e-12)
+    assert summary["segments"] == n and summary["modes"] == 3
+    with pytest.raises(SystemExit) as exit_:
+        main(["riser", str(config), "--modes", "0", "--out", str(tmp_path / "x")])
+    assert exit_.value.code == 2 and "--modes" in capsys.readouterr().err and not (tmp_path / "x").exists()

@@ -11,7 +11,7 @@ are in ``drilljax.riser._model``'s docstring.
 
 from drilljax.riser._config import PRESETS, RiserConfig, load_riser_config
 from drilljax.riser._model import RiserParams, derive, lateral_at, linear_modes, static_state, stresses_at
-from drilljax.riser._run import RiserError, run_riser, simulate_riser
+from drilljax.riser._run import RiserError, riser_modes, run_riser, run_riser_modes, simulate_riser
 from drilljax.riser._solve import SolverSettings, solve, solve_in_chunks, total_energy
 
 __all__ = [
@@ -24,7 +24,9 @@ __all__ = [
     "lateral_at",
     "linear_modes",
     "load_riser_config",
+    "riser_modes",
     "run_riser",
+    "run_riser_modes",
     "simulate_riser",
     "solve",
     "solve_in_chunks",

@@ -241,6 +241,21 @@ def linear_modes(p: RiserParams, n: int) -> Modes:
     return Modes(root(lam_y), root(lam_x), lam_y[0])
 
 
+@functools.partial(jax.jit, static_argnums=1)
+def lateral_mode_shapes(p: RiserParams, n: int):
+    """The lateral modes of K v = ω² M v about the static state: (ω [rad/s], ascending, shape (2n,), NaN
+    where the eigenvalue is < 0; y_G of every segment in each mode, shape (2n, n), each scaled to a largest
+    |y_G| of 1, that value positive). The vectors are M^-1/2 u of the symmetric problem's u, as ω is
+    :func:`linear_modes`'."""
+    k = stiffness_matrix(p, n)[n:, n:]
+    s = 1 / jnp.sqrt(mass_diagonal(p, n)[n:])
+    lam, u = jnp.linalg.eigh(k * s[:, None] * s[None, :])
+    y = (s[:, None] * u)[:n].T  # (modes, segments)
+    peak = jnp.take_along_axis(y, jnp.argmax(jnp.abs(y), axis=1)[:, None], axis=1)
+    omega = jnp.where(lam > 0, jnp.sqrt(jnp.where(lam > 0, lam, 1.0)), jnp.nan)
+    return omega, y / peak
+
+
 def rayleigh_coefficients(p: RiserParams, n: int):
     """(a, b) of C = a M + b K with the ratio p.damping_ratio at ω_n1 and at the first axial mode."""
     modes = linear_modes(p, n)

@@ -124,3 +124,22 @@ def figures(result: dict, title: str = "") -> dict:
 
 def close(fig):
     plt.close(fig)
+
+
+def mode_shapes_figure(result: dict, title: str = ""):
+    """The lateral mode shapes against depth (``drilljax riser --modes``)."""
+    shapes, modes = result["shapes"], result["modes"]
+    lateral = modes[modes["kind"] == "lateral"]
+    fig, ax = plt.subplots(figsize=(6.5, 7), constrained_layout=True)
+    for k, row in enumerate(lateral.itertuples()):
+        ax.plot(shapes[f"mode_{k + 1}"], shapes["depth_m"], marker="o", ms=2.5, lw=1.2,
+                label=f"mode {row.mode}: ω = {row.omega_rad_s:.4g} rad/s (T = {row.period_s:.4g} s)")
+    ax.axvline(0, color="k", lw=0.6)
+    ax.invert_yaxis()
+    ax.set_xlabel("lateral displacement y_G (scaled to a largest |y_G| of 1) [-]")
+    ax.set_ylabel("depth along the riser [m]")
+    n = result["summary"]["segments"]
+    ax.set_title(f"{title}\nlateral modes of the linearisation about the static state ({n} segments)", fontsize=10)
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=2)
+    ax.grid(alpha=0.3)
+    return fig

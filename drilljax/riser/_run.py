@@ -10,7 +10,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from drilljax.riser._model import RiserParams, derive, lateral_at, linear_modes, static_state, stresses_at
+from drilljax.riser._model import (
+    RiserParams,
+    derive,
+    lateral_at,
+    lateral_mode_shapes,
+    linear_modes,
+    static_state,
+    stresses_at,
+)
 from drilljax.riser._solve import solve_in_chunks
 
 FREE_AMPLITUDE_M = 0.5
@@ -222,6 +230,54 @@ def run_riser(config, out_dir, *, quiet: bool = False, title: str = "") -> dict:
     """Simulate, then write every output into out_dir (nothing is written if the run fails)."""
     result = simulate_riser(config, progress=not quiet)
     write_outputs(result, Path(out_dir), title or (str(config.source) if config.source else "riser"))
+    if result["summary"].get("warning"):
+        import warnings
+
+        warnings.warn(result["summary"]["warning"], RuntimeWarning, stacklevel=2)
+    return result["summary"]
+
+
+def riser_modes(config, count: int = 5) -> dict:
+    """The first ``count`` lateral and axial natural frequencies of the model linearised about its static
+    state, and the lateral mode shapes, without a time integration (``drilljax riser --modes``): a dict of
+    ``modes`` (a DataFrame: mode, kind, omega_rad_s, frequency_hz, period_s), ``shapes`` (a DataFrame:
+    depth_m and y_G of each lateral mode, scaled to a largest |y_G| of 1) and ``summary``."""
+    import pandas as pd
+
+    p, n = config.params, config.segments
+    started = time.perf_counter()
+    omega_y, shapes = (np.asarray(a) for a in lateral_mode_shapes(p, n))
+    omega_x = np.asarray(linear_modes(p, n).omega_axial_rad_s)
+    wall = time.perf_counter() - started
+    count = int(min(count, n))
+    rows = [{"mode": k + 1, "kind": kind, "omega_rad_s": float(w),
+             "frequency_hz": float(w) / (2 * np.pi), "period_s": 2 * np.pi / float(w) if w > 0 else None}
+            for kind, omegas in (("lateral", omega_y), ("axial", omega_x)) for k, w in enumerate(omegas[:count])]
+    centres = (np.arange(n) + 0.5) * p.water_depth_m / n
+    frame = pd.DataFrame({"depth_m": centres, **{f"mode_{k + 1}": shapes[k] for k in range(count)}})
+    finite = np.isfinite(omega_y[:count])
+    summary = {"omega_n1_rad_s": float(omega_y[0]) if finite[0] else None,
+               "omega_n2_rad_s": float(omega_y[1]) if count > 1 and finite[1] else None,
+               "omega_axial1_rad_s": float(omega_x[0]), "segments": n, "modes": count,
+               "top_tension_factor": float(p.top_tension_factor), "modes_wall_s": wall}
+    if not finite[0]:
+        summary["warning"] = "the static state is buckled (a lateral eigenvalue is negative): no ω_n1"
+    return {"modes": pd.DataFrame(rows), "shapes": frame, "summary": summary}
+
+
+def run_riser_modes(config, out_dir, *, count: int = 5, title: str = "") -> dict:
+    """:func:`riser_modes`, written as a set: modes.csv, mode_shapes.csv, summary.json and modes.png."""
+    from drilljax import outputs
+    from drilljax.riser import _plots
+
+    result = riser_modes(config, count)
+    fig = _plots.mode_shapes_figure(result, title or (str(config.source) if config.source else "riser"))
+    with outputs.output_set(Path(out_dir)) as tmp:
+        outputs.write_csv(tmp / "modes.csv", result["modes"])
+        outputs.write_csv(tmp / "mode_shapes.csv", result["shapes"])
+        outputs.write_json(tmp / "summary.json", result["summary"])
+        outputs.save_figure(tmp / "modes.png", fig)
+    _plots.close(fig)
     if result["summary"].get("warning"):
         import warnings
 
