@@ -410,3 +410,25 @@ def test_modes_without_a_time_integration_match_an_independent_generalised_eigen
     with pytest.raises(SystemExit) as exit_:
         main(["riser", str(config), "--modes", "0", "--out", str(tmp_path / "x")])
     assert exit_.value.code == 2 and "--modes" in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
+def test_the_continuous_beam_reference_and_the_lumped_models_limit(tmp_path):
+    # experiments/riser_convergence.py's Galerkin beam: with a negligible EI and no end springs it is the
+    # tensioned string, whose first frequency under T(x) = T_top - w x is a Bessel root (an independent
+    # oracle); with the riser's EI, the lumped model at 160 segments sits below it by its shear springs'
+    # compliance under the tension, -1/2 mean(T)/(kappa G A), to 0.02 percentage points.
+    from experiments import riser_convergence as rc
+
+    string = P._replace(youngs_modulus_pa=1e-3, joint_stiffness_nm_rad=0.0)
+    exact = tensioned_beam_omega1(string)
+    errors = [rc.beam_frequencies(string, e)[0] / exact - 1 for e in (800, 1600)]
+    assert abs(errors[1]) < 1e-6 and errors[0] / errors[1] == pytest.approx(4.0, rel=0.05)  # second order (T at
+    # each element's mid-point)
+    for k_tension in (1.1, 1.6):
+        p = P._replace(top_tension_factor=k_tension)
+        beam = rc.beam_frequencies(p, 400)[0]
+        lumped = float(linear_modes(p, 160).omega_lateral_rad_s[0])
+        assert 100 * (lumped / beam - 1) == pytest.approx(rc.shear_compliance_pct(p), abs=0.02)
+    assert rc.main(["--quick", "--out", str(tmp_path)]) == 0
+    assert {p.name for p in tmp_path.iterdir()} == {"riser_convergence.csv", "riser_convergence.md",
+                                                    "riser_convergence.png"}
