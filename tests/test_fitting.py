@@ -126,12 +126,13 @@ def test_fit_compiles_once_per_dataset_shape(small_dataset):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ds = load_drilloff_series(out / "drilloff.csv")
-    fit(nominal, ds, None, free=("epsilon_pa", "sigma_pa"), options=SAME_START, progress=False)
+    short = dataclasses.replace(SAME_START, max_iterations=1)  # every stage runs, each function compiles
+    fit(nominal, ds, None, free=("epsilon_pa", "sigma_pa"), options=short, progress=False)
     compiles = []
     jax.monitoring.register_event_duration_secs_listener(
         lambda name, *_a, **_k: compiles.append(name) if "backend_compile" in name else None)
     # Same shapes, other values: a different start must reuse every compiled function.
-    result = fit(nominal, ds, None, free=("epsilon_pa", "sigma_pa"), start={"epsilon_pa": 1.2e8}, options=SAME_START,
+    result = fit(nominal, ds, None, free=("epsilon_pa", "sigma_pa"), start={"epsilon_pa": 1.2e8}, options=short,
                  progress=False)
     assert compiles == []
     assert result.parameters["epsilon_pa"]["value"] > 0

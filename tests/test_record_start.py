@@ -255,7 +255,7 @@ def test_step_refinements_restart_the_first_passes_at_half_the_step(growing_and_
     from identification.fitting import fit
 
     cfg, _, settled = growing_and_settled
-    options = FitOptions(step_refinements=1, unresolved_limit=1e-12, max_iterations=2, start_leads_s=(),
+    options = FitOptions(step_refinements=1, unresolved_limit=1e-12, max_iterations=1, start_leads_s=(),
                          jacobian="auto", reweight_rounds=0)
     result = fit(cfg, settled, None, free=("epsilon_pa",), options=options, progress=False)
     passes = [p["pass"] for p in result.stopping]
