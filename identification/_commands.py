@@ -416,6 +416,17 @@ def parse_free(text):
     repeated = sorted({n for n in names if names.count(n) > 1})
     if repeated:
         raise FitError(f"--free {text!r}: {', '.join(repeated)} given more than once")
+    unknown = [n for n in names if n not in FIT_PARAMETERS]
+    if unknown:  # before any data are read
+        import difflib
+
+        hints = []
+        for name in unknown:
+            close = difflib.get_close_matches(name, FIT_PARAMETERS, n=1, cutoff=0.5)
+            close = close or [p for p in FIT_PARAMETERS if p.startswith(name)][:1]
+            hints.append(f"{name!r}" + (f" (did you mean {close[0]}?)" if close else ""))
+        raise FitError(f"--free {text!r}: unknown parameter{'s' if len(unknown) > 1 else ''} {', '.join(hints)}; "
+                       f"the fit's parameters are {', '.join(FIT_PARAMETERS)}")
     return tuple(names)
 
 

@@ -155,6 +155,9 @@ def test_fit_refuses_bad_free_names(tmp_path, capsys):
     drops.write_text("test_id,file,kind\n")
     assert main(["fit", "--drop", str(drops), "--config", str(rig), "--free", "nope"]) == 2
     assert "drilljax fit:" in capsys.readouterr().err
+    # a near miss is named with the parameter it probably is, before any data are read
+    assert main(["fit", "--drop", str(tmp_path / "absent.csv"), "--config", str(rig), "--free", "rack_pinion"]) == 2
+    assert "unknown parameter 'rack_pinion' (did you mean rack_pinion_ns_m?)" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("command", [

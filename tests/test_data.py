@@ -149,7 +149,9 @@ def summaries(draw):
             row["rop_mm_s"] = draw(st.floats(0.2, 10.0))
             row["omega_rad_s"] = draw(st.floats(2.0, 100.0))
         for name in sorted(optional):
-            row[name] = draw(st.sampled_from(TOOLS)) if name == "tool" else draw(finite_pos)
+            # an applied weight is a drilling load: 100 N and up (a column below that is kN, and refused)
+            row[name] = (draw(st.sampled_from(TOOLS)) if name == "tool"
+                         else draw(st.floats(100.0, 1e6)) if name == "applied_weight_n" else draw(finite_pos))
         rows.append(row)
     return rows
 
@@ -368,9 +370,10 @@ def series_sets(draw):
         t = t0 + dt * np.arange(n)
         omega = draw(st.floats(5.0, 60.0)) * (1 + 0.05 * rng.standard_normal(n))
         rop = draw(st.floats(1e-4, 5e-3))
+        level = draw(st.floats(100.0, 3000.0))
         cols = {
             "time_s": t,
-            "wob_n": draw(st.floats(100.0, 3000.0)) * (1 + 0.05 * rng.standard_normal(n)),
+            "wob_n": level * (1 + 0.05 * rng.standard_normal(n)),
             "omega_rad_s": omega,
             # noise well below one step's travel: a 4 ms record's 1 um noise made its depth of cut look like
             # ms time stamps (the loader's unit check)
@@ -386,7 +389,8 @@ def series_sets(draw):
         if draw(st.booleans()):
             cols["tool_deflection_m"] = 5e-3 + 1e-5 * rng.standard_normal(n)
         meta = {
-            "applied_weight_n": draw(st.floats(0.0, 3000.0)),
+            # the manifest's weight: none, or the record's load within a factor (a WOB 20x below it is kN)
+            "applied_weight_n": draw(st.just(0.0) | st.floats(0.8 * level, 1.6 * level)),
             "omega_rad_s": draw(st.floats(1.0, 60.0)),
             "bhp_psi": draw(st.floats(0.0, 200.0)),
             "flow_gpm": draw(st.floats(0.0, 40.0)),

@@ -331,3 +331,41 @@ def test_a_drop_in_milliseconds_is_refused_and_the_same_drop_in_seconds_loads(tm
     with pytest.raises(DataError) as info:
         load_drop_tests(tmp_path / "m_ms.csv")
     assert info.value.column == "time_s" and "in ms" in str(info.value)
+
+
+def test_weights_in_kn_are_refused_in_records_manifests_and_summaries(tmp_path):
+    # A kN column regressed to zeta 0.0008 and gamma*mu 1900 without a word (a new user's trial).
+    columns = _record()
+    kn = dict(columns, wob_n=columns["wob_n"] / 1e3)
+    _plain(tmp_path, kn)
+    with pytest.raises(DataError) as info:
+        load_drilloff_series(_manifest(tmp_path, ["test0.csv"]))
+    assert info.value.column == "wob_n" and "kN" in str(info.value)
+    _plain(tmp_path, columns)
+    manifest = _manifest(tmp_path, ["test0.csv"])
+    text = manifest.read_text().splitlines()
+    header = text[0].split(",")
+    at = header.index("applied_weight_n")
+    row = text[1].split(",")
+    row[at] = str(float(row[at]) / 1e3)
+    manifest.write_text("\n".join([text[0], ",".join(row)]) + "\n")
+    with pytest.raises(DataError) as info:
+        load_drilloff_series(manifest)
+    assert info.value.column == "applied_weight_n" and "kN" in str(info.value)
+    summary = tmp_path / "summary.csv"
+    summary.write_text("test_id,wob_n,tob_nm,depth_of_cut_mm\nA,1.24,17.7,0.22\nB,1.44,19.6,0.36\nC,1.64,21.4,0.50\n")
+    with pytest.raises(DataError) as info:
+        load_summary_or_manifest(summary)
+    assert info.value.column == "wob_n" and info.value.line == 4 and "kN" in str(info.value)
+
+
+def test_a_manifest_speed_the_record_does_not_hold_is_warned_of(tmp_path):
+    _plain(tmp_path, _record())
+    manifest = _manifest(tmp_path, ["test0.csv"])
+    text = manifest.read_text().splitlines()
+    at = text[0].split(",").index("omega_rad_s")
+    row = text[1].split(",")
+    row[at] = str(1.2 * float(row[at]))
+    manifest.write_text("\n".join([text[0], ",".join(row)]) + "\n")
+    with pytest.warns(DataWarning, match=r"the manifest's omega_rad_s = .* differs from the record's mean speed"):
+        load_drilloff_series(manifest)

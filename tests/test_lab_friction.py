@@ -125,6 +125,11 @@ def test_a_suggested_rename_across_units_says_how_to_convert(tmp_path):
     assert "'Bit pos (mm)' → bit_position_m? (in mm: divide by 1000 to get bit_position_m)" in message, message
     assert "'Time [ms]' → time_s? (in ms: divide by 1000 to get time_s)" in message, message
     assert "'Torque (N m)' → tob_nm?:" in message, message  # N m is tob_nm's own unit: nothing to convert
+    # renamed once, to a name with the unit as its suffix: the hint still says how to convert (it was lost)
+    _write(tmp_path / "r.csv", columns, header=["time_s", "wob_n", "omega_rad_s", "bit_position_mm", "tob_nm"])
+    with pytest.raises(DataError) as info:
+        _load(_manifest(tmp_path, ["r.csv"]))
+    assert "'bit_position_mm' → bit_position_m? (in mm: divide by 1000 to get bit_position_m)" in str(info.value)
 
 
 def test_a_summary_names_its_missing_columns_and_the_either_or_at_once(tmp_path):

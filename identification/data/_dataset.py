@@ -56,6 +56,11 @@ TIME_UNITS_DEPTH_RATIO = 20.0
 # and seal resistances), so a fall whose mean speed to 90 % of its span is below DROP_SPEED_MIN_M_S is
 # 1000x too slow; a record that moves less than DROP_SPEED_SPAN_M is left to the other checks.
 DROP_SPEED_MIN_M_S = 0.01
+# A record's mean WOB below this fraction of its manifest's applied weight is in kN (the WOB is the applied
+# weight less the hydraulic force and friction: tens of % off it, not 100x); and a manifest speed more than
+# OMEGA_MISMATCH_REL off the record's mean is warned of (the motor holds its set point within a few %).
+WOB_KN_RATIO = 0.05
+OMEGA_MISMATCH_REL = 0.10
 DROP_SPEED_SPAN_M = 5e-3
 
 
@@ -230,6 +235,7 @@ def load_drilloff_summary(path, *, for_fit: bool = False) -> pd.DataFrame:
             data[name] = values
     if table.has("wob_n"):
         wob = data["wob_n"]
+        _weight_not_kn(table, "wob_n", wob)
 
     depth_from_rop = depth = None
     if has_rop:
@@ -272,12 +278,25 @@ def load_drilloff_summary(path, *, for_fit: bool = False) -> pd.DataFrame:
         if table.has(name):
             values = table.numbers(name)
             _nonnegative(table, name, values)
+            if name == "applied_weight_n":
+                _weight_not_kn(table, name, values)
             data[name] = values
     if table.has("tool"):
         data["tool"] = _choices(table, "tool", TOOLS)
     frame = pd.DataFrame(data)
     frame.attrs["source"] = str(path)
     return frame
+
+
+def _weight_not_kn(table: Table, column: str, values: np.ndarray) -> None:
+    """Refuse a weight column whose every value is below WOB_CONTACT_N: no drilling load is (the lab rig's
+    applied weight starts at W_bot = 84 N and drills at 1.2-2.3 kN; field WOBs are tens of kN), so it is kN.
+    A kN column once regressed to zeta 0.0008 and gamma*mu 1900 without a word."""
+    finite = values[np.isfinite(values)]
+    if finite.size and 0 < finite.max() < WOB_CONTACT_N:
+        i = int(np.nanargmax(values))
+        raise table.error(f"every value is below {WOB_CONTACT_N:g} N (largest {values[i]:.6g}): this looks like "
+                          f"kN; {column} is in N (1.3 kN = 1300)", i, column)
 
 
 def _depth_units(table: Table, column: str, depth_m: np.ndarray, wob: np.ndarray, looks_like: str) -> None:
@@ -590,6 +609,7 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
     ids = _ids(table)
     weights = table.numbers("applied_weight_n")
     _nonnegative(table, "applied_weight_n", weights)
+    _weight_not_kn(table, "applied_weight_n", weights)
     omegas = table.numbers("omega_rad_s")
     _nonnegative(table, "omega_rad_s", omegas, strict=True)
     _omega_not_rpm(table, "omega_rad_s", omegas)
@@ -644,6 +664,16 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
                 f"{averages.depth_of_cut_m * 1e3:.6g} mm per revolution (> {DEPTH_OF_CUT_MAX_M * 1e3:g} mm): "
                 f"positions in mm?", index, "bit_position_m")
         _record_time_units(series_table, test_id, t, averages)
+        if math.isfinite(weights[i]) and weights[i] >= WOB_CONTACT_N and 0 < averages.wob_n < WOB_KN_RATIO * weights[i]:
+            raise series_table.error(
+                f"the mean WOB {averages.wob_n:.6g} N over the steady part is {averages.wob_n / weights[i]:.2%} of "
+                f"the manifest's applied_weight_n ({weights[i]:.6g} N): this looks like kN; wob_n is in N",
+                index, "wob_n")
+        if math.isfinite(omegas[i]) and abs(averages.omega_rad_s / omegas[i] - 1) > OMEGA_MISMATCH_REL:
+            gap_notes.append(f"{path}: test {test_id!r}: the manifest's omega_rad_s = {omegas[i]:.6g} rad/s differs "
+                         f"from the record's mean speed over its steady part, {averages.omega_rad_s:.6g} rad/s, "
+                         f"by {averages.omega_rad_s / omegas[i] - 1:+.0%}; the fit simulates the manifest's (the "
+                         f"motor's set point): correct the manifest (line {table.lines[i]}) if it is not that")
         first_step_lines.append(int(series_table.lines[1]))
         if "tob_nm" in series and "motor_current_a" in series:
             torque_notes.append(_two_torques(path, test_id, series, index, averages, calibration))
@@ -862,10 +892,12 @@ def load_drop_tests(manifest_path) -> list:
             notes.append(f"{path}: drop {test_id!r}: {gaps.describe(series, t)}; used as recorded: the fit reads "
                          f"the simulated drop at the recorded times (at most {GAP_MAX_FRACTION:.0%} of the steps may "
                          f"be gaps of up to {GAP_MAX_SAMPLES} samples)")
-        tail = position[len(position) * 9 // 10:]
+        first_of_tail = len(position) * 9 // 10
+        tail = position[first_of_tail:]
         if np.median(tail) < -DROP_RELEASE_POSITION_TOL_M:
-            raise series.error(f"the record ends {np.median(tail):.6g} m from the release, upward: position_m is "
-                               "down positive (a drop falls)", len(position) - 1, "position_m")
+            raise series.error(f"the record's last 10 % (from this line on) lies {np.median(tail):.6g} m (median) "
+                               "from the release, upward: position_m is down positive (a drop falls)",
+                               first_of_tail, "position_m")
         span = float(np.max(position[k:]) - position[k])
         if span > DROP_SPEED_SPAN_M:
             j = k + int(np.argmax(position[k:] - position[k] >= 0.9 * span))

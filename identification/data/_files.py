@@ -475,18 +475,23 @@ _SUFFIX_UNIT = {"_s": "s", "_n": "n", "_m": "m", "_nm": "n m", "_a": "a", "_rad_
 
 
 def _unit_conversion(file_name: str, target: str) -> str:
-    """" (in mm: divide by 1000)" where ``file_name`` names a unit in brackets that ``target``'s suffix does
-    not have and the conversion is known; "" otherwise."""
+    """" (in mm: divide by 1000)" where ``file_name`` names a unit, in brackets or as its own suffix
+    (``bit_position_mm``), that ``target``'s suffix does not have and the conversion is known; "" otherwise."""
     found = _UNIT_IN_HEADER.search(file_name)
-    if found is None:
-        return ""
-    unit = " ".join(found.group(1).lower().replace("·", " ").replace("*", " ").split())
+    if found is not None:
+        shown = found.group(1)
+    else:  # a unit as the name's own suffix, as after a first rename: bit_position_mm
+        own = max((sfx for sfx in _SUFFIX_UNIT if file_name.lower().endswith(sfx)), key=len, default=None)
+        if own is None:
+            return ""
+        shown = _SUFFIX_UNIT[own]
+    unit = " ".join(shown.lower().replace("·", " ").replace("*", " ").split())
     suffix = max((sfx for sfx in _SUFFIX_UNIT if target.endswith(sfx)), key=len, default=None)
     if suffix is None:
         return ""
     wanted = _SUFFIX_UNIT[suffix]
     conversion = _CONVERSIONS.get((unit, wanted))
-    return f" (in {found.group(1)}: {conversion} to get {target})" if conversion else ""
+    return f" (in {shown}: {conversion} to get {target})" if conversion else ""
 
 
 def _missing_columns(path, what, header_line, header, names, required, either, allowed, present, units_note):
