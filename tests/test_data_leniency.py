@@ -369,3 +369,15 @@ def test_a_manifest_speed_the_record_does_not_hold_is_warned_of(tmp_path):
     manifest.write_text("\n".join([text[0], ",".join(row)]) + "\n")
     with pytest.warns(DataWarning, match=r"the manifest's omega_rad_s = .* differs from the record's mean speed"):
         load_drilloff_series(manifest)
+
+
+def test_a_short_steady_record_is_not_called_unsteady(tmp_path):
+    # Too few blocks to judge its end (a NaN spread) once gave "the end of the record does not look steady:
+    # the block ROPs over its last 25% do not advance the bit" on a record drilling steadily.
+    from identification.data import SteadyStateWarning
+
+    _plain(tmp_path, _record())
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        load_drilloff_series(_manifest(tmp_path, ["test0.csv"]))
+    assert not [w for w in caught if issubclass(w.category, SteadyStateWarning)], [str(w.message) for w in caught]

@@ -639,7 +639,7 @@ def load_drilloff_series(manifest_path, *, steady_start_s: Union[None, float, Ma
                                               series["omega_rad_s"], detection)
         if start is None:
             start = detected
-        if not spread <= UNSTEADY_SPREAD:  # NaN (too few blocks to tell) passes silently
+        if spread > UNSTEADY_SPREAD:  # NaN (too few blocks to tell) passes silently; inf: the bit does not advance
             if math.isfinite(spread):
                 shown = f"spread by {spread:.0%} (1.4826 MAD)"
             else:
