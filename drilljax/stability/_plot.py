@@ -50,14 +50,21 @@ def plot_stability(frame: pd.DataFrame, x_key: str, y_key: str, *, overlay: Opti
     finite = growth[np.isfinite(growth)]
     span = float(np.max(np.abs(finite))) if finite.size else 1.0
     span = span if span > 0 else 1.0
-    lo = min(float(finite.min()) if finite.size else -span, -1e-9 * span)
-    hi = max(float(finite.max()) if finite.size else span, 1e-9 * span)
+    lo = float(finite.min()) if finite.size else -span
+    hi = float(finite.max()) if finite.size else span
+    # One-signed maps get a symmetric scale: a half of the colour bar squeezed onto 1e-9 of the range had
+    # no ticks (a new user's trial).
+    lo, hi = (-hi, hi) if lo >= 0 else (lo, -lo) if hi <= 0 else (lo, hi)
     mesh = ax_g.pcolormesh(xe, ye, np.ma.masked_invalid(growth), cmap="RdBu_r",
                            norm=TwoSlopeNorm(vcenter=0.0, vmin=lo, vmax=hi), shading="flat")
     fig.colorbar(mesh, ax=ax_g, label="growth rate Re λ of the rightmost root [1/s]")
-    if xs.size >= 2 and ys.size >= 2 and lo < 0 < hi:
+    crosses = finite.size and float(finite.min()) < 0 < float(finite.max())
+    if xs.size >= 2 and ys.size >= 2 and crosses:
         ax_g.contour(xs * xf, ys * yf, growth, levels=[0.0], colors="k", linewidths=1.6)
-    handles = [Line2D([], [], color="k", lw=1.6, label="linear boundary Re λ = 0")]
+        handles = [Line2D([], [], color="k", lw=1.6, label="linear boundary Re λ = 0")]
+    else:  # no boundary to draw: say so instead of a legend entry for a line that is not there
+        state = "unstable" if finite.size and float(finite.min()) >= 0 else "stable"
+        handles = [Line2D([], [], ls="none", label=f"no boundary in this range: every cell {state}")]
     if overlay is not None and len(overlay):
         ox = overlay[x_key].to_numpy(float) * xf
         oy = overlay[y_key].to_numpy(float) * yf
@@ -66,10 +73,11 @@ def plot_stability(frame: pd.DataFrame, x_key: str, y_key: str, *, overlay: Opti
             sel = regime == name
             colour = REGIME_COLOURS.get(name, REGIME_COLOURS["fault"])
             ax_g.plot(ox[sel], oy[sel], "o" if name == "steady" else "x", ms=5, mew=1.2, mfc="none",
-                      color=colour, ls="none")
+                      color=colour, ls="none", clip_on=False)  # cells on the frame stay visible
             handles.append(Line2D([], [], marker="o" if name == "steady" else "x", mfc="none", color=colour,
                                   ls="none", label=f"simulated: {name}"))
-    ax_g.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.25, 1.0), fontsize=8, frameon=False)
+    # below the panel: beside it, past the colour bar, it opened a wide gap between the two panels
+    ax_g.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, fontsize=8, frameon=False)
     ax_g.set_title("linear stability of steady drilling (red: unstable)", fontsize=10)
 
     cmap = ListedColormap([MODE_COLOURS[m] for m in MODES])
