@@ -363,18 +363,20 @@ def _valley_stage(problem: FitProblem, end, options: FitOptions, say, lm, first:
     return end, search, centre, more, taken, notes
 
 
-def _valley_width(problem: FitProblem, search, centre, z, r, options: FitOptions) -> tuple:
+def _valley_width(problem: FitProblem, search, centre, moved: bool, z, r, options: FitOptions) -> tuple:
     """The valley standard errors in z at the final point z (residuals r), and the grid record for fit.json.
 
     The grid's 1/2 chi^2 were taken at the stage's sigmas and mask; later passes re-estimate both. So the
-    points the stage found within ten widths of its lowest loss (and the stage's centre, where the fit
-    moved off it) are evaluated again at the final point's sigmas, in one batch, and those within
-    ``valley_width_loss`` of the final 1/2 chi^2 give :func:`valley_stderr`. Returns (errors in z, NaN
-    where no point is close; whether a close point lies on the grid's edge; the record)."""
+    points the stage found within ten widths of its lowest loss (and the stage's centre, where the valley
+    pass ``moved`` the fit off it: another minimum) are evaluated again at the final point's sigmas, in one
+    batch, and those within ``valley_width_loss`` of the final 1/2 chi^2 give :func:`valley_stderr`.
+    (Without a move the centre is the same minimum as the end, a few reweighted passes off it.) Returns
+    (errors in z, NaN where no point is close; whether a close point lies on the grid's edge; the record)."""
     z = np.asarray(z, np.float64)
     points = np.vstack([centre + search.deltas, centre])
     stage_losses = np.append(search.losses, search.loss_end)
     near = stage_losses <= np.min(stage_losses) + 10 * options.valley_width_loss
+    near[-1] = moved
     near &= np.any(np.abs(points - z) > 1e-12, axis=1)  # not the final point itself
     loss_final = 0.5 * float(r @ r)
     final_losses = np.full(len(points), np.inf)
@@ -396,7 +398,7 @@ def _valley_width(problem: FitProblem, search, centre, z, r, options: FitOptions
                          for pt in centre + search.deltas],
               "loss": [float(v) if math.isfinite(v) else None for v in search.losses],
               "conditioned": [bool(c) for c in search.conditioned],
-              "loss_at_centre": search.loss_end, "moved": bool(np.any(np.abs(z - centre) > 1e-12)),
+              "loss_at_centre": search.loss_end, "moved": moved,
               "loss_final_sigmas": [float(v) if math.isfinite(v) else None for v in final_losses[:-1]],
               "loss_final": loss_final}
     return stderr_z, edge, record
@@ -673,7 +675,7 @@ def _fit(problem: FitProblem, config, values: dict, options: FitOptions, progres
     if _valley_applies(problem, options) and not out_of_time():
         end, search, centre, more, taken, note = _valley_stage(problem, end, options, say, lm, steps + 1,
                                                                out_of_time)
-        valley = (search, centre)
+        valley = (search, centre, bool(taken and taken[0]["taken"]))
         stopping += taken
         if taken and taken[0]["taken"]:
             history += end.losses
