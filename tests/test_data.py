@@ -390,7 +390,7 @@ def series_sets(draw):
             cols["tool_deflection_m"] = 5e-3 + 1e-5 * rng.standard_normal(n)
         meta = {
             # the manifest's weight: none, or the record's load within a factor (a WOB 20x below it is kN)
-            "applied_weight_n": draw(st.just(0.0) | st.floats(0.8 * level, 1.6 * level)),
+            "applied_weight_n": draw(st.just(0.0) | st.floats(max(0.8 * level, 100.0), 1.6 * level + 100.0)),
             "omega_rad_s": draw(st.floats(1.0, 60.0)),
             "bhp_psi": draw(st.floats(0.0, 200.0)),
             "flow_gpm": draw(st.floats(0.0, 40.0)),

@@ -387,15 +387,33 @@ def test_sigterm_exits_143_and_sigint_130_writing_nothing(tmp_path, capsys, monk
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.parametrize("after_s", [3.5, 5.0])
+def _catches(pid: int, signum: int) -> bool:
+    """Whether process ``pid`` has a handler for ``signum`` (``/proc/PID/status``'s SigCgt mask)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("SigCgt:"):
+                return bool(int(line.split()[1], 16) >> (signum - 1) & 1)
+    except OSError:
+        pass
+    return False
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs /proc to see the handler installed")
+@pytest.mark.parametrize("after_s", [0.5, 2.0])
 def test_sigterm_during_the_compile_or_the_run_exits_143_without_a_segfault(tmp_path, after_s):
     # "terminated" was printed and the process then died of SIGSEGV (exit 139) in the interpreter's
-    # finalisation while XLA's threads still ran: 5 of 9 runs signalled in their first seconds.
+    # finalisation while XLA's threads still ran: 5 of 9 runs signalled in their first seconds. The signal
+    # is sent once the command's handler is installed (before that the default action ends it, exit -15),
+    # and after_s later: in the compile, then in the run.
     out = tmp_path / "o"
     proc = subprocess.Popen([sys.executable, "-m", "drilljax", "simulate", "examples/lab_single_strong.toml",
                              "--set", "numerics.duration_s=60", "--out", str(out), "--quiet"],
                             cwd=Path(__file__).resolve().parents[1], stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not _catches(proc.pid, signal.SIGTERM) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert proc.poll() is None, "the command ended before its handler was seen"
     time.sleep(after_s)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
