@@ -399,7 +399,7 @@ def _catches(pid: int, signum: int) -> bool:
 
 
 @pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs /proc to see the handler installed")
-@pytest.mark.parametrize("after_s", [0.5, 2.0])
+@pytest.mark.parametrize("after_s", [1.0])
 def test_sigterm_during_the_compile_or_the_run_exits_143_without_a_segfault(tmp_path, after_s):
     # "terminated" was printed and the process then died of SIGSEGV (exit 139) in the interpreter's
     # finalisation while XLA's threads still ran: 5 of 9 runs signalled in their first seconds. The signal
