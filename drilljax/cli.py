@@ -138,14 +138,15 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
-def _positive_count(text: str) -> int:
-    """A whole number >= 1 (``--modes``)."""
+def whole_number(text: str, minimum: int = 1) -> int:
+    """An option's whole number >= ``minimum`` (an argparse ``type``; argparse names the option in the
+    refusal). identification's commands take theirs from here too."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} is below 1")
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be at least {minimum}")
     return value
 
 
@@ -160,25 +161,19 @@ def _cmd_riser(args) -> int:
     except ConfigError as err:
         print(f"drilljax riser: {err}", file=sys.stderr)
         return EXIT_USAGE
-    if args.modes is not None:  # the linearisation only: no time integration
-        try:
-            summary = run_riser_modes(config, Path(args.out), count=args.modes)
-        except OutputBusy as err:
-            print(f"drilljax riser: {err}\nNothing was written.", file=sys.stderr)
-            return EXIT_USAGE
-        print(f"wrote {args.out}/modes.csv, mode_shapes.csv, summary.json, modes.png")
-        if not args.quiet:
-            _print_summary(summary)
-        return 0
     try:
-        summary = run_riser(config, Path(args.out), quiet=args.quiet)
+        if args.modes is not None:  # the linearisation only: no time integration
+            summary = run_riser_modes(config, Path(args.out), count=args.modes)
+        else:
+            summary = run_riser(config, Path(args.out), quiet=args.quiet)
     except OutputBusy as err:  # a busy folder, or another command's set: the input's to change
         print(f"drilljax riser: {err}\nNothing was written.", file=sys.stderr)
         return EXIT_USAGE
     except RiserError as err:
         print(f"drilljax riser: {err}\nNothing was written.", file=sys.stderr)
         return EXIT_FAILED
-    print(f"wrote {args.out}/timeseries.csv, summary.json and the plots")
+    print(f"wrote {args.out}/modes.csv, mode_shapes.csv, summary.json, modes.png" if args.modes is not None
+          else f"wrote {args.out}/timeseries.csv, summary.json and the plots")
     if not args.quiet:
         _print_summary({k: v for k, v in summary.items() if not isinstance(v, list)})
     return 0
@@ -314,7 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_config_argument(p, "riser TOML configuration (SPEC §8; kind = \"riser\")")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a config key (repeatable), e.g. --set riser.top_tension_factor=1.6")
-    p.add_argument("--modes", type=_positive_count, nargs="?", const=5, default=None, metavar="N",
+    p.add_argument("--modes", type=whole_number, nargs="?", const=5, default=None, metavar="N",
                    help="only the first N (default 5) natural frequencies and lateral mode shapes of the "
                         "linearisation about the static state, in seconds for any riser.segments: modes.csv, "
                         "mode_shapes.csv, summary.json, modes.png (no time integration)")

@@ -21,7 +21,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from drilljax.cli import EXIT_FAILED, EXIT_USAGE, FORCE_HELP, QUIET_HELP
+from drilljax.cli import EXIT_FAILED, EXIT_USAGE, FORCE_HELP, QUIET_HELP, whole_number
 
 _UNITS = {"epsilon_pa": "Pa", "zeta": "-", "sigma_pa": "Pa", "gamma_mu": "-", "E0_pa": "Pa", "beta": "-"}
 
@@ -543,24 +543,13 @@ def _non_negative_seconds(text: str) -> float:
     return value
 
 
-def _whole_number(text: str, minimum: int) -> int:
-    """An option's whole number >= ``minimum``; argparse names the option in the refusal."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < minimum:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be at least {minimum}")
-    return value
-
-
 def _positive_int(text: str) -> int:
-    return _whole_number(text, 1)
+    return whole_number(text, 1)
 
 
 def _seed(text: str) -> int:
     """``--seed``: numpy's generators take no negative seed."""
-    return _whole_number(text, 0)
+    return whole_number(text, 0)
 
 
 def _positive_seconds(text: str) -> float:
